@@ -1,0 +1,66 @@
+"""The ``symexp`` command: a click group with one small module per subcommand.
+
+Only argument parsing, file reading and writing and error reporting live here; the logic is in the library.
+Machine output goes to stdout, logs and progress to stderr. Exit codes: 0 success, 1 runtime failure
+(no winning controller, ...), 2 bad usage or bad input.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from .. import __version__
+from ..errors import InputError, SymexpFailure
+from .common import set_verbosity
+
+
+class _SymexpGroup(click.Group):
+    """Turn library errors into one-line messages and exit codes instead of tracebacks."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except InputError as exc:
+            click.echo(f"symexp: error: {exc}", err=True)
+            sys.exit(2)
+        except SymexpFailure as exc:
+            click.echo(f"symexp: failed: {exc}", err=True)
+            sys.exit(1)
+        except KeyboardInterrupt:
+            click.echo("symexp: interrupted", err=True)
+            sys.exit(130)
+
+
+@click.group(cls=_SymexpGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="symexp")
+@click.option("-v", "--verbose", count=True, help="More log output on stderr (repeatable).")
+@click.option("-q", "--quiet", is_flag=True, help="No progress or log output; errors only.")
+def main(verbose: int, quiet: bool) -> None:
+    """Safe multi-robot exploration with symbolic control.
+
+    Every stage reads and writes files, so stages compose in shell pipelines:
+
+    \b
+      $ symexp ingest maps/arena_a/arena.yaml -o map.npz
+      $ symexp targets map.npz --team configs/teams/paper3.yaml -o targets.json
+      $ symexp synth map.npz --robot configs/robots/r2_omni.yaml --targets targets.json --id R2 -o R2.npz
+      $ symexp verify R2.npz --map map.npz
+    """
+    set_verbosity(-1 if quiet else verbose)
+
+
+_COMMAND_MODULES = ("maps_cmd", "synth_cmd", "targets_cmd")
+
+
+def _register() -> None:
+    import importlib
+
+    for name in _COMMAND_MODULES:
+        module = importlib.import_module(f"{__name__}.{name}")
+        for command in module.COMMANDS:
+            main.add_command(command)
+
+
+_register()

@@ -1,0 +1,343 @@
+"""Robot models and their reach over-approximations (paper sections II-B, IV-A; DESIGN section 3).
+
+A model is one small class registered by name: the nominal post map ``f(x, u)`` and, for a box of states and
+one input, a box that contains every successor (``Reach``-bar of the paper) for each over-approximation method.
+Every model here has the *translation structure* the synthesis relies on: each state component is updated as
+``x_q + g_q(other components, u) + w_q``, so the successor box of a cell is the cell shifted by an offset box
+that depends only on the non-position components and the input (DESIGN section 3, "Making synthesis fast").
+Because of that structure the upper bound of a reach box computed from a half-open cell is a supremum that is
+never attained, which is what lets grids map boxes to cells with the half-open rule (see ``grid.Grid``).
+
+States are ``(x, y)`` or ``(x, y, theta)``; headings in radians; lengths in metres; ``tau`` is the sampling
+time in seconds and inputs are velocities (m/s, rad/s), so the paper's step-wise models are ``tau = 1``.
+
+Robot configurations (``configs/robots/*.yaml``) are parsed by ``load_robot`` into a validated ``RobotConfig``;
+errors name the file and the key.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+TWO_PI = 2.0 * math.pi
+REACH_METHODS = ("interval", "growth_bound")
+# Reach boxes are rounded outward by this much (m or rad): floating-point evaluation of f(x, u) + w can land a
+# few ulps outside the mathematically exact box, and sampling the real dynamics does find such escapes.
+OUTWARD_ROUNDING = 1e-9
+
+
+# --------------------------------------------------------------------------------------------- interval helpers
+def cos_range(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact range of ``cos`` over the intervals ``[lo, hi]`` (arrays, radians): ``(min, max)``."""
+    lo = np.asarray(lo, dtype=float)
+    hi = np.asarray(hi, dtype=float)
+    c_lo, c_hi = np.cos(lo), np.cos(hi)
+    cmin = np.minimum(c_lo, c_hi)
+    cmax = np.maximum(c_lo, c_hi)
+    # cos peaks at 2*pi*k and bottoms at pi + 2*pi*k: is such a point inside [lo, hi]?
+    has_max = np.ceil(lo / TWO_PI) * TWO_PI <= hi
+    has_min = np.ceil((lo - math.pi) / TWO_PI) * TWO_PI + math.pi <= hi
+    cmax = np.where(has_max, 1.0, cmax)
+    cmin = np.where(has_min, -1.0, cmin)
+    return cmin, cmax
+
+
+def sin_range(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact range of ``sin`` over ``[lo, hi]``: ``sin(t) = cos(t - pi/2)``."""
+    return cos_range(np.asarray(lo) - math.pi / 2, np.asarray(hi) - math.pi / 2)
+
+
+def scaled_range(scale: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Range of ``scale * t`` for ``t`` in ``[lo, hi]`` (scale of either sign)."""
+    a, b = scale * lo, scale * hi
+    return np.minimum(a, b), np.maximum(a, b)
+
+
+# ------------------------------------------------------------------------------------------------------- models
+class Model:
+    """Base class: a discrete-time robot model ``x+ = f(x, u) + w`` with translation structure.
+
+    Subclasses set ``name``, ``state_names``, ``input_names``, ``periodic`` (per state dimension) and implement
+    ``post``, ``reach_interval`` and ``growth_bound``. Arrays are batched: states ``(N, n)``, inputs ``(N, m)``.
+    """
+
+    name: str = ""
+    state_names: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
+    periodic: tuple[bool, ...] = ()
+
+    @property
+    def n(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def m(self) -> int:
+        return len(self.input_names)
+
+    def post(self, x: np.ndarray, u: np.ndarray, tau: float) -> np.ndarray:
+        """Nominal successor ``f(x, u)`` (no disturbance, headings not wrapped)."""
+        raise NotImplementedError
+
+    def reach_interval(self, lo, hi, u, tau):
+        """Exact interval image of the box ``[lo, hi]`` under ``f(., u)``: ``(lo', hi')``."""
+        raise NotImplementedError
+
+    def growth_bound(self, radius, u, tau):
+        """Componentwise bound ``L(u) @ radius`` with ``|f(x,u) - f(c,u)| <= L(u) |x - c|`` on the whole space."""
+        raise NotImplementedError
+
+    def reach_box(self, lo, hi, u, tau, disturbance, method="interval"):
+        """Box containing ``f(x, u) + w`` for every ``x`` in ``[lo, hi]`` and ``|w| <= disturbance``.
+
+        ``method`` is ``interval`` (exact interval arithmetic, the default) or ``growth_bound`` (the classic
+        centre-plus-radius bound of feedback refinement relations, Reissig et al. 2017).
+        """
+        lo = np.atleast_2d(np.asarray(lo, dtype=float))
+        hi = np.atleast_2d(np.asarray(hi, dtype=float))
+        u = np.atleast_2d(np.asarray(u, dtype=float))
+        w = np.asarray(disturbance, dtype=float)
+        if method == "interval":
+            rlo, rhi = self.reach_interval(lo, hi, u, tau)
+        elif method == "growth_bound":
+            centre = 0.5 * (lo + hi)
+            radius = 0.5 * (hi - lo)
+            fc = self.post(centre, u, tau)
+            r = self.growth_bound(radius, u, tau)
+            rlo, rhi = fc - r, fc + r
+        else:
+            raise ValueError(f"unknown reach method {method!r}; expected one of {REACH_METHODS}")
+        return rlo - w - OUTWARD_ROUNDING, rhi + w + OUTWARD_ROUNDING
+
+
+class Unicycle(Model):
+    """Differential drive (the paper's R1): ``x+ = x + tau v cos(th)``, ``y+ = y + tau v sin(th)``, ``th+ = th + tau w``."""
+
+    name = "unicycle"
+    state_names = ("x", "y", "theta")
+    input_names = ("v", "omega")
+    periodic = (False, False, True)
+
+    def post(self, x, u, tau):
+        x = np.atleast_2d(x)
+        u = np.atleast_2d(u)
+        v, om = u[:, 0], u[:, 1]
+        th = x[:, 2]
+        return np.stack([x[:, 0] + tau * v * np.cos(th), x[:, 1] + tau * v * np.sin(th), th + tau * om], axis=1)
+
+    def reach_interval(self, lo, hi, u, tau):
+        v, om = u[:, 0], u[:, 1]
+        cmin, cmax = cos_range(lo[:, 2], hi[:, 2])
+        smin, smax = sin_range(lo[:, 2], hi[:, 2])
+        dx_lo, dx_hi = scaled_range(tau * v, cmin, cmax)
+        dy_lo, dy_hi = scaled_range(tau * v, smin, smax)
+        rlo = np.stack([lo[:, 0] + dx_lo, lo[:, 1] + dy_lo, lo[:, 2] + tau * om], axis=1)
+        rhi = np.stack([hi[:, 0] + dx_hi, hi[:, 1] + dy_hi, hi[:, 2] + tau * om], axis=1)
+        return rlo, rhi
+
+    def growth_bound(self, radius, u, tau):
+        # Jacobian bound over the whole space: d(x+)/d(th) = -tau v sin(th), |.| <= tau |v|.
+        speed = tau * np.abs(u[:, 0])
+        return np.stack([radius[:, 0] + speed * radius[:, 2], radius[:, 1] + speed * radius[:, 2], radius[:, 2]], axis=1)
+
+
+class Omni(Model):
+    """Omnidirectional robot (the paper's R2, R3): ``x+ = x + tau vx``, ``y+ = y + tau vy``."""
+
+    name = "omni"
+    state_names = ("x", "y")
+    input_names = ("vx", "vy")
+    periodic = (False, False)
+
+    def post(self, x, u, tau):
+        return np.atleast_2d(x) + tau * np.atleast_2d(u)
+
+    def reach_interval(self, lo, hi, u, tau):
+        return lo + tau * u, hi + tau * u
+
+    def growth_bound(self, radius, u, tau):
+        return np.broadcast_to(radius, (max(len(radius), len(u)), 2)).copy()
+
+
+MODELS: dict[str, type[Model]] = {cls.name: cls for cls in (Unicycle, Omni)}
+
+
+# ------------------------------------------------------------------------------------------------------ configs
+@dataclass(frozen=True)
+class SensorConfig:
+    range: float = 8.0
+    beams: int = 360
+    noise: float = 0.0
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """A validated robot configuration (DESIGN section 2, robot model).
+
+    ``eta``, ``disturbance``, ``lower``, ``upper`` have one entry per state dimension; position bounds are
+    ``nan`` (the map decides them). ``inputs`` is the full input grid, one row per input.
+    """
+
+    model: Model
+    radius: float
+    eta: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    periodic: tuple[bool, ...]
+    input_axes: tuple[np.ndarray, ...]
+    disturbance: np.ndarray
+    sampling_time: float
+    reach: str
+    sensor: SensorConfig
+    source: dict = field(default_factory=dict, compare=False)
+    path: str | None = None
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """All inputs, ``(n_inputs, m)``: the Cartesian product of the input axes, last axis fastest."""
+        mesh = np.meshgrid(*self.input_axes, indexing="ij")
+        return np.stack([g.ravel() for g in mesh], axis=1)
+
+    def to_json(self) -> str:
+        """The configuration as JSON (what controller files store as ``model``)."""
+        return json.dumps(self.source, sort_keys=True)
+
+    def with_overrides(self, **changes) -> "RobotConfig":
+        """A copy with some fields replaced (used by the CLI's ``--eta``/``--reach`` options and by tests)."""
+        import dataclasses
+
+        source = dict(self.source)
+        if "eta" in changes:
+            source["eta"] = [float(e) for e in changes["eta"]]
+            changes["eta"] = np.asarray(changes["eta"], dtype=float)
+        if "reach" in changes:
+            source["reach"] = changes["reach"]
+        if "disturbance" in changes:
+            changes["disturbance"] = np.asarray(changes["disturbance"], dtype=float)
+            source["disturbance"] = [float(w) for w in changes["disturbance"]]
+        return dataclasses.replace(self, source=source, **changes)
+
+
+def _number(data, key, path, positive=False, nonnegative=False):
+    value = data.get(key) if isinstance(data, dict) else None
+    if value is None:
+        raise InputError("missing key", path, key)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(f"expected a number, got {value!r}", path, key)
+    if positive and value <= 0:
+        raise InputError(f"must be > 0, got {value}", path, key)
+    if nonnegative and value < 0:
+        raise InputError(f"must be >= 0, got {value}", path, key)
+    return float(value)
+
+
+def _vector(data, key, n, path, positive=False, nonnegative=False, default=None):
+    value = data.get(key, default)
+    if value is None:
+        raise InputError("missing key", path, key)
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value] * n
+    if not isinstance(value, list) or len(value) != n:
+        raise InputError(f"expected a list of {n} numbers", path, key)
+    out = []
+    for q, item in enumerate(value):
+        out.append(_number({key: item}, key, path, positive=positive, nonnegative=nonnegative))
+    return np.asarray(out, dtype=float)
+
+
+def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
+    """Validate a robot configuration mapping (the contents of a ``configs/robots/*.yaml``)."""
+    name = data.get("model")
+    if name not in MODELS:
+        raise InputError(f"unknown model {name!r}; expected one of {sorted(MODELS)}", path, "model")
+    model = MODELS[name]()
+    n = model.n
+    radius = _number(data, "radius", path, positive=True)
+    tau = _number(data, "sampling_time", path, positive=True)
+    eta = _vector(data, "eta", n, path, positive=True)
+    disturbance = _vector(data, "disturbance", n, path, nonnegative=True, default=[0.0] * n)
+
+    lower = np.full(n, np.nan)
+    upper = np.full(n, np.nan)
+    periodic = list(model.periodic)
+    states = data.get("states") or {}
+    if not isinstance(states, dict):
+        raise InputError("expected a mapping of state name to bounds", path, "states")
+    for q, sname in enumerate(model.state_names[2:], start=2):
+        spec = states.get(sname)
+        if spec is None:
+            if model.periodic[q]:
+                spec = {"min": -math.pi, "max": math.pi, "periodic": True}
+            else:
+                raise InputError("missing bounds for a non-position state", path, f"states.{sname}")
+        if not isinstance(spec, dict):
+            raise InputError("expected {min, max, periodic}", path, f"states.{sname}")
+        lo = _number(spec, "min", path)
+        hi = _number(spec, "max", path)
+        if hi <= lo:
+            raise InputError("max must be greater than min", path, f"states.{sname}")
+        periodic[q] = bool(spec.get("periodic", model.periodic[q]))
+        lower[q], upper[q] = lo, hi
+        if periodic[q]:
+            cells = (hi - lo) / eta[q]
+            if abs(cells - round(cells)) > 1e-6 * max(1.0, cells):
+                raise InputError(
+                    f"eta for the periodic state {sname} must divide its period {hi - lo:g} into whole cells "
+                    f"(got {cells:.6f} cells)", path, "eta")
+            eta[q] = (hi - lo) / round(cells)
+    unknown_states = set(states) - set(model.state_names[2:])
+    if unknown_states:
+        raise InputError(f"unknown state(s) {sorted(unknown_states)} for model {name}", path, "states")
+
+    spec_inputs = data.get("inputs")
+    if not isinstance(spec_inputs, dict):
+        raise InputError("expected a mapping of input name to {min, max, step}", path, "inputs")
+    axes = []
+    for iname in model.input_names:
+        spec = spec_inputs.get(iname)
+        key = f"inputs.{iname}"
+        if not isinstance(spec, dict):
+            raise InputError("missing or not a mapping {min, max, step}", path, key)
+        lo = _number(spec, "min", path)
+        hi = _number(spec, "max", path)
+        step = _number(spec, "step", path, positive=True)
+        if hi < lo:
+            raise InputError("max must be >= min", path, key)
+        count = (hi - lo) / step
+        if abs(count - round(count)) > 1e-6:
+            raise InputError(f"step {step} does not divide [{lo}, {hi}] evenly", path, key)
+        axis = lo + step * np.arange(round(count) + 1)
+        axis[np.abs(axis) < 1e-12] = 0.0
+        axes.append(axis)
+    unknown_inputs = set(spec_inputs) - set(model.input_names)
+    if unknown_inputs:
+        raise InputError(f"unknown input(s) {sorted(unknown_inputs)} for model {name}", path, "inputs")
+
+    reach = data.get("reach", "interval")
+    if reach not in REACH_METHODS:
+        raise InputError(f"unknown reach method {reach!r}; expected one of {list(REACH_METHODS)}", path, "reach")
+    sensor_spec = data.get("sensor") or {}
+    if not isinstance(sensor_spec, dict):
+        raise InputError("expected a mapping {range, beams, noise}", path, "sensor")
+    sensor = SensorConfig(
+        range=_number({**{"range": 8.0}, **sensor_spec}, "range", path, positive=True),
+        beams=int(_number({**{"beams": 360}, **sensor_spec}, "beams", path, positive=True)),
+        noise=_number({**{"noise": 0.0}, **sensor_spec}, "noise", path, nonnegative=True),
+    )
+    source = json.loads(json.dumps(data, default=str))
+    return RobotConfig(model=model, radius=radius, eta=eta, lower=lower, upper=upper, periodic=tuple(periodic),
+                       input_axes=tuple(axes), disturbance=disturbance, sampling_time=tau, reach=reach,
+                       sensor=sensor, source=source, path=None if path is None else str(path))
+
+
+def load_robot(path) -> RobotConfig:
+    """Read and validate ``configs/robots/*.yaml``; errors name the file and the key."""
+    from .fileio import read_yaml
+
+    return robot_config_from_dict(read_yaml(path), Path(path))
