@@ -224,8 +224,9 @@ class RobotConfig:
         return dataclasses.replace(self, source=source, **changes)
 
 
-def _number(data, key, path, positive=False, nonnegative=False):
+def _number(data, key, path, positive=False, nonnegative=False, prefix=""):
     value = data.get(key) if isinstance(data, dict) else None
+    key = prefix + key
     if value is None:
         raise InputError("missing key", path, key)
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -278,8 +279,8 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
                 raise InputError("missing bounds for a non-position state", path, f"states.{sname}")
         if not isinstance(spec, dict):
             raise InputError("expected {min, max, periodic}", path, f"states.{sname}")
-        lo = _number(spec, "min", path)
-        hi = _number(spec, "max", path)
+        lo = _number(spec, "min", path, prefix=f"states.{sname}.")
+        hi = _number(spec, "max", path, prefix=f"states.{sname}.")
         if hi <= lo:
             raise InputError("max must be greater than min", path, f"states.{sname}")
         periodic[q] = bool(spec.get("periodic", model.periodic[q]))
@@ -304,9 +305,9 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
         key = f"inputs.{iname}"
         if not isinstance(spec, dict):
             raise InputError("missing or not a mapping {min, max, step}", path, key)
-        lo = _number(spec, "min", path)
-        hi = _number(spec, "max", path)
-        step = _number(spec, "step", path, positive=True)
+        lo = _number(spec, "min", path, prefix=key + ".")
+        hi = _number(spec, "max", path, prefix=key + ".")
+        step = _number(spec, "step", path, positive=True, prefix=key + ".")
         if hi < lo:
             raise InputError("max must be >= min", path, key)
         count = (hi - lo) / step
@@ -325,10 +326,11 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
     sensor_spec = data.get("sensor") or {}
     if not isinstance(sensor_spec, dict):
         raise InputError("expected a mapping {range, beams, noise}", path, "sensor")
+    sensor_spec = {"range": 8.0, "beams": 360, "noise": 0.0, **sensor_spec}
     sensor = SensorConfig(
-        range=_number({**{"range": 8.0}, **sensor_spec}, "range", path, positive=True),
-        beams=int(_number({**{"beams": 360}, **sensor_spec}, "beams", path, positive=True)),
-        noise=_number({**{"noise": 0.0}, **sensor_spec}, "noise", path, nonnegative=True),
+        range=_number(sensor_spec, "range", path, positive=True, prefix="sensor."),
+        beams=int(_number(sensor_spec, "beams", path, positive=True, prefix="sensor.")),
+        noise=_number(sensor_spec, "noise", path, nonnegative=True, prefix="sensor."),
     )
     source = json.loads(json.dumps(data, default=str))
     return RobotConfig(model=model, radius=radius, eta=eta, lower=lower, upper=upper, periodic=tuple(periodic),

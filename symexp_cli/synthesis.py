@@ -81,25 +81,17 @@ def _init_counters(obstacles, sat, target, periodic_k, slot_k, succ, check):
 
 
 @nb.njit(cache=True)
-def _reach_fixed_point(counters, target, periodic_k, slot_input, succ, pred_ptr, pred_slot, dmin, dmax):
-    """Backward BFS from the target; returns (value, best_input) as flat (nx*ny*nk) arrays."""
-    nx, ny, nk = target.shape
-    ncell = nx * ny * nk
+def _reach_fixed_point(counters, value, best, queue, head, tail, max_pops, shape3, periodic_k, slot_input, succ,
+                       pred_ptr, pred_slot, dmin, dmax):
+    """Backward BFS from the cells already queued; pops at most ``max_pops`` cells, returns (head, tail).
+
+    ``value``/``best`` are flat ``(nx*ny*nk)`` arrays (cell ``(i, j, k)`` at ``(i*ny + j)*nk + k``), updated in
+    place; ``queue[head:tail]`` holds the cells whose value is final but whose predecessors are not yet done.
+    """
+    nx, ny, nk = shape3
     nd = dmax - dmin + 1
-    value = np.full(ncell, -1, dtype=np.int32)
-    best = np.full(ncell, -1, dtype=np.int32)
-    queue = np.empty(ncell, dtype=np.int64)
-    head = 0
-    tail = 0
-    for i in range(nx):
-        for j in range(ny):
-            for k in range(nk):
-                if target[i, j, k]:
-                    c = (i * ny + j) * nk + k
-                    value[c] = 0
-                    queue[tail] = c
-                    tail += 1
-    while head < tail:
+    stop = min(tail, head + max_pops) if max_pops > 0 else tail
+    while head < tail and (max_pops <= 0 or head < stop):
         c = queue[head]
         head += 1
         v = value[c] + 1
@@ -135,7 +127,7 @@ def _reach_fixed_point(counters, target, periodic_k, slot_input, succ, pred_ptr,
                                 best[pc] = slot_input[s]
                                 queue[tail] = pc
                                 tail += 1
-    return value, best
+    return head, tail
 
 
 def _predecessor_index(slot_k, succ, nk, periodic_k):
@@ -161,12 +153,13 @@ def _peak_rss_mb() -> float:
 
 
 def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bool = True, prune: bool = True,
-               method: str | None = None, inputs: np.ndarray | None = None) -> ReachController:
+               method: str | None = None, inputs: np.ndarray | None = None, progress=None) -> ReachController:
     """Solve the reach game for ``robot`` on ``occ_map`` towards the position box ``target``.
 
     ``target`` is ``(xmin, xmax, ymin, ymax)`` in world metres (any heading). The grid defaults to the known
     free space's bounding box plus one cell (``grid.grid_for_robot``). ``prune=False`` keeps every stencil
-    (same values, slower; used to test that pruning is exact).
+    (same values, slower; used to test that pruning is exact). ``progress(done, total)``, if given, is called
+    as the fixed point settles cells (``total`` is the number of obstacle-free cells, an upper bound).
     """
     method = method or robot.reach
     inputs = robot.inputs if inputs is None else np.asarray(inputs, dtype=float)
@@ -194,7 +187,22 @@ def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bo
     pred_ptr, pred_slot, dmin, dmax = _predecessor_index(slot_k, succ, nk, periodic_k)
     counters = _init_counters(obstacles, sat, tmask, periodic_k, slot_k, succ, check)
     t1 = time.perf_counter()
-    value, best = _reach_fixed_point(counters, tmask, periodic_k, kept, succ, pred_ptr, pred_slot, dmin, dmax)
+    value = np.full(grid.size, -1, dtype=np.int32)
+    best = np.full(grid.size, -1, dtype=np.int32)
+    queue = np.empty(grid.size, dtype=np.int64)
+    seeds = np.flatnonzero(tmask.reshape(-1))
+    value[seeds] = 0
+    queue[: len(seeds)] = seeds
+    head, tail = 0, len(seeds)
+    free_cells = int((~obstacles).sum()) * nk
+    chunk = 0 if progress is None else 100_000
+    while head < tail:
+        head, tail = _reach_fixed_point(counters, value, best, queue, head, tail, chunk, (nx, ny, nk), periodic_k,
+                                        kept, succ, pred_ptr, pred_slot, dmin, dmax)
+        if progress is not None:
+            progress(head, free_cells)
+    if progress is not None:
+        progress(free_cells, free_cells)
     t2 = time.perf_counter()
     del counters
     value = value.reshape(grid.shape)

@@ -42,3 +42,24 @@ def progress(length: int, label: str):
 
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary line on stdout.")
+
+
+@contextlib.contextmanager
+def progress_callback(label: str):
+    """A ``report(done, total)`` callback drawing a progress bar on stderr (terminal only, not under ``-q``)."""
+    if _VERBOSITY < 0 or not sys.stderr.isatty():
+        yield None
+        return
+    state = {"bar": None, "done": 0}
+    try:
+        def report(done, total):
+            if state["bar"] is None:
+                state["bar"] = click.progressbar(length=max(int(total), 1), label=label, file=sys.stderr)
+                state["bar"].__enter__()
+            state["bar"].update(max(0, int(done) - state["done"]))
+            state["done"] = int(done)
+
+        yield report
+    finally:
+        if state["bar"] is not None:
+            state["bar"].__exit__(None, None, None)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ..errors import InputError, SymexpFailure
-from .common import emit_json, json_option, log
+from .common import emit_json, json_option, log, progress_callback
 
 
 def _floats(text: str, name: str, counts: tuple[int, ...]) -> list[float]:
@@ -105,7 +105,8 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
     start_state = _floats(start, "--start", (2, 3)) if start else None
 
     log(f"symexp synth: {robot.model.name} on {map_path}, target {box}", level=1)
-    ctrl = synthesize(occ_map, robot, box, intersample=intersample)
+    with progress_callback("fixed point") as report:
+        ctrl = synthesize(occ_map, robot, box, intersample=intersample, progress=report)
     stats = dict(ctrl.stats)
     log(f"symexp synth: {stats['cells']} cells, {stats['inputs']} inputs "
         f"({stats['inputs_after_pruning']} kept over all headings), {stats['winning_cells']} winning; "
