@@ -24,7 +24,7 @@ demo: .install.stamp
 	symexp ingest maps/arena_blocks/arena_blocks.yaml -o $(OUT)/map.npz
 	symexp info $(OUT)/map.npz
 	symexp synth $(OUT)/map.npz --robot configs/robots/r1_unicycle.yaml --target 5.0,5.6,0.4,1.0 \
-		--start 0.5,0.5,0 -o $(OUT)/R1.npz --json
+		--start 0.5,0.5,1.57 -o $(OUT)/R1.npz --json
 	symexp verify $(OUT)/R1.npz --map $(OUT)/map.npz
 
 clean:

@@ -26,6 +26,10 @@ def atomic_path(path, suffix=None):
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix or ".tmp")
     os.close(fd)
+    # mkstemp makes the file private (0600); outputs get the usual permissions (0666 minus the umask)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     try:
         yield Path(tmp)
         os.replace(tmp, path)
@@ -113,11 +117,13 @@ def read_npz(path) -> dict:
 
 
 def bundled(relative: str) -> Path:
-    """Path of a file shipped with symexp (``configs/...`` or ``maps/...``), from a checkout or an install."""
+    """Path of a file shipped with symexp (``configs/...`` or ``maps/...``), from a checkout or an install.
+
+    A checkout (or editable install) has them beside the package; a wheel ships them as ``symexp_cli/bundled``.
+    """
     here = Path(__file__).resolve().parent
-    for root in (here.parent, here):
+    for root in (here.parent, here / "bundled"):
         candidate = root / relative
         if candidate.exists():
             return candidate
-    head, _, rest = relative.partition("/")
-    return here / head / rest
+    return here.parent / relative

@@ -1,0 +1,160 @@
+"""`symexp ingest`, `symexp info` and `symexp merge`: the map stage (library: ``symexp_cli.maps``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..errors import InputError
+from .common import emit_json, json_option, log
+
+_threshold_rule_option = click.option(
+    "--threshold-rule",
+    type=click.Choice(["ros1", "nav2"]),
+    default="ros1",
+    show_default=True,
+    help="ros1: ROS1 map_server / nav2 humble rule (p > occupied_thresh, p < free_thresh); "
+    "nav2: nav2 rolling rule (p >= occupied_thresh, p <= free_thresh).",
+)
+_ignore_yaw_option = click.option(
+    "--ignore-yaw",
+    is_flag=True,
+    help="Accept a ROS map whose origin has a non-zero yaw and use it in its own (unrotated) frame.",
+)
+
+
+def _load(path: str, threshold_rule: str, ignore_yaw: bool):
+    from ..maps import load_map
+
+    return load_map(path, threshold_rule=threshold_rule, ignore_yaw=ignore_yaw)
+
+
+def _write(what, path, writer) -> None:
+    """Run ``writer()``; an OS error (a folder in the way, no permission) is bad input naming ``path``."""
+    try:
+        writer()
+    except OSError as exc:
+        raise InputError(f"cannot write {what}: {exc.strerror or exc}", path) from None
+
+
+def _save(m, path: str) -> str:
+    """Write ``m`` to ``path``: a ROS map for .yaml/.yml, else a map.npz. Returns what was written."""
+    from ..maps import save_npz, save_ros_map
+
+    if path == "-":
+        raise InputError("a map is a binary file and cannot go to stdout; give a file name", "-")
+    if Path(path).suffix.lower() in (".yaml", ".yml"):
+        _write("ROS map", path, lambda: save_ros_map(m, path))
+        return "ros"
+    _write("map", path, lambda: save_npz(m, path))
+    return "npz"
+
+
+def _summary_lines(path: str, s: dict) -> list[str]:
+    ox, oy = s["origin"]
+    return [
+        f"map:        {path}",
+        f"size:       {s['cols']} x {s['rows']} cells (cols x rows), {s['width_m']:g} m x {s['height_m']:g} m",
+        f"resolution: {s['resolution']:g} m/cell",
+        f"origin:     ({ox:g}, {oy:g}) m (lower-left corner of cell 0, 0)",
+        f"free:       {100 * s['free_fraction']:.1f} % ({s['free_cells']} cells)",
+        f"occupied:   {100 * s['occupied_fraction']:.1f} % ({s['occupied_cells']} cells)",
+        f"unknown:    {100 * s['unknown_fraction']:.1f} % ({s['unknown_cells']} cells)",
+        f"digest:     {s['digest']}",
+    ]
+
+
+@click.command("ingest")
+@click.argument("map_path", metavar="MAP")
+@click.option("-o", "--output", metavar="MAP.npz", help="Write the normalized map (DESIGN section 2) here.")
+@click.option(
+    "--ros", "ros_output", metavar="OUT.yaml", help="Also write a ROS map (OUT.yaml + OUT.pgm, map_saver values)."
+)
+@_threshold_rule_option
+@_ignore_yaw_option
+@json_option
+def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, as_json):
+    """Read a ROS map (YAML + PGM/PNG) or a map.npz and write the normalized map.
+
+    The grid is exactly what ROS map_server publishes for the YAML (see maps/FORMAT.md); --ros writes a ROS
+    map back that loads to the identical grid. Give -o, --ros or both.
+
+    \b
+      $ symexp ingest /opt/ros/maps/office.yaml -o map.npz --json | jq .digest
+      $ symexp ingest map.npz --ros for_nav2.yaml && ros2 run nav2_map_server map_server \\
+            --ros-args -p yaml_filename:=for_nav2.yaml
+    """
+    if not output and not ros_output:
+        raise click.UsageError("nothing to write: give -o MAP.npz and/or --ros OUT.yaml")
+    if output == "-":
+        raise InputError("a map.npz is binary and cannot go to stdout; give a file name", "-")
+    if ros_output is not None and Path(ros_output).suffix.lower() not in (".yaml", ".yml"):
+        raise InputError("--ros needs a file name ending in .yaml or .yml", ros_output)
+    from ..maps import map_summary, save_npz, save_ros_map
+
+    m = _load(map_path, threshold_rule, ignore_yaw)
+    if output:
+        _write("map", output, lambda: save_npz(m, output))
+        log(f"wrote {output}", 1)
+    if ros_output:
+        _write("ROS map", ros_output, lambda: save_ros_map(m, ros_output))
+        log(f"wrote {ros_output} and {Path(ros_output).with_suffix('.pgm').name}", 1)
+    summary = map_summary(m)
+    if as_json:
+        emit_json({"map": map_path, "output": output, "ros": ros_output, **summary})
+    else:
+        log(
+            f"{map_path}: {summary['cols']} x {summary['rows']} cells at {summary['resolution']:g} m, "
+            f"free {100 * summary['free_fraction']:.1f} %, occupied {100 * summary['occupied_fraction']:.1f} %, "
+            f"unknown {100 * summary['unknown_fraction']:.1f} %"
+        )
+
+
+@click.command("info")
+@click.argument("map_path", metavar="MAP")
+@_threshold_rule_option
+@_ignore_yaw_option
+@json_option
+def info(map_path, threshold_rule, ignore_yaw, as_json):
+    """Print a map's size, resolution, origin, free/occupied/unknown fractions and digest.
+
+    \b
+      $ symexp info maps/arena_blocks/arena_blocks.yaml
+      $ symexp info map.npz --json | jq '.unknown_fraction'
+      $ for m in maps/*/*.yaml; do symexp info "$m" --json; done | jq -s 'sort_by(.unknown_fraction)'
+    """
+    from ..maps import map_summary
+
+    summary = map_summary(_load(map_path, threshold_rule, ignore_yaw))
+    if as_json:
+        emit_json({"map": map_path, **summary})
+    else:
+        click.echo("\n".join(_summary_lines(map_path, summary)))
+
+
+@click.command("merge")
+@click.argument("map_paths", metavar="MAP...", nargs=-1, required=True)
+@click.option("-o", "--output", required=True, metavar="MERGED.npz", help="Merged map: .npz, or .yaml for a ROS map.")
+@_threshold_rule_option
+@_ignore_yaw_option
+@json_option
+def merge(map_paths, output, threshold_rule, ignore_yaw, as_json):
+    """Merge maps of the same grid (paper II-D, Remark 2.3): occupied if any map says occupied, else free if
+    any says free, else unknown.
+
+    \b
+      $ symexp merge rounds/003/map_R1.npz rounds/003/map_R2.npz -o merged.npz --json | jq .unknown_fraction
+      $ symexp merge a.yaml b.yaml -o merged.yaml   # a ROS map again
+    """
+    from ..maps import map_summary, merge_maps
+
+    maps = [_load(p, threshold_rule, ignore_yaw) for p in map_paths]
+    merged = merge_maps(maps, names=list(map_paths))
+    _save(merged, output)
+    log(f"wrote {output} (merged {len(maps)} maps)", 1)
+    if as_json:
+        emit_json({"maps": list(map_paths), "output": output, **map_summary(merged)})
+
+
+COMMANDS = [ingest, info, merge]
