@@ -1,0 +1,517 @@
+"""Safe frontier targets: the Safe Frontier Target Detector (paper section III-A, Theorem 3.1; DESIGN section 3).
+
+For every robot ``i`` the detector returns up to ``targets_per_robot`` ranked frontier targets, each made of
+
+* the target window ``T = p + [-tau_win, tau_win]^2`` (positions; any heading), paper eq. (4);
+* the safety window ``S``: the bounding box of the one-step reach boxes ``Reach(x, u)`` of every state ``x``
+  of ``T`` (every heading) under every input ``u`` and every disturbance within the bound, paper eq. (5),
+  computed with the robot model's own over-approximation (``models.Model.reach_box``; headings split into
+  ``HEADING_PIECES`` intervals so the union stays tight);
+* the frontier window ``F = hull(T u S) + [-phi_win, phi_win]^2``, paper eq. (3).
+
+A target is kept only if the box hull of ``T u S``, inflated by the robot radius, meets free map cells only
+(unknown and occupied both count as obstacles, the paper's ``Obs_i``; leaving the map counts too), and ``F``
+contains unknown cells. Checking the hull rather than ``T`` and ``S`` separately also covers the straight
+motion between two sampling instants (DESIGN section 3, inter-sample safety). Then Theorem 3.1 holds: from any
+state of ``T`` under any input and disturbance, the next state lies in ``S``, whose footprint is known free.
+
+Map conventions (see ``maps``): ``occ`` is ``int8 (rows, cols)``, -1 unknown, 0 free, 1 occupied, **row 0 =
+lowest y**; cell ``(r, c)`` is the closed square ``[ox + c res, ox + (c+1) res] x [oy + r res, oy + (r+1) res]``.
+A box *meets* a cell for the clearance test when the closed sets intersect (touching counts: conservative);
+``unknown_cells`` counts the cells whose square overlaps ``F`` with positive area (cells outside the map are
+not unknown: a map's border is not a frontier). Boxes are ``[[xmin, ymin], [xmax, ymax]]`` in world metres.
+
+Algorithm, all on numpy arrays with summed-area tables so every box test is O(1):
+
+1. Frontier cells: free cells 8-adjacent to an unknown cell (``frontier_cells``).
+2. Submaps: a multi-source Dijkstra over known free cells from each robot's cell (8-connected, diagonal steps
+   cost sqrt(2) and may not cut a corner between two non-free cells) gives every reachable free cell its
+   nearest robot by geodesic distance; a region no robot can reach is nobody's (``geodesic_submaps``).
+3. Candidate centres: the centre of every cell of the robot's submap. By translation structure (``models``)
+   ``S = p + [s_lo, s_hi]`` with offsets computed once per robot (``safety_offsets``), so the clearance of
+   the hull, the unknown count of ``F`` and the presence of one of the robot's own frontier cells in ``F``
+   are three window sums per cell over the whole submap at once (``_screen``).
+4. Ranking (the paper's rule against oscillation): fewest unknown cells in ``F`` first, ties by geodesic
+   distance from the robot. Near-duplicates are suppressed greedily: a candidate whose ``T`` overlaps the
+   ``T`` of a better-ranked kept target (centres closer than ``2 tau_win`` in the infinity norm) is dropped.
+   Every kept target is re-checked exactly from its own boxes (``check_target``) before it is reported.
+
+Example::
+
+    >>> from symexp_cli.maps import load_map
+    >>> from symexp_cli.team import load_team
+    >>> team = load_team("configs/teams/paper3.yaml")
+    >>> rooms = load_map("maps/arena_rooms/arena_rooms.yaml")   # known everywhere inside its outer wall
+    >>> detect_targets(rooms, team, team.start_poses()).complete
+    True
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from .abstraction import summed_area_table
+from .errors import InputError
+
+HEADING_PIECES = 16
+# Outward slack (in cells) of the whole-grid screen's integer offsets; the exact re-check decides.
+_SCREEN_SLACK = 1e-7
+# Outward slack (in cells) of the exact clearance test: floating-point division can land a touching cell
+# a few ulps on the wrong side of its boundary, and touching must count.
+_TOUCH_SLACK = 1e-9
+
+
+# ------------------------------------------------------------------------------------------------ results
+@dataclass(frozen=True)
+class Target:
+    """One ranked frontier target. Boxes are ``(2, 2)`` arrays ``[[xmin, ymin], [xmax, ymax]]`` (metres)."""
+
+    rank: int
+    center: np.ndarray
+    T: np.ndarray
+    S: np.ndarray
+    F: np.ndarray
+    unknown_cells: int
+    geodesic_m: float
+
+    def to_json(self) -> dict:
+        def box(b):
+            return [[float(b[0, 0]), float(b[0, 1])], [float(b[1, 0]), float(b[1, 1])]]
+
+        return {"rank": int(self.rank), "center": [float(self.center[0]), float(self.center[1])],
+                "T": box(self.T), "S": box(self.S), "F": box(self.F), "unknown_cells": int(self.unknown_cells),
+                "geodesic_m": round(float(self.geodesic_m), 6)}
+
+
+@dataclass
+class SFTDResult:
+    """What ``detect_targets`` found.
+
+    ``targets[id]``: ranked ``Target`` list (possibly empty). ``owner``: ``int32 (rows, cols)``, the index
+    (in ``ids`` order) of the robot whose submap holds each free cell, -1 for nobody (not free or not
+    reachable). ``geodesic``: ``float (rows, cols)``, metres from the owning robot, ``inf`` where unowned.
+    ``frontier``: ``bool (rows, cols)``, the frontier cells. ``counts[id]``: candidates at each filter stage.
+    """
+
+    map_digest: str
+    ids: list[str]
+    targets: dict[str, list[Target]]
+    owner: np.ndarray
+    geodesic: np.ndarray
+    frontier: np.ndarray
+    timing_s: float = 0.0
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def complete(self) -> bool:
+        """True when no robot has a safe frontier target: exploration is over (paper Problem 2.4)."""
+        return not any(self.targets[i] for i in self.ids)
+
+    def to_json(self) -> dict:
+        """The ``targets.json`` document (DESIGN section 2)."""
+        return {"map_digest": self.map_digest, "complete": self.complete,
+                "robots": {i: [t.to_json() for t in self.targets[i]] for i in self.ids}}
+
+    def summary(self) -> dict:
+        """The ``--json`` summary line: per-robot target counts, timing, completeness."""
+        return {"complete": self.complete, "targets": {i: len(self.targets[i]) for i in self.ids},
+                "frontier_cells": int(self.frontier.sum()), "timing_s": round(self.timing_s, 4),
+                "map_digest": self.map_digest}
+
+
+# ---------------------------------------------------------------------------------------------- frontiers
+def frontier_cells(occ: np.ndarray) -> np.ndarray:
+    """Free cells 8-adjacent to an unknown cell: ``bool (rows, cols)`` for ``occ`` ``int8 (rows, cols)``.
+
+    Cells beyond the map are not unknown. ``frontier_cells(np.array([[0, 0, -1]])) -> [[False, True, False]]``.
+    """
+    occ = np.asarray(occ)
+    unknown = np.zeros((occ.shape[0] + 2, occ.shape[1] + 2), dtype=bool)
+    unknown[1:-1, 1:-1] = occ == -1
+    near = np.zeros(occ.shape, dtype=bool)
+    rows, cols = occ.shape
+    for dr in (0, 1, 2):
+        for dc in (0, 1, 2):
+            near |= unknown[dr:dr + rows, dc:dc + cols]
+    return near & (occ == 0)
+
+
+@nb.njit(cache=True)
+def _multi_source_dijkstra(free, src_rows, src_cols):
+    rows, cols = free.shape
+    dist = np.full((rows, cols), np.inf)
+    owner = np.full((rows, cols), -1, dtype=np.int32)
+    heap = [(0.0, np.int64(0), np.int64(0))]
+    heap.pop()
+    for k in range(src_rows.shape[0]):
+        r, c = src_rows[k], src_cols[k]
+        if 0 <= r < rows and 0 <= c < cols and free[r, c] and owner[r, c] < 0:
+            dist[r, c] = 0.0
+            owner[r, c] = k
+            heapq.heappush(heap, (0.0, np.int64(k), np.int64(r * cols + c)))
+    diag = math.sqrt(2.0)
+    while len(heap) > 0:
+        d, k, idx = heapq.heappop(heap)
+        r = idx // cols
+        c = idx - r * cols
+        if d > dist[r, c] or owner[r, c] != k:
+            continue
+        for dr in range(-1, 2):
+            rr = r + dr
+            if rr < 0 or rr >= rows:
+                continue
+            for dc in range(-1, 2):
+                cc = c + dc
+                if (dr == 0 and dc == 0) or cc < 0 or cc >= cols or not free[rr, cc]:
+                    continue
+                if dr != 0 and dc != 0:
+                    if not (free[r, cc] and free[rr, c]):
+                        continue
+                    nd = d + diag
+                else:
+                    nd = d + 1.0
+                if nd < dist[rr, cc] or (nd == dist[rr, cc] and k < owner[rr, cc]):
+                    dist[rr, cc] = nd
+                    owner[rr, cc] = k
+                    heapq.heappush(heap, (nd, k, np.int64(rr * cols + cc)))
+    return owner, dist
+
+
+def geodesic_submaps(free: np.ndarray, sources: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Split the free cells among robots by geodesic distance through free space (paper III-A, "submaps").
+
+    ``free``: ``bool (rows, cols)``; ``sources``: ``int (N, 2)`` robot cells ``(row, col)``. Returns
+    ``owner`` ``int32 (rows, cols)`` (index of the nearest source, -1 for cells no source reaches or not free;
+    equal distances go to the lower index) and ``dist`` ``float (rows, cols)`` in cells (``inf`` where
+    unowned). 8-connected, diagonal steps cost sqrt(2) and need both orthogonal neighbours free. A source on
+    a non-free cell owns nothing.
+    """
+    sources = np.asarray(sources, dtype=np.int64).reshape(-1, 2)
+    return _multi_source_dijkstra(np.ascontiguousarray(free, dtype=np.bool_), np.ascontiguousarray(sources[:, 0]),
+                                  np.ascontiguousarray(sources[:, 1]))
+
+
+# ------------------------------------------------------------------------------------------ safety window
+def _state_boxes(robot, lo_xy, hi_xy, pieces: int):
+    """Boxes ``(P, n)`` covering ``[lo_xy, hi_xy] x`` (every value of the non-position states), split into
+    ``pieces`` intervals per non-position dimension."""
+    n = robot.model.n
+    parts = [np.array([[lo_xy[0], hi_xy[0]]]), np.array([[lo_xy[1], hi_xy[1]]])]
+    for q in range(2, n):
+        edges = np.linspace(robot.lower[q], robot.upper[q], pieces + 1)
+        parts.append(np.stack([edges[:-1], edges[1:]], axis=1))
+    mesh = np.meshgrid(*[np.arange(len(p)) for p in parts], indexing="ij")
+    idx = np.stack([m.ravel() for m in mesh], axis=1)
+    lo = np.stack([parts[q][idx[:, q], 0] for q in range(n)], axis=1)
+    hi = np.stack([parts[q][idx[:, q], 1] for q in range(n)], axis=1)
+    return lo, hi
+
+
+def safety_window(robot, T: np.ndarray, pieces: int = HEADING_PIECES) -> np.ndarray:
+    """``S`` for the target window ``T`` (``(2, 2)``, metres): the bounding box ``(2, 2)`` of the reach boxes of
+    ``T x O_i`` (every heading) under every input of ``robot.inputs`` and every disturbance (paper eq. 5)."""
+    lo, hi = _state_boxes(robot, T[0], T[1], pieces)
+    inputs = robot.inputs
+    nb_boxes = len(lo)
+    lo_rep = np.repeat(lo, len(inputs), axis=0)
+    hi_rep = np.repeat(hi, len(inputs), axis=0)
+    u_rep = np.tile(inputs, (nb_boxes, 1))
+    rlo, rhi = robot.model.reach_box(lo_rep, hi_rep, u_rep, robot.sampling_time, robot.disturbance, robot.reach)
+    return np.array([rlo[:, :2].min(axis=0), rhi[:, :2].max(axis=0)])
+
+
+def safety_offsets(robot, tau_win: float, pieces: int = HEADING_PIECES) -> np.ndarray:
+    """``S`` of the window centred at the origin: ``(2, 2)`` offsets, so ``S(p) = p + offsets`` (metres).
+
+    Exact up to rounding for models with translation structure (every model in ``models``).
+    """
+    T = np.array([[-tau_win, -tau_win], [tau_win, tau_win]], dtype=float)
+    return safety_window(robot, T, pieces)
+
+
+def target_boxes(robot, center, tau_win: float, phi_win: float, pieces: int = HEADING_PIECES):
+    """``(T, S, F)`` of the candidate centre ``center`` ``(2,)``, each ``(2, 2)`` in metres (paper eqs. 3-5).
+
+    ``F`` is the bounding box of ``T u S`` grown by ``phi_win`` (a superset of the paper's F).
+    """
+    center = np.asarray(center, dtype=float)
+    T = np.array([center - tau_win, center + tau_win])
+    S = safety_window(robot, T, pieces)
+    hull = np.array([np.minimum(T[0], S[0]), np.maximum(T[1], S[1])])
+    F = np.array([hull[0] - phi_win, hull[1] + phi_win])
+    return T, S, F
+
+
+# ------------------------------------------------------------------------------------------ box tests
+def _closed_range(lo, hi, origin, res):
+    """Map cell indices (first, last, inclusive) whose closed squares meet the closed interval ``[lo, hi]``."""
+    first = math.ceil((lo - origin) / res - 1.0 - _TOUCH_SLACK)
+    last = math.floor((hi - origin) / res + _TOUCH_SLACK)
+    return first, last
+
+
+def _open_range(lo, hi, origin, res):
+    """Map cell indices (first, last, inclusive) whose squares overlap ``(lo, hi)`` with positive length."""
+    return math.floor((lo - origin) / res), math.ceil((hi - origin) / res) - 1
+
+
+def box_is_clear(sat_bad: np.ndarray, shape, resolution: float, origin, box: np.ndarray) -> bool:
+    """Whether every map cell meeting the closed ``box`` ``(2, 2)`` is inside the map and not in ``sat_bad``.
+
+    ``sat_bad``: ``summed_area_table(occ != 0)`` of a map of ``shape``.
+    """
+    rows, cols = shape
+    c0, c1 = _closed_range(box[0, 0], box[1, 0], origin[0], resolution)
+    r0, r1 = _closed_range(box[0, 1], box[1, 1], origin[1], resolution)
+    if c0 < 0 or r0 < 0 or c1 >= cols or r1 >= rows:
+        return False
+    return int(sat_bad[r1 + 1, c1 + 1] - sat_bad[r0, c1 + 1] - sat_bad[r1 + 1, c0] + sat_bad[r0, c0]) == 0
+
+
+def cells_in_box(sat: np.ndarray, shape, resolution: float, origin, box: np.ndarray) -> int:
+    """Number of marked map cells (``sat`` a summed-area table) whose squares overlap ``box`` ``(2, 2)``."""
+    rows, cols = shape
+    c0, c1 = _open_range(box[0, 0], box[1, 0], origin[0], resolution)
+    r0, r1 = _open_range(box[0, 1], box[1, 1], origin[1], resolution)
+    c0, r0 = max(c0, 0), max(r0, 0)
+    c1, r1 = min(c1, cols - 1), min(r1, rows - 1)
+    if c1 < c0 or r1 < r0:
+        return 0
+    return int(sat[r1 + 1, c1 + 1] - sat[r0, c1 + 1] - sat[r1 + 1, c0] + sat[r0, c0])
+
+
+# ------------------------------------------------------------------------------------------ poses
+def check_poses(occ_map, team, poses: dict, source=None) -> None:
+    """Raise ``InputError`` (naming ``source``) unless every robot's pose is inside the map with its box
+    footprint ``[x - r, x + r] x [y - r, y + r]`` on free cells only (outside ``Obs_i``, paper II-D)."""
+    occ = np.asarray(occ_map.occ)
+    sat_bad = summed_area_table(occ != 0)
+    xmin, xmax, ymin, ymax = occ_map.extent
+    for entry in team.robots:
+        x, y = (float(v) for v in poses[entry.id][:2])
+        if not (xmin <= x < xmax and ymin <= y < ymax):
+            raise InputError(f"pose ({x:g}, {y:g}) is outside the map "
+                             f"[{xmin:g}, {xmax:g}] x [{ymin:g}, {ymax:g}]", source, entry.id)
+        r = entry.radius
+        box = np.array([[x - r, y - r], [x + r, y + r]])
+        if not box_is_clear(sat_bad, occ.shape, occ_map.resolution, occ_map.origin, box):
+            raise InputError(f"pose ({x:g}, {y:g}) is within the robot radius {r:g} m of an occupied or "
+                             f"unknown cell or the map edge", source, entry.id)
+
+
+# ------------------------------------------------------------------------------------------ detector
+def _window_sums(sat, rr, cc, lo_r, hi_r, lo_c, hi_c, rows, cols):
+    """Window sums for centre cells ``rr x cc`` (1-D index arrays) with inclusive integer offsets (every
+    window holds its centre cell).
+
+    Returns ``(sums, inside)``, both ``(len(rr), len(cc))``: sums over the windows clipped to the map, and
+    which windows lie wholly in the map.
+    """
+    r0, r1 = rr + lo_r, rr + hi_r
+    c0, c1 = cc + lo_c, cc + hi_c
+    inside = ((r0 >= 0) & (r1 < rows))[:, None] & ((c0 >= 0) & (c1 < cols))[None, :]
+    r0, r1 = np.clip(r0, 0, rows - 1), np.clip(r1, 0, rows - 1)
+    c0, c1 = np.clip(c0, 0, cols - 1), np.clip(c1, 0, cols - 1)
+    sums = (sat[np.ix_(r1 + 1, c1 + 1)] - sat[np.ix_(r0, c1 + 1)] - sat[np.ix_(r1 + 1, c0)]
+            + sat[np.ix_(r0, c0)])
+    return sums, inside
+
+
+def _screen(sat_bad, sat_unknown, sat_front, rows, cols, rr, cc, res, hull_off, radius, phi_win):
+    """Whole-window screen for centres at the cells ``rr x cc``: (clear, unknown count in F, own frontier in F).
+
+    ``hull_off``: ``(2, 2)`` offsets of ``hull(T u S)`` from the centre. Integer offsets are rounded outward
+    for the clearance window, so ``clear`` never accepts what the exact test rejects by more than rounding.
+    """
+    def closed(lo, hi):
+        return (math.ceil(0.5 + (lo - radius) / res - 1.0 - _SCREEN_SLACK),
+                math.floor(0.5 + (hi + radius) / res + _SCREEN_SLACK))
+
+    def opened(lo, hi):
+        return math.floor(0.5 + (lo - phi_win) / res), math.ceil(0.5 + (hi + phi_win) / res) - 1
+
+    cx0, cx1 = closed(hull_off[0, 0], hull_off[1, 0])
+    cy0, cy1 = closed(hull_off[0, 1], hull_off[1, 1])
+    bad, inside = _window_sums(sat_bad, rr, cc, cy0, cy1, cx0, cx1, rows, cols)
+    clear = inside & (bad == 0)
+    fx0, fx1 = opened(hull_off[0, 0], hull_off[1, 0])
+    fy0, fy1 = opened(hull_off[0, 1], hull_off[1, 1])
+    unknown, _ = _window_sums(sat_unknown, rr, cc, fy0, fy1, fx0, fx1, rows, cols)
+    front, _ = _window_sums(sat_front, rr, cc, fy0, fy1, fx0, fx1, rows, cols)
+    return clear, unknown, front
+
+
+def check_target(occ_map, robot, center, tau_win, phi_win, sat_bad=None, sat_unknown=None):
+    """Exact SFTD conditions for one centre ``(2,)``: ``(T, S, F, unknown_cells)`` if it is a safe frontier
+    target (hull of ``T u S`` inflated by the radius on free cells, ``F`` holds unknown cells), else None."""
+    occ = np.asarray(occ_map.occ)
+    if sat_bad is None:
+        sat_bad = summed_area_table(occ != 0)
+    if sat_unknown is None:
+        sat_unknown = summed_area_table(occ == -1)
+    T, S, F = target_boxes(robot, center, tau_win, phi_win)
+    hull = np.array([np.minimum(T[0], S[0]), np.maximum(T[1], S[1])])
+    r = robot.radius
+    if not box_is_clear(sat_bad, occ.shape, occ_map.resolution, occ_map.origin, hull + np.array([[-r], [r]])):
+        return None
+    unknown = cells_in_box(sat_unknown, occ.shape, occ_map.resolution, occ_map.origin, F)
+    if unknown == 0:
+        return None
+    return T, S, F, unknown
+
+
+def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = None) -> SFTDResult:
+    """The SFTD (paper section III-A): ranked safe frontier targets for every robot of ``team``.
+
+    ``occ_map``: a ``maps.OccupancyMap``; ``team``: a ``team.Team``; ``poses``: id -> ``(3,)`` pose (metres,
+    radians), already checked with ``check_poses``. ``targets_per_robot`` defaults to the team's.
+    """
+    t0 = time.perf_counter()
+    occ = np.asarray(occ_map.occ)
+    rows, cols = occ.shape
+    res = float(occ_map.resolution)
+    keep = team.targets_per_robot if targets_per_robot is None else int(targets_per_robot)
+    free = occ == 0
+    frontier = frontier_cells(occ)
+    sources = []
+    for entry in team.robots:
+        r, c = occ_map.cell_of(poses[entry.id][0], poses[entry.id][1])
+        sources.append((int(r), int(c)))
+    owner, dist = geodesic_submaps(free, np.array(sources))
+    sat_bad = summed_area_table(~free)
+    sat_unknown = summed_area_table(occ == -1)
+    tau, phi = float(team.tau_win), float(team.phi_win)
+    targets: dict[str, list[Target]] = {}
+    counts: dict[str, dict] = {}
+    for k, entry in enumerate(team.robots):
+        robot = entry.robot
+        mine = owner == k
+        own_frontier = frontier & mine
+        counts[entry.id] = {"submap_cells": int(mine.sum()), "frontier_cells": int(own_frontier.sum()),
+                            "clear": 0, "candidates": 0}
+        targets[entry.id] = []
+        if not own_frontier.any():
+            continue
+        # Only centres within reach of one of the robot's frontier cells can see it in F: screen that band.
+        s_off = safety_offsets(robot, tau)
+        hull_off = np.array([np.minimum(-tau, s_off[0]), np.maximum(tau, s_off[1])])
+        reach_cells = int(math.ceil((np.abs(hull_off).max() + phi) / res)) + 1
+        fr, fc = np.nonzero(own_frontier)
+        mr, mc = np.nonzero(mine)
+        r_lo, r_hi = max(fr.min() - reach_cells, mr.min()), min(fr.max() + reach_cells, mr.max())
+        c_lo, c_hi = max(fc.min() - reach_cells, mc.min()), min(fc.max() + reach_cells, mc.max())
+        rr, cc = np.arange(r_lo, r_hi + 1), np.arange(c_lo, c_hi + 1)
+        sat_front = summed_area_table(own_frontier)
+        clear, unknown, front = _screen(sat_bad, sat_unknown, sat_front, rows, cols, rr, cc, res, hull_off,
+                                        robot.radius, phi)
+        clear &= mine[r_lo:r_hi + 1, c_lo:c_hi + 1]
+        ok = clear & (unknown > 0) & (front > 0)
+        counts[entry.id]["clear"] = int(clear.sum())
+        counts[entry.id]["candidates"] = int(ok.sum())
+        if not ok.any():
+            continue
+        ci, cj = np.nonzero(ok)
+        cand_r, cand_c = rr[ci], cc[cj]
+        cand_unknown = unknown[ci, cj]
+        cand_dist = dist[cand_r, cand_c]
+        order = np.lexsort((cand_dist, cand_unknown))
+        cand_r, cand_c = cand_r[order], cand_c[order]
+        cand_dist, alive = cand_dist[order], np.ones(len(order), dtype=bool)
+        cx, cy = occ_map.cell_center(cand_r, cand_c)
+        # Centres closer than 2 tau_win (infinity norm) have overlapping T: one target, not two.
+        suppress = 2.0 * tau / res - 1e-9
+        kept: list[Target] = []
+        start = 0
+        while len(kept) < keep:
+            remaining = np.flatnonzero(alive[start:])
+            if len(remaining) == 0:
+                break
+            q = start + int(remaining[0])
+            start = q + 1
+            alive[q] = False
+            center = np.array([float(cx[q]), float(cy[q])])
+            exact = check_target(occ_map, robot, center, tau, phi, sat_bad, sat_unknown)
+            if exact is None:
+                continue
+            T, S, F, n_unknown = exact
+            kept.append(Target(rank=len(kept) + 1, center=center, T=T, S=S, F=F, unknown_cells=n_unknown,
+                               geodesic_m=float(cand_dist[q]) * res))
+            near = (np.abs(cand_r[start:] - cand_r[q]) < suppress) & (np.abs(cand_c[start:] - cand_c[q]) < suppress)
+            alive[start:] &= ~near
+        targets[entry.id] = kept
+    return SFTDResult(map_digest=occ_map.digest, ids=team.ids, targets=targets, owner=owner,
+                      geodesic=np.where(np.isfinite(dist), dist * res, np.inf), frontier=frontier,
+                      timing_s=time.perf_counter() - t0, counts=counts)
+
+
+# ------------------------------------------------------------------------------------------ drawing
+# Robot tints (BGR) for the submaps and poses; the paper's Fig. 1 colours for the windows.
+_TINTS = [(200, 120, 40), (40, 160, 220), (150, 60, 170), (60, 170, 60), (40, 60, 200), (160, 160, 40)]
+_BROWN, _GREEN, _RED = (30, 70, 140), (40, 170, 40), (40, 40, 220)
+
+
+def render_targets(occ_map, result: SFTDResult, poses: dict | None = None, radii: dict | None = None,
+                   max_side: int = 1600) -> np.ndarray:
+    """A BGR ``uint8`` picture ``(rows * s, cols * s, 3)`` of the map (north up) with each robot's submap
+    tinted, frontier cells dark, and every target's ``F`` (red), ``S`` (green) and ``T`` (brown) boxes as in
+    the paper's Fig. 1 (rank 1 drawn thicker); ``poses`` (id -> pose) and ``radii`` (id -> m) draw the
+    robots. Small maps are scaled up by an integer factor ``s`` (at most 8) so boxes stay visible."""
+    import cv2
+
+    occ = np.asarray(occ_map.occ)
+    rows, cols = occ.shape
+    scale = int(max(1, min(8, max_side // max(rows, cols))))
+    grey = np.where(occ == 0, 254, np.where(occ == 1, 0, 205)).astype(np.uint8)
+    img = np.repeat(grey[:, :, None], 3, axis=2).astype(np.float32)
+    for k in range(len(result.ids)):
+        tint = np.asarray(_TINTS[k % len(_TINTS)], dtype=np.float32)
+        mask = result.owner == k
+        img[mask] = 0.75 * img[mask] + 0.25 * tint
+    img[result.frontier] = 0.4 * img[result.frontier]
+    img = np.flipud(img.astype(np.uint8))
+    img = np.ascontiguousarray(cv2.resize(img, (cols * scale, rows * scale), interpolation=cv2.INTER_NEAREST))
+    res = occ_map.resolution
+    ox, oy = occ_map.origin
+
+    def px(x, y):
+        return int(round((x - ox) / res * scale)), int(round((rows - (y - oy) / res) * scale))
+
+    def rect(box, colour, width):
+        cv2.rectangle(img, px(box[0, 0], box[1, 1]), px(box[1, 0], box[0, 1]), colour, width, cv2.LINE_AA)
+
+    for k, rid in enumerate(result.ids):
+        for t in reversed(result.targets[rid]):
+            width = 2 if t.rank == 1 else 1
+            rect(t.F, _RED, width)
+            rect(t.S, _GREEN, width)
+            rect(t.T, _BROWN, width)
+            x, y = px(t.T[0, 0], t.T[1, 1])
+            cv2.putText(img, f"{rid}.{t.rank}", (x, max(10, y - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
+                        _TINTS[k % len(_TINTS)], 1, cv2.LINE_AA)
+        if poses is not None and rid in poses:
+            x, y, th = (float(v) for v in poses[rid][:3])
+            centre = px(x, y)
+            radius = (radii or {}).get(rid, 0.1)
+            cv2.circle(img, centre, max(3, int(round(radius / res * scale))), _TINTS[k % len(_TINTS)], -1,
+                       cv2.LINE_AA)
+            tip = px(x + 0.25 * math.cos(th), y + 0.25 * math.sin(th))
+            cv2.line(img, centre, tip, (0, 0, 0), 1, cv2.LINE_AA)
+            cv2.putText(img, rid, (centre[0] + 5, centre[1] - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1,
+                        cv2.LINE_AA)
+    return img
+
+
+def encode_png(img: np.ndarray) -> bytes:
+    """PNG bytes of a BGR image (OpenCV), for ``fileio.write_bytes``."""
+    import cv2
+
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise RuntimeError("OpenCV could not encode the PNG")
+    return buf.tobytes()

@@ -1,0 +1,239 @@
+"""Teams of robots and their poses (paper sections II-C, III-A, III-C; DESIGN section 2, "Team").
+
+A team file (``configs/teams/*.yaml``) lists the robots of the multi-robot system with their models and start
+poses, and the parameters the multi-robot stages share:
+
+.. code-block:: yaml
+
+    robots:
+      - {id: R1, robot: ../robots/r1_unicycle.yaml, start: [1.0, 1.0, 0.0]}   # path relative to this file
+      - {id: R2, robot: ../robots/r2_omni.yaml, start: [2.0, 1.0]}             # theta defaults to 0
+    distance:
+      d_margin: 0.1            # m; d_ij = r_i + r_j + d_margin for every pair not listed below
+      overrides: {R1-R2: 0.5}  # m; explicit d_ij (must be >= r_i + r_j, so separation means no contact)
+    gamma: 0.5                 # in (0, 1], section III-C
+    tau_win: 0.15              # m, half-side of the target window T (paper eq. 4); >= every robot radius
+    phi_win: 0.3               # m, frontier window margin (paper eq. 3); > every robot radius
+    targets_per_robot: 5       # at most this many ranked targets per robot (SFTD)
+
+Defaults: ``d_margin`` 0.1 m, ``gamma`` 0.5, ``tau_win`` ``max(0.15, largest radius)`` (the paper requires
+``tau_win >= r_i``; 0.15 m makes ``T`` 0.3 m wide, which holds at least two whole 0.1 m synthesis cells per
+axis wherever it lies), ``phi_win`` 0.3 m (a frontier must lie within ``phi_win`` of ``T u S``; it has to
+exceed the radius because the cells within the radius of ``T u S`` must be free), ``targets_per_robot`` 5.
+
+Ids are letters, digits and underscores (they name files such as ``ctrl/R1.npz`` and the ``R1-R2`` keys).
+Poses are ``(x, y, theta)`` arrays in world metres and radians, ``theta`` wrapped to ``[-pi, pi)``.
+Every configuration error is an ``InputError`` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .models import RobotConfig, load_robot
+
+DEFAULT_D_MARGIN = 0.1
+DEFAULT_GAMMA = 0.5
+DEFAULT_TAU_WIN = 0.15
+DEFAULT_PHI_WIN = 0.3
+DEFAULT_TARGETS_PER_ROBOT = 5
+_ID = re.compile(r"^[A-Za-z0-9_]+$")
+
+
+@dataclass(frozen=True)
+class RobotEntry:
+    """One robot of a team: its ``id``, validated model ``robot``, ``start`` pose ``(3,)`` and model file."""
+
+    id: str
+    robot: RobotConfig
+    start: np.ndarray
+    path: str
+
+    @property
+    def radius(self) -> float:
+        return float(self.robot.radius)
+
+
+@dataclass(frozen=True)
+class Team:
+    """A validated team (DESIGN section 2).
+
+    ``d`` maps both orders ``(id_i, id_j)`` of every pair of distinct ids to the prescribed distance ``d_ij``
+    in metres (section III-C); ``tau_win``, ``phi_win`` in metres; ``source`` is the parsed YAML, so outputs
+    can record what made them.
+    """
+
+    robots: list[RobotEntry]
+    d: dict
+    gamma: float
+    tau_win: float
+    phi_win: float
+    targets_per_robot: int
+    path: str | None = None
+    source: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def ids(self) -> list[str]:
+        return [entry.id for entry in self.robots]
+
+    def entry(self, robot_id: str) -> RobotEntry:
+        for entry in self.robots:
+            if entry.id == robot_id:
+                return entry
+        raise KeyError(robot_id)
+
+    def d_ij(self, i: str, j: str) -> float:
+        """Prescribed distance between robots ``i`` and ``j`` (ids, ``i != j``), metres."""
+        if i == j:
+            raise ValueError("d_ij is defined for two different robots")
+        return self.d[(i, j)]
+
+    def start_poses(self) -> dict[str, np.ndarray]:
+        """The start pose ``(3,)`` of every robot, by id."""
+        return {entry.id: entry.start.copy() for entry in self.robots}
+
+
+# --------------------------------------------------------------------------------------------------- parsing
+def _positive(data: dict, key: str, default, path, *, upper=None, integer=False):
+    value = data.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(f"expected a number, got {value!r}", path, key)
+    if integer and value != int(value):
+        raise InputError(f"expected a whole number, got {value!r}", path, key)
+    if value <= 0:
+        raise InputError(f"must be > 0, got {value}", path, key)
+    if upper is not None and value > upper:
+        raise InputError(f"must be <= {upper}, got {value}", path, key)
+    return int(value) if integer else float(value)
+
+
+def _pose(value, path, key, default_theta: float = 0.0) -> np.ndarray:
+    """``[x, y]`` or ``[x, y, theta]`` -> ``(3,)`` float array, theta wrapped to ``[-pi, pi)``."""
+    if not isinstance(value, (list, tuple)) or len(value) not in (2, 3):
+        raise InputError(f"expected [x, y] or [x, y, theta], got {value!r}", path, key)
+    out = []
+    for item in value:
+        if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
+            raise InputError(f"expected finite numbers, got {value!r}", path, key)
+        out.append(float(item))
+    if len(out) == 2:
+        out.append(default_theta)
+    out[2] = (out[2] + math.pi) % (2 * math.pi) - math.pi
+    return np.asarray(out, dtype=float)
+
+
+def team_from_dict(data: dict, path=None) -> Team:
+    """Validate a team mapping (the contents of a ``configs/teams/*.yaml``); robot paths are relative to
+    ``path``'s folder (or the working directory when ``path`` is None)."""
+    base = Path(path).parent if path is not None else Path(".")
+    robots_spec = data.get("robots")
+    if not isinstance(robots_spec, list) or not robots_spec:
+        raise InputError("expected a non-empty list of {id, robot, start}", path, "robots")
+    unknown = set(data) - {"robots", "distance", "gamma", "tau_win", "phi_win", "targets_per_robot"}
+    if unknown:
+        raise InputError(f"unknown key(s) {sorted(unknown)}", path, sorted(unknown)[0])
+    entries: list[RobotEntry] = []
+    for q, spec in enumerate(robots_spec):
+        key = f"robots[{q}]"
+        if not isinstance(spec, dict):
+            raise InputError("expected a mapping {id, robot, start}", path, key)
+        rid = spec.get("id")
+        if not isinstance(rid, str) or not _ID.match(rid):
+            raise InputError(f"id must be letters, digits or underscores, got {rid!r}", path, f"{key}.id")
+        if rid in {e.id for e in entries}:
+            raise InputError(f"duplicate robot id {rid!r}", path, f"{key}.id")
+        robot_ref = spec.get("robot")
+        if not isinstance(robot_ref, str) or not robot_ref:
+            raise InputError("expected the path of a robot model YAML", path, f"{key}.robot")
+        robot_path = Path(robot_ref)
+        if not robot_path.is_absolute():
+            robot_path = base / robot_path
+        if not robot_path.exists():
+            raise InputError(f"robot file {robot_ref!r} not found (looked for {robot_path})", path,
+                             f"{key}.robot")
+        robot = load_robot(robot_path)
+        if "start" not in spec:
+            raise InputError("missing key", path, f"{key}.start")
+        start = _pose(spec["start"], path, f"{key}.start")
+        unknown = set(spec) - {"id", "robot", "start"}
+        if unknown:
+            raise InputError(f"unknown key(s) {sorted(unknown)}", path, f"{key}.{sorted(unknown)[0]}")
+        entries.append(RobotEntry(id=rid, robot=robot, start=start, path=str(robot_path)))
+
+    radius = {e.id: e.radius for e in entries}
+    distance = data.get("distance") or {}
+    if not isinstance(distance, dict):
+        raise InputError("expected a mapping {d_margin, overrides}", path, "distance")
+    unknown = set(distance) - {"d_margin", "overrides"}
+    if unknown:
+        raise InputError(f"unknown key(s) {sorted(unknown)}", path, f"distance.{sorted(unknown)[0]}")
+    margin = distance.get("d_margin", DEFAULT_D_MARGIN)
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not math.isfinite(margin) or margin < 0:
+        raise InputError(f"expected a number >= 0, got {margin!r}", path, "distance.d_margin")
+    d = {}
+    for a in entries:
+        for b in entries:
+            if a.id != b.id:
+                d[(a.id, b.id)] = a.radius + b.radius + float(margin)
+    overrides = distance.get("overrides") or {}
+    if not isinstance(overrides, dict):
+        raise InputError("expected a mapping {Ri-Rj: d_ij}", path, "distance.overrides")
+    for pair, value in overrides.items():
+        key = f"distance.overrides.{pair}"
+        ids = str(pair).split("-")
+        if len(ids) != 2 or ids[0] == ids[1] or not all(i in radius for i in ids):
+            raise InputError(f"expected a pair of two different team ids like R1-R2, got {pair!r}", path, key)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise InputError(f"expected a number, got {value!r}", path, key)
+        contact = radius[ids[0]] + radius[ids[1]]
+        if value < contact:
+            raise InputError(f"d_ij = {value} is below r_i + r_j = {contact:g}: separated robots could touch",
+                             path, key)
+        d[(ids[0], ids[1])] = d[(ids[1], ids[0])] = float(value)
+
+    gamma = _positive(data, "gamma", DEFAULT_GAMMA, path, upper=1.0)
+    largest = max(radius.values())
+    tau_win = _positive(data, "tau_win", max(DEFAULT_TAU_WIN, largest), path)
+    if tau_win < largest:
+        raise InputError(f"must be >= every robot radius (largest {largest:g}), got {tau_win}", path, "tau_win")
+    phi_win = _positive(data, "phi_win", DEFAULT_PHI_WIN, path)
+    if phi_win <= largest:
+        raise InputError(f"must exceed every robot radius (largest {largest:g}), else no frontier can lie in F; "
+                         f"got {phi_win}", path, "phi_win")
+    targets_per_robot = _positive(data, "targets_per_robot", DEFAULT_TARGETS_PER_ROBOT, path, integer=True)
+    return Team(robots=entries, d=d, gamma=gamma, tau_win=tau_win, phi_win=phi_win,
+                targets_per_robot=targets_per_robot, path=None if path is None else str(path), source=data)
+
+
+def load_team(path) -> Team:
+    """Read and validate a team YAML; errors name the file and the key."""
+    from .fileio import read_yaml
+
+    return team_from_dict(read_yaml(path), Path(path))
+
+
+def load_poses(path, team: Team) -> dict[str, np.ndarray]:
+    """Read a poses file (JSON if it ends in ``.json``, else YAML): ``{id: [x, y] | [x, y, theta]}``.
+
+    Returns a ``(3,)`` pose for every robot of ``team``; a missing theta is the team start's theta. An id
+    that is not in the team, a robot without a pose, or a malformed pose is an ``InputError`` naming the file.
+    """
+    from .fileio import read_json, read_yaml
+
+    path = Path(path)
+    data = read_json(path) if path.suffix.lower() == ".json" else read_yaml(path)
+    poses = {}
+    for rid, value in data.items():
+        if rid not in team.ids:
+            raise InputError(f"robot id {rid!r} is not in the team {team.ids}", path, str(rid))
+        poses[rid] = _pose(value, path, str(rid), default_theta=float(team.entry(rid).start[2]))
+    missing = [rid for rid in team.ids if rid not in poses]
+    if missing:
+        raise InputError(f"no pose for robot(s) {missing}", path)
+    return poses
