@@ -93,29 +93,33 @@ def arena_rooms() -> tuple[OccupancyMap, str]:
 
 
 def arena_corridor() -> tuple[OccupancyMap, str]:
-    """About 6 m x 3 m: an east-west corridor with three side bays to the south and a pillar hall to the north."""
-    c = Canvas(6.0, 3.0)
-    c.walls(0.0, 6.0, 0.0, 3.0)
-    # Corridor y in [1.0, 1.9] between two walls 0.1 m thick: south wall y in [0.9, 1.0], north y in [1.9, 2.0].
-    south_doors = [(0.6, 1.3), (2.6, 3.3), (4.6, 5.3)]
+    """6 m x 4 m: an east-west corridor with three side bays to the south and a pillar hall to the north.
+
+    Every space is at least 1.2 m across, so a TurtleBot3-size robot has room for a safe frontier target
+    (T, its one-step safety window S and the radius need about a 1 m square; paper section III-A).
+    """
+    c = Canvas(6.0, 4.0)
+    c.walls(0.0, 6.0, 0.0, 4.0)
+    # Corridor y in [1.4, 2.6] between two walls 0.1 m thick: south wall y in [1.3, 1.4], north y in [2.6, 2.7].
+    south_doors = [(0.6, 1.4), (2.6, 3.4), (4.6, 5.4)]
     north_doors = [(1.5, 2.3), (3.9, 4.7)]
-    for y0, y1, doors in ((0.9, 1.0, south_doors), (1.9, 2.0, north_doors)):
+    for y0, y1, doors in ((1.3, 1.4, south_doors), (2.6, 2.7, north_doors)):
         edges = [0.0] + [e for d in doors for e in d] + [6.0]
         for x0, x1 in zip(edges[0::2], edges[1::2]):
             c.box(x0, x1, y0, y1)
     # Bays to the south, separated by walls 0.1 m thick at x in [1.95, 2.05] and [3.95, 4.05].
-    c.box(1.95, 2.05, 0.0, 1.0)
-    c.box(3.95, 4.05, 0.0, 1.0)
-    # Pillars 0.2 m x 0.2 m in the northern hall y in [2.0, 3.0].
+    c.box(1.95, 2.05, 0.0, 1.4)
+    c.box(3.95, 4.05, 0.0, 1.4)
+    # Pillars 0.2 m x 0.2 m in the northern hall y in [2.7, 3.9].
     for x in (1.0, 3.0, 5.0):
-        c.box(x - 0.1, x + 0.1, 2.4, 2.6)
+        c.box(x - 0.1, x + 0.1, 3.2, 3.4)
     description = (
-        "geometry: 6 m x 3 m arena, origin (0, 0), resolution 0.05 m (120 x 60 cells), outer walls 0.1 m thick. "
-        "An east-west corridor y in [1.0, 1.9] between walls y in [0.9, 1.0] and [1.9, 2.0]. South of it three "
-        "bays (x in [0.1, 1.95], [2.05, 3.95], [4.05, 5.9]) entered through 0.7 m doorways at x in [0.6, 1.3], "
-        "[2.6, 3.3], [4.6, 5.3]; north of it a hall y in [2.0, 2.9] entered through 0.8 m doorways at x in "
-        "[1.5, 2.3] and [3.9, 4.7], with pillars 0.2 m x 0.2 m centred at (1, 2.5), (3, 2.5), (5, 2.5). "
-        "No unknown cells."
+        "geometry: 6 m x 4 m arena, origin (0, 0), resolution 0.05 m (120 x 80 cells), outer walls 0.1 m thick. "
+        "An east-west corridor y in [1.4, 2.6] between walls y in [1.3, 1.4] and [2.6, 2.7]. South of it three "
+        "bays (x in [0.1, 1.95], [2.05, 3.95], [4.05, 5.9], y in [0.1, 1.3]) entered through 0.8 m doorways at "
+        "x in [0.6, 1.4], [2.6, 3.4], [4.6, 5.4]; north of it a hall y in [2.7, 3.9] entered through 0.8 m "
+        "doorways at x in [1.5, 2.3] and [3.9, 4.7], with pillars 0.2 m x 0.2 m centred at (1, 3.3), (3, 3.3), "
+        "(5, 3.3). No unknown cells."
     )
     return c.map(), description
 

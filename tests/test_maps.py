@@ -283,8 +283,8 @@ def test_arena_rooms_ring_of_unknown_and_doorways(bundled_maps_dir):
 
 def test_arena_corridor_doorways_at_least_0_6_m(bundled_maps_dir):
     m = load_map(bundled_maps_dir / "arena_corridor" / "arena_corridor.yaml")
-    assert m.shape == (60, 120)
-    for wall_y in (0.95, 1.95):
+    assert m.shape == (80, 120)
+    for wall_y in (1.35, 2.65):
         row = int(m.cell_of(0.0, wall_y)[0])
         line = m.occ[row] == FREE
         edges = np.flatnonzero(np.diff(np.r_[False, line, False].astype(int)))
