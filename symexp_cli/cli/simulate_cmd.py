@@ -1,0 +1,76 @@
+"""`symexp simulate`: one closed-loop exploration episode (library: ``symexp_cli.simulation``)."""
+
+from __future__ import annotations
+
+import click
+
+from ..errors import InputError
+from .common import emit_json, json_option, log
+
+PLANNER_CHOICES = ("symbolic", "frontier", "rrt")
+
+
+@click.command("simulate")
+@click.argument("world_path", metavar="WORLD", type=click.Path(dir_okay=False))
+@click.option("--team", "team_path", required=True, type=click.Path(dir_okay=False), help="Team YAML.")
+@click.option("--planner", required=True, type=click.Choice(PLANNER_CHOICES), help="Who chooses the inputs.")
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of every random draw.")
+@click.option("--max-time", default=1800.0, show_default=True, type=float, help="Simulated seconds at most.")
+@click.option("--stall-limit", default=300.0, show_default=True, type=float,
+              help="End as 'stalled' after this many simulated seconds without motion or map growth.")
+@click.option("--starts", "starts_path", type=click.Path(dir_okay=False),
+              help="Poses file (YAML/JSON: id -> [x, y(, theta)]) overriding the team's starts.")
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="Episode folder to write.")
+@click.option("--overwrite", is_flag=True, help="Replace an earlier episode in the output folder.")
+@json_option
+def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts_path, output, overwrite, as_json):
+    """Explore WORLD (a ROS map or map.npz taken as ground truth; unknown cells are obstacles) with a team and
+    write an episode folder: episode.json (inputs, versions, metrics), trajectory.csv, events.jsonl,
+    rounds/NNN/, final_map.yaml/.pgm, episode.png. Same seed, same episode.
+
+    \b
+      $ symexp simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/paper3.yaml \\
+            --planner frontier --seed 3 -o out/frontier_s3 --json | jq .robot_obstacle_collisions
+      $ for p in frontier rrt; do symexp simulate world.yaml --team team.yaml --planner $p -o ep_$p; done
+    """
+    from ..maps import load_map
+    from ..simulation import get_planner, prepare_episode_dir, run_episode, validate_starts
+    from ..team import load_poses, load_team
+
+    world = load_map(world_path)
+    team = load_team(team_path)
+    starts = load_poses(starts_path, team) if starts_path else team.start_poses()
+    validate_starts(world, team, starts, starts_path or team_path)
+    planner_obj = get_planner(planner)
+    episode_dir = prepare_episode_dir(output, overwrite=overwrite)
+
+    state = {"next_t": 60.0, "round": None, "round_t": -1e9}
+
+    def report(status):
+        t, rnd = status["t"], status["round"]
+        new_round = rnd is not None and rnd != state["round"] and t - state["round_t"] >= 10.0
+        if t >= state["next_t"] or new_round:
+            where = f"round {rnd}, " if rnd is not None else ""
+            log(f"{planner}: {where}t = {t:g} s, explored {100 * status['explored_fraction']:.1f} %")
+            state["next_t"] = (t // 60.0 + 1) * 60.0
+            if new_round:
+                state["round"], state["round_t"] = rnd, t
+
+    try:
+        episode = run_episode(world, team, planner_obj, episode_dir, seed=seed, max_time=max_time, starts=starts,
+                              world_path=world_path, starts_path=starts_path, stall_limit=stall_limit,
+                              planner_name=planner, progress=report)
+    except OSError as exc:
+        raise InputError(f"cannot write the episode: {exc.strerror or exc}", output) from None
+    m = episode["metrics"]
+    log(f"{planner}: {m['termination']} after {m['exploration_time_s']:g} s, explored "
+        f"{100 * m['explored_fraction']:.1f} %, collisions {m['robot_obstacle_collisions']} robot-obstacle / "
+        f"{m['robot_robot_collisions']} robot-robot; wrote {output}")
+    if as_json:
+        keys = ("termination", "exploration_time_s", "explored_fraction", "explored_area_m2",
+                "robot_obstacle_collisions", "robot_robot_collisions", "min_clearance_m", "min_separation_m",
+                "min_separation_inf_m", "rounds")
+        emit_json({"episode": str(output), "planner": planner, "seed": seed, **{k: m[k] for k in keys}})
+
+
+COMMANDS = [simulate]

@@ -1,0 +1,188 @@
+"""2D lidar by ray casting on the true map, and each robot's own map M_i (paper sections II-D, III intro;
+DESIGN section 3, "Exploration loop": "Sensing: 2D lidar by ray casting on the true map").
+
+A scan has ``beams`` rays spread evenly over 360 degrees, beam ``k`` at heading ``theta + 2 pi k / beams``
+from the robot centre. Each ray walks the grid cell by cell (Amanatides-Woo DDA at the map resolution) and
+stops at the first cell of the *true* map that is not free: occupied and unknown cells of the ground truth
+both reflect (unknown counts as obstacle), a ray that leaves the grid or runs ``max_range`` metres has no
+hit. The true range of a hit is the distance to the boundary of the hit cell, where the ray enters it.
+
+Optional Gaussian range noise (standard deviation ``noise`` m) is added to the hit ranges only.
+
+The map update of robot i's map M_i (``int8``, same grid as the true map, row 0 = lowest y, see the package
+docstring) follows each ray up to its measured range: every cell the ray crosses before the measured range is
+marked free, the cell the measured end point falls in is marked occupied when the beam is a hit, nothing
+beyond is touched. A cell that is already occupied stays occupied (the paper's max rule, Remark 2.3, is
+applied again when the robots' maps are merged with ``maps.merge_maps``).
+
+>>> import numpy as np
+>>> true = np.zeros((20, 20), np.int8); true[:, 15] = 1          # a wall at x in [1.5, 1.6)
+>>> r = cast_rays(true, 0.1, (0.0, 0.0), (0.55, 1.05, 0.0), beams=4, max_range=8.0)
+>>> round(float(r[0]), 6)                                      # beam 0 points along +x
+0.95
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+NO_HIT = np.inf
+
+
+# ------------------------------------------------------------------------------------------------ traversal
+@nb.njit(cache=True, inline="always")
+def _first_step(g, d):
+    """DDA set-up along one axis: (step, distance to the first boundary, distance between boundaries), in
+    units of cells along the ray (the caller scales by the resolution)."""
+    if d > 0.0:
+        return 1, (math.floor(g) + 1.0 - g) / d, 1.0 / d
+    if d < 0.0:
+        return -1, (g - math.floor(g)) / -d, -1.0 / d
+    return 0, np.inf, np.inf
+
+
+@nb.njit(cache=True)
+def _cast(obstacle, gx, gy, angles, max_cells):
+    """True hit distance in cells for each ray from grid point ``(gx, gy)``; ``inf`` for no hit.
+
+    ``obstacle``: bool ``(rows, cols)``, row = y. A ray starting in an obstacle cell hits at 0.
+    """
+    rows, cols = obstacle.shape
+    out = np.full(angles.shape[0], np.inf)
+    for k in range(angles.shape[0]):
+        dx = math.cos(angles[k])
+        dy = math.sin(angles[k])
+        c = int(math.floor(gx))
+        r = int(math.floor(gy))
+        sx, tx, ddx = _first_step(gx, dx)
+        sy, ty, ddy = _first_step(gy, dy)
+        t = 0.0
+        while t < max_cells:
+            if r < 0 or r >= rows or c < 0 or c >= cols:
+                break
+            if obstacle[r, c]:
+                out[k] = t
+                break
+            if tx < ty:
+                t = tx
+                tx += ddx
+                c += sx
+            else:
+                t = ty
+                ty += ddy
+                r += sy
+    return out
+
+
+@nb.njit(cache=True)
+def _update(occ, gx, gy, angles, ranges, hits):
+    """Mark each ray's cells in ``occ`` (in place): free before ``ranges[k]`` (cells), occupied where the
+    measured end point lies when ``hits[k]``; occupied cells stay occupied. Returns the number of cells whose
+    value changed."""
+    rows, cols = occ.shape
+    changed = 0
+    for k in range(angles.shape[0]):
+        dx = math.cos(angles[k])
+        dy = math.sin(angles[k])
+        c = int(math.floor(gx))
+        r = int(math.floor(gy))
+        sx, tx, ddx = _first_step(gx, dx)
+        sy, ty, ddy = _first_step(gy, dy)
+        limit = ranges[k]
+        # Hit ranges were converted m -> cells; the tolerance keeps the last free cell free despite rounding.
+        hit_at = limit + 1e-9
+        while True:
+            if r < 0 or r >= rows or c < 0 or c >= cols:
+                break
+            t_exit = tx if tx < ty else ty
+            if hits[k] and t_exit > hit_at:
+                # The measured end point lies in this cell (t_enter <= range < t_exit).
+                if occ[r, c] != 1:
+                    occ[r, c] = 1
+                    changed += 1
+                break
+            if occ[r, c] == -1:
+                occ[r, c] = 0
+                changed += 1
+            if not hits[k] and t_exit >= limit:
+                break
+            if tx < ty:
+                tx += ddx
+                c += sx
+            else:
+                ty += ddy
+                r += sy
+    return changed
+
+
+# ---------------------------------------------------------------------------------------------- public API
+def beam_angles(theta: float, beams: int) -> np.ndarray:
+    """World headings (rad) of the ``beams`` rays of a scan taken at heading ``theta``: ``(beams,)`` float."""
+    return theta + 2.0 * math.pi * np.arange(beams, dtype=float) / beams
+
+
+def obstacle_mask(true_occ: np.ndarray) -> np.ndarray:
+    """What reflects a beam and blocks a robot: occupied *or* unknown cells of the true map, bool ``(rows, cols)``."""
+    return np.ascontiguousarray(np.asarray(true_occ) != 0)
+
+
+def cast_rays(true_occ, resolution: float, origin, pose, beams: int = 360, max_range: float = 8.0,
+              obstacle: np.ndarray | None = None) -> np.ndarray:
+    """True ranges (m) of one scan on the true map: ``(beams,)`` float, ``inf`` where a beam has no hit.
+
+    ``true_occ``: int8 ``(rows, cols)`` (row 0 = lowest y); ``origin``: world ``(x, y)`` of the lower-left
+    corner of cell (0, 0); ``pose``: ``(x, y, theta)`` of the sensor (theta in rad). A hit range is the
+    distance from the sensor to where the beam enters the first non-free cell; a beam that leaves the grid or
+    runs ``max_range`` without a hit has none. ``obstacle`` may pass a precomputed ``obstacle_mask``.
+    """
+    if obstacle is None:
+        obstacle = obstacle_mask(true_occ)
+    x, y = float(pose[0]), float(pose[1])
+    theta = float(pose[2]) if len(pose) > 2 else 0.0
+    gx = (x - origin[0]) / resolution
+    gy = (y - origin[1]) / resolution
+    cells = _cast(obstacle, gx, gy, beam_angles(theta, beams), max_range / resolution)
+    ranges = cells * resolution
+    ranges[ranges > max_range] = NO_HIT
+    return ranges
+
+
+def measure(true_ranges: np.ndarray, noise: float, max_range: float, rng: np.random.Generator | None):
+    """Measured ranges and hit flags from true ranges: Gaussian noise of standard deviation ``noise`` (m) on
+    the hits, clipped to ``[0, max_range]``; a noisy hit at or beyond ``max_range`` becomes a max-range
+    reading (no hit). Misses read ``max_range``. Returns ``(ranges (beams,), hits bool (beams,))``."""
+    ranges = np.asarray(true_ranges, dtype=float).copy()
+    hits = np.isfinite(ranges)
+    if noise > 0.0 and rng is not None:
+        ranges[hits] += rng.normal(0.0, noise, size=int(hits.sum()))
+        np.clip(ranges, 0.0, None, out=ranges)
+        hits &= ranges < max_range
+    ranges[~hits] = max_range
+    return ranges, hits
+
+
+def update_map(occ: np.ndarray, resolution: float, origin, pose, ranges: np.ndarray, hits: np.ndarray) -> int:
+    """Apply one scan to a robot's own map ``occ`` (int8 ``(rows, cols)``, modified in place).
+
+    ``ranges`` (m) and ``hits`` (bool) per beam, beams laid out as in ``beam_angles``. Cells crossed before
+    the measured range become free (unknown -> free; occupied stays occupied), the cell holding a hit's end
+    point becomes occupied. Returns the number of cells that changed.
+    """
+    theta = float(pose[2]) if len(pose) > 2 else 0.0
+    gx = (float(pose[0]) - origin[0]) / resolution
+    gy = (float(pose[1]) - origin[1]) / resolution
+    angles = beam_angles(theta, len(ranges))
+    return int(_update(occ, gx, gy, angles, np.asarray(ranges, dtype=float) / resolution,
+                       np.asarray(hits, dtype=np.bool_)))
+
+
+def scan(true_occ, obstacle, own_occ, resolution, origin, pose, sensor, rng=None) -> int:
+    """One lidar scan at ``pose`` on the true map, applied to ``own_occ`` in place (see ``cast_rays``,
+    ``measure``, ``update_map``). ``sensor`` has ``range``, ``beams``, ``noise`` (``models.SensorConfig``).
+    Returns the number of cells of ``own_occ`` that changed."""
+    true_ranges = cast_rays(true_occ, resolution, origin, pose, sensor.beams, sensor.range, obstacle=obstacle)
+    ranges, hits = measure(true_ranges, sensor.noise, sensor.range, rng)
+    return update_map(own_occ, resolution, origin, pose, ranges, hits)
