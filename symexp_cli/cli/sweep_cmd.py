@@ -1,0 +1,128 @@
+"""`symexp sweep` and `symexp report` (library: ``symexp_cli.sweep``, ``symexp_cli.report``)."""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+
+import click
+
+from .common import emit_json, json_option, log
+
+
+def _quiet() -> bool:
+    ctx = click.get_current_context(silent=True)
+    root = ctx.find_root() if ctx is not None else None
+    return bool(root is not None and root.params.get("quiet"))
+
+
+@contextlib.contextmanager
+def _sweep_progress():
+    """A progress bar on stderr (terminal only, not under -q): episodes done, failed, time remaining."""
+    state = {"bar": None}
+
+    def on_start(to_run, skipped):
+        if skipped:
+            log(f"sweep: {skipped} episode(s) already complete, skipped")
+        if to_run and not _quiet() and sys.stderr.isatty():
+            state["bar"] = click.progressbar(length=to_run, label="sweep", file=sys.stderr, show_eta=True,
+                                             item_show_func=lambda text: text)
+            state["bar"].__enter__()
+
+    def on_result(result, counts):
+        if result["status"] != "done":
+            error = result.get("error") or {}
+            message = f"sweep: {result['name']} failed: {error.get('type')}: {error.get('message')}"
+            if state["bar"] is not None:  # keep the bar on its own line
+                click.echo("", err=True)
+            log(message)
+        else:
+            log(f"sweep: {result['name']} done ({result.get('wall_s') or 0:.1f} s)", level=1)
+        if state["bar"] is not None:
+            remaining = counts["to_run"] - counts["done"] - counts["failed"]
+            state["bar"].update(1, f"{counts['done']} done, {counts['failed']} failed, {remaining} left")
+
+    try:
+        yield on_start, on_result
+    finally:
+        if state["bar"] is not None:
+            state["bar"].__exit__(None, None, None)
+
+
+@click.command("sweep")
+@click.argument("spec_path", metavar="SPEC", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="Sweep folder to write.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local worker processes (default: the CPUs available).")
+@click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
+              help="Run on this Dask distributed scheduler instead of local processes (needs symexp[cluster]; "
+                   "the workers must see the same files).")
+@json_option
+def sweep(spec_path, output, workers, scheduler, as_json):
+    """Run every episode of a sweep SPEC (maps x start sets x planners x seeds, configs/sweeps/*.yaml) in
+    parallel and write OUT/: episodes/<map>__<startset>__<planner>__seed<N>/ (episode folders),
+    sweep.json (spec copy, every episode with its status) and summary.csv.
+
+    Resumable: complete episodes are skipped, so rerunning after a Ctrl-C or a failure runs only what is
+    missing. A failed episode is recorded in episodes/<name>.error.json and does not stop the others; the
+    exit status is then 1.
+
+    \b
+      $ symexp sweep configs/sweeps/tiny.yaml -o out/tiny --workers 4
+      $ symexp report out/tiny -o out/tiny/report && xdg-open out/tiny/report/report.html
+      $ dask scheduler --port 8786 &   # on a cluster: NUMBA_NUM_THREADS=1 dask worker HOST:8786 --nthreads 1
+      $ symexp sweep configs/sweeps/paper.yaml -o /shared/paper --scheduler tcp://HOST:8786 --json | jq .failed
+    """
+    from ..errors import InputError, SymexpFailure
+    from ..sweep import load_sweep_spec, run_sweep
+
+    if scheduler and workers is not None:
+        raise InputError("--workers sets the local pool; a Dask cluster has its own workers", key="--workers")
+    spec = load_sweep_spec(spec_path)
+    episodes = spec.episodes()
+    log(f"sweep: {len(episodes)} episode(s): {len(spec.maps)} map(s) x "
+        f"{sum(len(m.start_sets) for m in spec.maps)} start set(s) x {len(spec.planners)} planner(s) x "
+        f"{len(spec.seeds)} seed(s)")
+    with _sweep_progress() as (on_start, on_result):
+        result = run_sweep(spec, output, workers=workers, scheduler=scheduler, on_start=on_start,
+                           on_result=on_result, log=log)
+    log(f"sweep: {len(result.ran)} ran, {len(result.skipped)} skipped, {len(result.failed)} failed; wrote {output}")
+    if as_json:
+        emit_json(result.as_dict())
+    if result.failed:
+        raise SymexpFailure(f"{len(result.failed)} episode(s) failed (see {output}/episodes/*.error.json); "
+                            f"rerun the same command to retry them")
+
+
+@click.command("report")
+@click.argument("inputs", metavar="EPISODE_OR_SWEEP...", nargs=-1, required=True, type=click.Path())
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="Report folder to write.")
+@json_option
+def report(inputs, output, as_json):
+    """Summarise episode folders and sweep folders: REPORT/summary.csv (one row per episode), stats.csv,
+    the paper's Fig. 2 (exploration time, robot-robot and robot-obstacle collisions per arena and planner),
+    coverage over time, synthesis time per round, episode thumbnails, report.md and a self-contained
+    report.html.
+
+    \b
+      $ symexp sweep configs/sweeps/paper.yaml -o out/paper && symexp report out/paper -o out/paper/report
+      $ symexp report out/ep_frontier out/ep_rrt -o out/compare --json | jq .episodes
+    """
+    from ..report import collect, require_matplotlib, write_report
+
+    require_matplotlib()  # fail (exit 2) before reading anything
+    records, missing = collect(inputs)
+    if not records:
+        from ..errors import InputError
+
+        raise InputError("no complete episodes to report in " + ", ".join(inputs))
+    if missing:
+        log(f"report: {len(missing)} episode(s) of the sweep(s) are not complete and are listed as such")
+    written = write_report(records, output, missing=missing, sources=inputs)
+    log(f"report: {written['episodes']} episode(s); wrote {output}/report.html, report.md, summary.csv")
+    if as_json:
+        emit_json({"report": str(output), "episodes": written["episodes"], "missing": len(missing),
+                   "files": written["files"]})
+
+
+COMMANDS = [sweep, report]

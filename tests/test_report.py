@@ -1,0 +1,132 @@
+"""Tests of `symexp report` and ``symexp_cli.report`` on real tiny episodes: the tiny sweep and one lone
+`symexp simulate` episode."""
+
+from __future__ import annotations
+
+import base64
+import csv
+import json
+import re
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from symexp_cli.cli import main
+from symexp_cli.report import IDENTITY_COLUMNS, collect
+from symexp_cli.sweep import load_sweep_spec, run_sweep
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = REPO / "configs" / "sweeps" / "tiny.yaml"
+ROOMS = REPO / "maps" / "arena_rooms" / "arena_rooms.yaml"
+DUO = REPO / "configs" / "teams" / "duo.yaml"
+FIGURES = ("fig2_comparison.png", "coverage.png", "synthesis_per_round.png")
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+@pytest.fixture(scope="module")
+def episodes(tmp_path_factory):
+    """The tiny sweep (4 episodes) and one lone frontier episode."""
+    root = tmp_path_factory.mktemp("report_inputs")
+    result = run_sweep(load_sweep_spec(TINY), root / "tiny", workers=2)
+    assert result.ok
+    lone = root / "lone_frontier"
+    sim = run("simulate", ROOMS, "--team", DUO, "--planner", "frontier", "--seed", "3", "--max-time", "20",
+              "-o", lone)
+    assert sim.exit_code == 0, sim.output
+    return root / "tiny", lone
+
+
+def read_rows(path: Path) -> list[dict]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_report_on_a_sweep_and_an_episode(tmp_path, episodes):
+    sweep, lone = episodes
+    out = tmp_path / "report"
+    result = run("report", sweep, lone, sweep, "-o", out, "--json")  # the sweep twice: counted once
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["episodes"] == 5
+
+    for name in ("summary.csv", "stats.csv", "report.md", "report.html", *FIGURES):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    rows = read_rows(out / "summary.csv")
+    assert len(rows) == 5
+    assert list(rows[0])[:5] == list(IDENTITY_COLUMNS)
+    for column in ("exploration_time_s", "explored_fraction", "robot_robot_collisions",
+                   "robot_obstacle_collisions", "min_clearance_m", "rounds", "termination", "wall_s"):
+        assert column in rows[0]
+    labels = {(r["map"], r["start_set"], r["planner"], r["seed"]) for r in rows}
+    assert labels == {("rooms", "west", "frontier", "0"), ("rooms", "west", "rrt", "0"),
+                      ("rooms", "r1", "frontier", "0"), ("rooms", "r1", "rrt", "0"),
+                      ("arena_rooms", "team", "frontier", "3")}
+    assert not list(out.glob(".*"))  # no temporary files left
+
+    md = (out / "report.md").read_text()
+    for name in FIGURES:
+        assert f"]({name})" in md
+    pictures = re.findall(r"\]\((episodes/[^)]+\.png)\)", md)
+    assert len(pictures) == 5
+    assert all((out / p).is_file() for p in pictures)
+
+    page = (out / "report.html").read_text()
+    sources = re.findall(r"""\b(?:src|href)\s*=\s*["']([^"']*)["']""", page)
+    assert len(sources) == 3 + 5
+    assert all(s.startswith("data:image/png;base64,") for s in sources)
+    assert "<link" not in page and "<script" not in page and "url(" not in page
+    png = base64.b64decode(sources[0].split(",", 1)[1])
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_labels_of_an_episode_inside_a_sweep_come_from_sweep_json(episodes):
+    sweep, _ = episodes
+    records, missing = collect([sweep / "episodes" / "rooms__r1__rrt__seed0" / "episode.json"])
+    assert not missing
+    assert [(r.map, r.start_set, r.planner, r.seed) for r in records] == [("rooms", "r1", "rrt", 0)]
+
+
+def test_incomplete_episodes_of_a_sweep_are_listed(tmp_path, episodes):
+    sweep, _ = episodes
+    copy = tmp_path / "sweep"
+    shutil.copytree(sweep, copy)
+    data = json.loads((copy / "sweep.json").read_text())
+    data["episodes"][1]["status"] = "failed"
+    data["episodes"][1]["error"] = "InputError: planner 'x' is not available"
+    (copy / "sweep.json").write_text(json.dumps(data))
+    shutil.rmtree(copy / "episodes" / data["episodes"][1]["name"])
+    out = tmp_path / "report"
+    result = run("report", copy, "-o", out)
+    assert result.exit_code == 0, result.output
+    assert len(read_rows(out / "summary.csv")) == 3
+    assert "Episodes not complete" in (out / "report.md").read_text()
+    assert "planner &#x27;x&#x27; is not available" in (out / "report.html").read_text()
+
+
+def test_bad_inputs_exit_2(tmp_path, episodes, monkeypatch):
+    neither = tmp_path / "neither"
+    neither.mkdir()
+    (neither / "notes.txt").write_text("hello")
+    result = run("report", neither, "-o", tmp_path / "r1")
+    assert result.exit_code == 2
+    assert f"{neither}: neither an episode folder" in result.stderr
+
+    result = run("report", tmp_path / "missing", "-o", tmp_path / "r2")
+    assert result.exit_code == 2 and "not found" in result.stderr
+
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "episode.json").write_text("{not json")
+    result = run("report", broken, "-o", tmp_path / "r3")
+    assert result.exit_code == 2 and "episode.json: invalid JSON" in result.stderr
+
+    _, lone = episodes
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # as if it were not installed
+    result = run("report", lone, "-o", tmp_path / "r4")
+    assert result.exit_code == 2 and "pip install 'symexp[plot]'" in result.stderr
+    assert not (tmp_path / "r4").exists()

@@ -1,0 +1,344 @@
+"""Tests of `symexp sweep` and ``symexp_cli.sweep``: spec validation, the local spawn pool, a real Dask cluster
+(a scheduler and two workers started here as separate processes on 127.0.0.1), resumability and failures.
+
+Every sweep here is configs/sweeps/tiny.yaml or a variant of it: one small arena, the two baselines, 40
+simulated seconds per episode (about a second of wall time each).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from symexp_cli.cli import main
+from symexp_cli.maps import OccupancyMap, save_ros_map
+from symexp_cli.report import WALL_TIME_COLUMNS
+from symexp_cli.sweep import episode_name, load_sweep_spec, run_sweep
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = REPO / "configs" / "sweeps" / "tiny.yaml"
+PAPER = REPO / "configs" / "sweeps" / "paper.yaml"
+ROOMS = REPO / "maps" / "arena_rooms" / "arena_rooms.yaml"
+DUO = REPO / "configs" / "teams" / "duo.yaml"
+WAIT_S = 60.0
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def tiny_spec(tmp_path: Path, name: str = "spec.yaml", **changes) -> Path:
+    """A copy of tiny.yaml with absolute paths, written into tmp_path, with top-level keys changed."""
+    data = yaml.safe_load(TINY.read_text())
+    data["team"] = str(DUO)
+    data["maps"][0]["path"] = str(ROOMS)
+    data.update(changes)
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def read_summary(path: Path, drop_wall: bool = True) -> list[dict]:
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    if drop_wall:
+        rows = [{k: v for k, v in r.items() if k not in WALL_TIME_COLUMNS} for r in rows]
+    return rows
+
+
+def episode_dirs(out: Path) -> list[str]:
+    return sorted(p.name for p in (out / "episodes").iterdir())
+
+
+# ------------------------------------------------------------------------------------------- the specs
+def test_bundled_specs_parse():
+    tiny = load_sweep_spec(TINY)
+    names = [e.name for e in tiny.episodes()]
+    assert names == ["rooms__west__frontier__seed0", "rooms__west__rrt__seed0",
+                     "rooms__r1__frontier__seed0", "rooms__r1__rrt__seed0"]
+    again = load_sweep_spec(TINY)  # the random start set is drawn from its seed: the same every time
+    assert again.maps[0].start_sets[1].poses == tiny.maps[0].start_sets[1].poses
+
+    paper = load_sweep_spec(PAPER)
+    assert [m.name for m in paper.maps] == ["arena_rooms", "arena_corridor", "arena_blocks"]
+    assert [len(m.start_sets) for m in paper.maps] == [5, 5, 5]
+    assert paper.planners == ("symbolic", "frontier", "rrt")
+    assert paper.team.ids == ["R1", "R2", "R3"]
+    assert len(paper.episodes()) == 45
+    assert paper.episodes()[0].name == episode_name("arena_rooms", "spread", "symbolic", 0)
+
+
+def _unreachable_map(tmp_path: Path) -> Path:
+    """Two rooms separated by a full wall."""
+    occ = np.zeros((40, 80), dtype=np.int8)
+    occ[:2, :] = occ[-2:, :] = occ[:, :2] = occ[:, -2:] = 1
+    occ[:, 39:41] = 1
+    save_ros_map(OccupancyMap(occ, 0.05, (0.0, 0.0)), tmp_path / "split.yaml")
+    return tmp_path / "split.yaml"
+
+
+@pytest.mark.parametrize("case, key, words", [
+    ("in_wall", "maps[0].starts[0].poses.R1", "inside an obstacle"),
+    ("too_close", "maps[0].starts[0].poses.R1-R2", "closer than d_ij"),
+    ("unreachable", "maps[0].starts[0].poses.R1", "not mutually reachable"),
+    ("missing_robot", "maps[0].starts[0].poses", "no pose for robot"),
+    ("unknown_robot", "maps[0].starts[0].poses.R9", "not in the team"),
+    ("unknown_key", "planner", "unknown key"),
+    ("no_max_time", "max_time", "missing key"),
+    ("bad_seeds", "seeds[0]", "whole number"),
+    ("bad_planner", "planners[1]", "expected a name"),
+    ("random_without_seed", "maps[0].starts[1].seed", "missing key"),
+    ("duplicate_start_sets", "maps[0].starts[1]", "used twice"),
+    ("missing_map", "maps[0].path", "not found"),
+])
+def test_spec_validation_errors_name_file_and_key(tmp_path, case, key, words):
+    data = yaml.safe_load(TINY.read_text())
+    data["team"] = str(DUO)
+    m = data["maps"][0]
+    m["path"] = str(ROOMS)
+    west = m["starts"][0]
+    if case == "in_wall":
+        west["poses"]["R1"] = [0.05, 0.5]
+    elif case == "too_close":
+        west["poses"]["R2"] = [0.7, 0.5]
+    elif case == "unreachable":
+        m["path"] = str(_unreachable_map(tmp_path))
+        m["starts"] = [{"name": "split", "poses": {"R1": [0.5, 1.0], "R2": [3.5, 1.0]}}]
+    elif case == "missing_robot":
+        del west["poses"]["R2"]
+    elif case == "unknown_robot":
+        west["poses"]["R9"] = [1.5, 1.5]
+    elif case == "unknown_key":
+        data["planner"] = "frontier"
+    elif case == "no_max_time":
+        del data["max_time"]
+    elif case == "bad_seeds":
+        data["seeds"] = [-1]
+    elif case == "bad_planner":
+        data["planners"] = ["frontier", "my__planner"]
+    elif case == "random_without_seed":
+        del m["starts"][1]["seed"]
+    elif case == "duplicate_start_sets":
+        m["starts"][1] = dict(west)
+    elif case == "missing_map":
+        m["path"] = str(tmp_path / "nowhere.yaml")
+    spec = tmp_path / "bad.yaml"
+    spec.write_text(yaml.safe_dump(data, sort_keys=False))
+    result = run("sweep", spec, "-o", tmp_path / "out")
+    assert result.exit_code == 2, result.output
+    message = result.stderr.strip()
+    assert message.count("\n") == 0
+    assert f"{spec}: {key}:" in message and words in message, message
+    assert not (tmp_path / "out").exists()
+
+
+def test_workers_and_scheduler_exclude_each_other(tmp_path):
+    result = run("sweep", TINY, "-o", tmp_path / "out", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1")
+    assert result.exit_code == 2 and "--workers" in result.stderr
+
+
+# ------------------------------------------------------------------------------------- a Dask cluster
+def _wait_for(predicate, what: str, procs, timeout: float = WAIT_S):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        dead = [p for p in procs if p.poll() is not None]
+        if dead:
+            raise RuntimeError(f"a Dask process exited (rc {dead[0].returncode}) while waiting for {what}")
+        time.sleep(0.2)
+    raise TimeoutError(f"no {what} after {timeout} s")
+
+
+@pytest.fixture(scope="module")
+def dask_cluster(tmp_path_factory):
+    """A Dask scheduler and two single-threaded workers, separate processes on 127.0.0.1; stopped by pid."""
+    pytest.importorskip("distributed")
+    from distributed import Client
+
+    folder = tmp_path_factory.mktemp("dask")
+    scheduler_file = folder / "scheduler.json"
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
+    procs: list[subprocess.Popen] = []
+    logs = []
+
+    def start(args, name):
+        log = open(folder / f"{name}.log", "wb")
+        logs.append(log)
+        procs.append(subprocess.Popen([sys.executable, "-m", *args], cwd=folder, env=env, stdout=log,
+                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True))
+
+    try:
+        start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+               "--scheduler-file", str(scheduler_file)], "scheduler")
+        _wait_for(lambda: scheduler_file.is_file() and scheduler_file.stat().st_size > 0, "scheduler file", procs)
+        address = json.loads(scheduler_file.read_text())["address"]
+        for k in range(2):
+            start(["distributed.cli.dask_worker", address, "--host", "127.0.0.1", "--nthreads", "1",
+                   "--nworkers", "1", "--no-nanny", "--no-dashboard", "--death-timeout", "60",
+                   "--local-directory", str(folder / f"worker{k}")], f"worker{k}")
+        with Client(address, timeout="30s", set_as_default=False) as client:
+            client.wait_for_workers(2, timeout=WAIT_S)
+        yield address, {p.pid for p in procs[1:]}
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=15)
+        for log in logs:
+            log.close()
+
+
+def test_local_pool_and_dask_cluster_give_identical_summaries(tmp_path, dask_cluster):
+    address, worker_pids = dask_cluster
+    local, dask = tmp_path / "local", tmp_path / "dask"
+    r1 = run("sweep", TINY, "-o", local, "--workers", "2", "--json")
+    assert r1.exit_code == 0, r1.output
+    r2 = run("sweep", TINY, "-o", dask, "--scheduler", address, "--json")
+    assert r2.exit_code == 0, r2.output
+    for out, result in ((local, r1), (dask, r2)):
+        assert json.loads(result.stdout) == {"out": str(out), "episodes": 4, "ran": 4, "skipped": 0,
+                                             "failed": 0, "pending": 0}
+        names = [e.name for e in load_sweep_spec(TINY).episodes()]
+        assert episode_dirs(out) == sorted(names)  # no temporary folders, no error files
+        assert all((out / "episodes" / n / "episode.json").is_file() for n in names)
+        sweep = json.loads((out / "sweep.json").read_text())
+        assert [e["name"] for e in sweep["episodes"]] == names
+        assert {e["status"] for e in sweep["episodes"]} == {"done"}
+        assert sweep["spec_text"] == TINY.read_text()
+    # where they ran: spawned local workers with one numba thread each; the cluster's two workers
+    ran_local = [e["worker"] for e in json.loads((local / "sweep.json").read_text())["episodes"]]
+    ran_dask = json.loads((dask / "sweep.json").read_text())
+    assert "Dask scheduler" in ran_dask["executor"]
+    assert {w["pid"] for w in ran_local}.isdisjoint({os.getpid()} | worker_pids)
+    assert {w["numba_threads"] for w in ran_local} == {1}
+    assert {e["worker"]["pid"] for e in ran_dask["episodes"]} <= worker_pids
+    rows_local, rows_dask = read_summary(local / "summary.csv"), read_summary(dask / "summary.csv")
+    assert len(rows_local) == 4
+    assert rows_local == rows_dask
+    # and the episodes themselves: the same trajectories
+    for n in names:
+        assert (local / "episodes" / n / "trajectory.csv").read_bytes() == \
+            (dask / "episodes" / n / "trajectory.csv").read_bytes()
+
+
+# ------------------------------------------------------------------------------- resume and failures
+def test_resume_runs_only_what_is_missing_and_cleans_temporary_folders(tmp_path):
+    spec_path = tiny_spec(tmp_path)
+    out = tmp_path / "out"
+    spec = load_sweep_spec(spec_path)
+    first = run_sweep(spec, out, workers=2)
+    assert first.ok and len(first.ran) == 4
+    names = [e.name for e in spec.episodes()]
+    stamps = {n: (out / "episodes" / n / "episode.json").stat().st_mtime_ns for n in names}
+
+    gone = names[2]
+    shutil.rmtree(out / "episodes" / gone)
+    stale = out / "episodes" / f".tmp-{names[0]}-999999"  # what a killed worker leaves behind
+    (stale / "rounds").mkdir(parents=True)
+    (stale / "trajectory.csv").write_text("t,robot\n")
+
+    result = run("sweep", spec_path, "-o", out, "--workers", "2", "--json")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["ran"] == 1 and json.loads(result.stdout)["skipped"] == 3
+    assert not stale.exists()
+    assert episode_dirs(out) == sorted(names)
+    for n in names:
+        if n != gone:
+            assert (out / "episodes" / n / "episode.json").stat().st_mtime_ns == stamps[n]
+    assert len(read_summary(out / "summary.csv")) == 4
+
+    # A complete episode that the spec would now make differently is refused, not silently kept.
+    changed = tiny_spec(tmp_path, "changed.yaml", max_time=30)
+    result = run("sweep", changed, "-o", out)
+    assert result.exit_code == 2
+    assert "episode.json: max_time_s:" in result.stderr and "new output folder" in result.stderr
+
+
+def test_a_failing_episode_is_recorded_and_the_others_finish(tmp_path):
+    spec_path = tiny_spec(tmp_path, planners=["frontier", "no_such_planner"])
+    out = tmp_path / "out"
+    result = run("sweep", spec_path, "-o", out, "--workers", "2", "--json")
+    assert result.exit_code == 1, result.output
+    assert json.loads(result.stdout) == {"out": str(out), "episodes": 4, "ran": 2, "skipped": 0, "failed": 2,
+                                         "pending": 0}
+    assert "2 episode(s) failed" in result.stderr
+    for start in ("west", "r1"):
+        assert (out / "episodes" / f"rooms__{start}__frontier__seed0" / "episode.json").is_file()
+        bad = f"rooms__{start}__no_such_planner__seed0"
+        assert not (out / "episodes" / bad).exists()
+        error = json.loads((out / "episodes" / f"{bad}.error.json").read_text())
+        assert error["error"]["type"] == "InputError" and "'no_such_planner' is not available" in \
+            error["error"]["message"]
+        assert error["task"]["planner"] == "no_such_planner"
+    sweep = json.loads((out / "sweep.json").read_text())
+    assert sweep["counts"] == {"done": 2, "failed": 2, "pending": 0}
+    assert [e["status"] for e in sweep["episodes"]] == ["done", "failed", "done", "failed"]
+    assert len(read_summary(out / "summary.csv")) == 2
+
+    # Rerunning retries only the failed ones (and they fail again).
+    again = run("sweep", spec_path, "-o", out, "--workers", "2", "--json")
+    assert again.exit_code == 1
+    assert json.loads(again.stdout)["skipped"] == 2 and json.loads(again.stdout)["failed"] == 2
+
+
+def test_a_killed_worker_costs_only_its_own_episode(tmp_path):
+    """SIGKILL the worker running one episode, twice: the pool restarts, the episodes of the workers it took
+    down are retried and finish, the killed episode is recorded as failed after its second death."""
+    import multiprocessing
+    import signal
+    import threading
+
+    data = yaml.safe_load(TINY.read_text())
+    data["team"], data["maps"][0]["path"] = str(DUO), str(ROOMS)
+    data["maps"][0]["starts"] = data["maps"][0]["starts"][:1]
+    data.update(max_time=300, stall_limit=300)  # rrt explores for about a second of wall time
+    spec_path = tmp_path / "spec.yaml"
+    spec_path.write_text(yaml.safe_dump(data, sort_keys=False))
+    out = tmp_path / "out"
+    target = "rooms__west__rrt__seed0"
+    killed: list[int] = []
+    stop = threading.Event()
+
+    def killer():
+        deadline = time.monotonic() + WAIT_S
+        while len(killed) < 2 and not stop.is_set() and time.monotonic() < deadline:
+            for p in (out / "episodes").glob(f".tmp-{target}-*"):
+                pid = int(p.name.rpartition("-")[2])
+                ours = {c.pid for c in multiprocessing.active_children()}  # only a pool worker of this test
+                if pid not in killed and pid in ours:
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+            time.sleep(0.005)
+
+    messages = []
+    thread = threading.Thread(target=killer, daemon=True)
+    thread.start()
+    try:
+        result = run_sweep(load_sweep_spec(spec_path), out, workers=2, log=messages.append)
+    finally:
+        stop.set()
+        thread.join(timeout=10)
+    assert len(killed) == 2, messages
+    assert result.failed == [target] and result.ran == ["rooms__west__frontier__seed0"]
+    assert sum("worker process died while running " + target in m for m in messages) == 2
+    error = json.loads((out / "episodes" / f"{target}.error.json").read_text())
+    assert error["error"]["type"] == "WorkerDied"
+    assert episode_dirs(out) == ["rooms__west__frontier__seed0", f"{target}.error.json"]
