@@ -44,7 +44,8 @@ The step
 --------
 All robots share one sampling time ``tau``. From pose ``p_k`` a robot's proposed pose is
 ``post(p_k, u_k, tau) + w_k`` (``w_k`` uniform in ``[-disturbance, disturbance]``, headings wrapped to
-[-pi, pi)); between samples positions move along the straight segment, evaluated at ``substeps`` points
+[-pi, pi)); the disturbance models the error of driving, so a robot given the zero input (at rest) stays
+exactly where it is (the composition's "park" goal relies on this); between samples positions move along the straight segment, evaluated at ``substeps`` points
 (more when a step is longer than half a map cell). A robot whose footprint (disc of its radius) would overlap
 a true obstacle (occupied or unknown cell of the true map, or outside it) or another robot's footprint
 (centre distance < r_i + r_j) stops where the contact begins (bisection, to 1e-4 of the step); its heading
@@ -110,7 +111,7 @@ from .sensing import obstacle_mask, scan
 
 # Modules that register planners when imported (``get_planner`` imports them lazily). The symbolic planner's
 # module goes here once it exists.
-PLANNER_MODULES: tuple[str, ...] = ("symexp_cli.baselines",)
+PLANNER_MODULES: tuple[str, ...] = ("symexp_cli.baselines", "symexp_cli.exploration")
 PLANNERS: dict[str, Callable] = {}
 
 EPISODE_FORMAT = "symexp-episode-1"
@@ -374,8 +375,11 @@ class Simulator:
         for i, robot in enumerate(self.robots):
             n = robot.model.n
             x = self.poses[i, :n][None, :]
-            nxt = robot.model.post(x, np.asarray(inputs[i], dtype=float)[None, :], self.tau)[0]
-            nxt = nxt + self.dynamics_rng.uniform(-robot.disturbance, robot.disturbance)
+            u = np.asarray(inputs[i], dtype=float)
+            nxt = robot.model.post(x, u[None, :], self.tau)[0]
+            w = self.dynamics_rng.uniform(-robot.disturbance, robot.disturbance)
+            if np.any(u != 0.0):  # the disturbance models the error of driving: a robot at rest stays put
+                nxt = nxt + w
             proposed[i, :n] = nxt
         proposed[:, 2] = (proposed[:, 2] + math.pi) % (2 * math.pi) - math.pi
         return proposed

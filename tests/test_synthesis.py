@@ -34,6 +34,11 @@ def _coarse(robot):
     return robot.with_overrides(eta=eta)
 
 
+def _fine(robot):
+    """The 0.1 m grid (2*pi/63 headings): the unexhaustive tests' usual size."""
+    return robot.with_overrides(eta=[0.1, 0.1] + list(robot.eta[2:]))
+
+
 def open_target(occ_map, half=0.3):
     """A target box of side 2*half around the most open known-free point of a map (deterministic)."""
     free = np.asarray(occ_map.occ) == 0
@@ -48,7 +53,7 @@ def open_target(occ_map, half=0.3):
 @pytest.mark.parametrize("robot_path", [R1, R2])
 @pytest.mark.parametrize("method", ["interval", "growth_bound"])
 def test_pruning_keeps_values_exactly(blocks_map, robot_path, method):
-    robot = load_robot(robot_path)
+    robot = _fine(load_robot(robot_path))
     if method == "interval":
         robot = _coarse(robot)  # the growth bound is too coarse for 0.2 m cells: every box holds its own cell
     target = (4.4, 5.6, 0.4, 1.6)
@@ -72,7 +77,7 @@ def test_intersample_safety_only_removes_states(blocks_map):
 # ------------------------------------------------------------------------------------------------- verify
 @pytest.fixture(scope="module")
 def r1_controller(blocks_map):
-    return synthesize(blocks_map, load_robot(R1), BLOCKS_TARGET)
+    return synthesize(blocks_map, _fine(load_robot(R1)), BLOCKS_TARGET)
 
 
 def test_verify_accepts_synthesized_controllers(blocks_map, r1_controller):

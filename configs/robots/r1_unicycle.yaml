@@ -2,7 +2,10 @@
 # x+ = x + tau v cos(theta), y+ = y + tau v sin(theta), theta+ = theta + tau omega, plus a bounded disturbance.
 model: unicycle
 radius: 0.113            # circumscribed radius of the footprint, m (TurtleBot3 Burger: 105 mm x 89 mm half-extents)
-eta: [0.1, 0.1, 0.09973310011396169]   # state quantization: x, y in m; theta = 2*pi/63 rad
+# State quantization: x, y in m; theta = 2*pi/63 rad. 0.05 m rather than 0.1 m because a cell only makes
+# progress under a move longer than a cell plus the disturbance: at 0.1 m that needs v >= 0.11 m/s, a
+# turning radius (v / omega_max) of 1 m, too wide to turn in a 2 m room; at 0.05 m it is about 0.55 m.
+eta: [0.05, 0.05, 0.09973310011396169]
 states:
   theta: {min: -3.141592653589793, max: 3.141592653589793, periodic: true}
 inputs:
