@@ -111,6 +111,7 @@ from .sensing import obstacle_mask, scan
 
 # Modules that register planners when imported (``get_planner`` imports them lazily). The symbolic planner's
 # module goes here once it exists.
+DISTURBANCE_MODES = ("uniform", "extreme")
 PLANNER_MODULES: tuple[str, ...] = ("symexp_cli.baselines", "symexp_cli.exploration")
 PLANNERS: dict[str, Callable] = {}
 
@@ -304,7 +305,7 @@ class Simulator:
     """
 
     def __init__(self, world: OccupancyMap, team, starts: dict | None, dynamics_rng, sensing_rng,
-                 substeps: int = 10, contact_release: float = CONTACT_RELEASE_M):
+                 substeps: int = 10, contact_release: float = CONTACT_RELEASE_M, disturbance: str = "uniform"):
         taus = {e.id: e.robot.sampling_time for e in team.robots}
         if len(set(taus.values())) != 1:
             raise InputError(f"all robots must share one sampling time, got {taus}", team.path, "robots")
@@ -320,6 +321,9 @@ class Simulator:
         self.monitor = SafetyMonitor(world)
         self.own_maps = [np.full(world.shape, UNKNOWN, dtype=np.int8) for _ in self.ids]
         self.dynamics_rng = dynamics_rng
+        if disturbance not in DISTURBANCE_MODES:
+            raise InputError(f"disturbance must be one of {DISTURBANCE_MODES}, got {disturbance!r}")
+        self.extreme = disturbance == "extreme"
         self.sensing_rng = sensing_rng
         self.substeps = int(substeps)
         self.contact_release = float(contact_release)
@@ -378,6 +382,8 @@ class Simulator:
             u = np.asarray(inputs[i], dtype=float)
             nxt = robot.model.post(x, u[None, :], self.tau)[0]
             w = self.dynamics_rng.uniform(-robot.disturbance, robot.disturbance)
+            if self.extreme:  # every component at its bound, a random sign each
+                w = np.where(w < 0, -robot.disturbance, robot.disturbance)
             if np.any(u != 0.0):  # the disturbance models the error of driving: a robot at rest stays put
                 nxt = nxt + w
             proposed[i, :n] = nxt
@@ -538,7 +544,7 @@ def _versions() -> dict:
 def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 0,
                 max_time: float = DEFAULT_MAX_TIME_S, starts: dict | None = None, world_path=None,
                 starts_path=None, stall_limit: float = DEFAULT_STALL_LIMIT_S, planner_name: str | None = None,
-                progress: Callable[[dict], None] | None = None) -> dict:
+                progress: Callable[[dict], None] | None = None, disturbance: str = "uniform") -> dict:
     """Run one closed-loop exploration episode and write its folder; returns the ``episode.json`` content.
 
     ``world``: the true map (unknown cells count as obstacles); ``team``: a ``team.Team``; ``planner``: a
@@ -547,6 +553,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     (``InputError`` naming ``starts_path`` or the team file). Ends when the planner says done
     ("complete"), at ``max_time`` simulated seconds ("max_time") or when for ``stall_limit`` seconds no robot
     got ``STALL_MOVE_M`` away from where it was and the merged map did not grow ("stalled").
+    ``disturbance``: ``uniform`` (within the bound) or ``extreme`` (every component at its bound, random sign).
     ``progress(status)`` is called after every step with ``{"t", "step", "round", "explored_fraction"}``.
     """
     wall0 = time.perf_counter()
@@ -563,7 +570,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
 
     seeds = np.random.SeedSequence(int(seed)).spawn(3)
     dynamics_rng, sensing_rng, planner_rng = (np.random.default_rng(s) for s in seeds)
-    sim = Simulator(world, team, poses0, dynamics_rng, sensing_rng)
+    sim = Simulator(world, team, poses0, dynamics_rng, sensing_rng, disturbance=disturbance)
     tau = sim.tau
     n = len(sim.ids)
     max_steps = int(math.ceil(max_time / tau - 1e-9))
@@ -697,6 +704,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
             "seed": int(seed),
             "max_time_s": float(max_time),
             "stall_limit_s": float(stall_limit),
+            "disturbance": disturbance,
             "sampling_time_s": tau,
         },
         "versions": _versions(),

@@ -21,9 +21,12 @@ PLANNER_CHOICES = ("symbolic", "frontier", "rrt")
 @click.option("--starts", "starts_path", type=click.Path(dir_okay=False),
               help="Poses file (YAML/JSON: id -> [x, y(, theta)]) overriding the team's starts.")
 @click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="Episode folder to write.")
+@click.option("--disturbance", type=click.Choice(["uniform", "extreme"]), default="uniform", show_default=True,
+              help="Draw the model error uniformly within its bound, or always at the bound (worst case).")
 @click.option("--overwrite", is_flag=True, help="Replace an earlier episode in the output folder.")
 @json_option
-def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts_path, output, overwrite, as_json):
+def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts_path, disturbance, output, overwrite,
+             as_json):
     """Explore WORLD (a ROS map or map.npz taken as ground truth; unknown cells are obstacles) with a team and
     write an episode folder: episode.json (inputs, versions, metrics), trajectory.csv, events.jsonl,
     rounds/NNN/, final_map.yaml/.pgm, episode.png. Same seed, same episode.
@@ -59,7 +62,7 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts
     try:
         episode = run_episode(world, team, planner_obj, episode_dir, seed=seed, max_time=max_time, starts=starts,
                               world_path=world_path, starts_path=starts_path, stall_limit=stall_limit,
-                              planner_name=planner, progress=report)
+                              planner_name=planner, progress=report, disturbance=disturbance)
     except OSError as exc:
         raise InputError(f"cannot write the episode: {exc.strerror or exc}", output) from None
     m = episode["metrics"]
