@@ -4,11 +4,12 @@ PIP ?= $(PYTHON) -m pip
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
 export MPLCONFIGDIR ?= $(CURDIR)/.numba_cache/mpl
 OUT ?= out
+SYMEXP ?= $(PYTHON) -m symexp_cli
 
 .PHONY: install test bench demo clean
 
 .install.stamp: pyproject.toml
-	$(PIP) install -q -e '.[test,plot]'
+	$(PIP) install -q -e '.[test,plot,cluster]'
 	@touch $@
 
 install: .install.stamp
@@ -20,12 +21,9 @@ bench: .install.stamp
 	for b in bench/bench_*.py; do $(PYTHON) $$b || exit 1; done
 
 demo: .install.stamp
-	@mkdir -p $(OUT)
-	symexp ingest maps/arena_blocks/arena_blocks.yaml -o $(OUT)/map.npz
-	symexp info $(OUT)/map.npz
-	symexp synth $(OUT)/map.npz --robot configs/robots/r1_unicycle.yaml --target 5.0,5.6,0.4,1.0 \
-		--start 0.5,0.5,1.57 -o $(OUT)/R1.npz --json
-	symexp verify $(OUT)/R1.npz --map $(OUT)/map.npz
+	$(SYMEXP) simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/paper3.yaml --planner symbolic \
+		--seed 0 -o $(OUT)/episode --overwrite --json
+	$(SYMEXP) report $(OUT)/episode -o $(OUT)/report
 
 clean:
 	rm -rf $(OUT) .install.stamp .numba_cache .pytest_cache
