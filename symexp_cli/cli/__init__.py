@@ -51,7 +51,7 @@ def main(verbose: int, quiet: bool) -> None:
     set_verbosity(-1 if quiet else verbose)
 
 
-_COMMAND_MODULES = ("maps_cmd", "synth_cmd", "targets_cmd", "simulate_cmd")
+_COMMAND_MODULES = ("maps_cmd", "synth_cmd", "targets_cmd", "compose_cmd", "simulate_cmd", "sweep_cmd")
 
 
 def _register() -> None:

@@ -134,23 +134,46 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
 @click.command()
 @click.argument("controller_path", metavar="CTRL.npz", type=click.Path(dir_okay=False))
 @click.option("--map", "map_path", required=True, type=click.Path(dir_okay=False), help="The map it was made for.")
+@click.option("--team", "team_path", type=click.Path(dir_okay=False),
+              help="Joint controllers: check against this team's robots, d_ij and gamma.")
 @json_option
-def verify(controller_path, map_path, as_json):
+def verify(controller_path, map_path, team_path, as_json):
     """Re-check every guarantee of a controller file, independently of synthesis.
 
     Exit 0 if every cell of the winning domain is obstacle-free, its stored input is admissible, and every
     successor (recomputed from the model and the map, cell by cell) lies in the domain with a smaller value;
-    exit 1 with the first counterexample otherwise.
+    exit 1 with the first counterexample otherwise. A joint controller from `symexp compose` is re-checked
+    by `verify_joint` (separation of every pair, with --team its d_ij and gamma).
 
     \b
       $ symexp verify R1.npz --map maps/arena_blocks/arena_blocks.yaml && echo sound
+      $ symexp verify joint.npz --map map.npz --team configs/teams/paper3.yaml
     """
     from ..controller import FORMAT, Controller
     from ..fileio import read_npz
+    from ..joint import FORMAT as JOINT_FORMAT
     from ..maps import load_map
     from ..verify import verify_controller
 
     data = read_npz(controller_path)
+    if str(data.get("format", "")) == JOINT_FORMAT:
+        from ..joint import JointController
+        from ..team import load_team
+        from ..verify_joint import verify_joint
+
+        try:
+            joint = JointController(data)
+        except (KeyError, ValueError) as exc:
+            raise InputError(f"joint controller file is missing or has a bad field: {exc}", controller_path) from None
+        verdict = verify_joint(joint, load_map(map_path), load_team(team_path) if team_path else None)
+        if as_json:
+            emit_json({"ok": verdict.ok, "checked_cells": verdict.checked_cells, "message": verdict.message,
+                       "counterexample": verdict.counterexample})
+        if not verdict.ok:
+            raise SymexpFailure(f"{controller_path}: {verdict.message}")
+        if not as_json:
+            log(f"{controller_path}: {verdict.message}")
+        return
     if str(data.get("format", "")) != FORMAT:
         raise InputError(f"not a symexp reach controller (format {str(data.get('format'))!r})", controller_path)
     try:

@@ -1,0 +1,633 @@
+"""Independent re-check of a joint controller file (DESIGN section 4; paper Lemmas 3.8, 3.11, Theorem 3.13).
+
+Shares no code with ``composition``: it reads the file through the numpy-only loader ``joint`` (whose
+lookup rule is what a robot executes) and recomputes everything else from the robot models (the reach box of
+``models``), the grid cell rule and the map (``verify.obstacle_cells_direct``). A joint controller passes iff
+
+* the map digest matches; with a team file, every robot's configuration matches the team's and the team's
+  ``d_ij`` and ``gamma`` are the ones checked (so a file is rejected for a team that asks more);
+* every move any table can make (cell, input) is admissible: the input lies in the robot's input bounds, the
+  successor box (recomputed cell by cell from the reach box) stays in the grid, and neither the cell nor the
+  successor box nor, with the robot's inter-sample flag, their hull meets an obstacle; every successor cell
+  is in the robot's universe. A ``park`` move is the zero input at a cell of the target, under which the
+  model's nominal motion is zero (the robot is assumed to stay put);
+* each robot's own table: value 0 exactly on its goal cells, which lie wholly in its target box; a hold
+  input keeps every successor in the goal; elsewhere every successor has a smaller value;
+* future masks cover the future: for every move used anywhere, the blocks of its hull are in the cell's
+  mask and every successor's mask is contained in it (an inductive invariant, so a mask contains every
+  position the robot can occupy from that cell on, at and between samples);
+* decoupling: robots of different groups have masks at their start cells at least ``d_ij`` apart
+  (infinity norm between closed blocks, dilation computed here), and so does every split of a group into
+  components that the lookup makes;
+* every joint table row: the pair condition of the corrected Definition 3.10 for every pair of its robots,
+  checked over every pair of successor cells with the sound margin ``(eta_i + eta_j) / 2``, the hull
+  separation between samples (with ``intersample``), and every joint successor, resolved as the loader
+  resolves it (components by masks, then their tables), has a smaller value;
+* every group's start state resolves to a value.
+
+Then the value is a ranking function of the closed loop, so every run from the start reaches the state
+where every robot is in its goal set within that many steps, and all the separation and obstacle claims
+hold along the way (Theorem 3.13 with the corrected Lemma 3.8 and Definition 3.10).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numba as nb
+import numpy as np
+
+from .grid import Grid
+from .joint import FORMAT, JointController
+from .models import robot_config_from_dict
+from .verify import Verdict, obstacle_cells_direct
+
+
+def _same_robot(a: dict, b: dict) -> bool:
+    strip = ("eta", "reach")
+    return (json.dumps({k: v for k, v in a.items() if k not in strip}, sort_keys=True)
+            == json.dumps({k: v for k, v in b.items() if k not in strip}, sort_keys=True))
+
+
+class _Robot:
+    """The verifier's view of one robot: grid, obstacles, universe cells and the moves used on them."""
+
+    def __init__(self, part, occ_map):
+        self.part = part
+        self.robot = robot_config_from_dict(part.model)
+        self.grid = Grid(lower=part.lower, eta=part.eta, shape=part.shape, periodic=part.periodic)
+        self.nx, self.ny, self.nk = self.grid.shape3
+        self.periodic_k = bool(self.grid.ndim > 2 and self.grid.periodic[2])
+        self.obstacles = obstacle_cells_direct(occ_map, self.grid, self.robot.radius)
+        flat = part.cells
+        self.k = flat % self.nk
+        self.j = (flat // self.nk) % self.ny
+        self.i = flat // (self.nk * self.ny)
+        self.local_of = np.full(self.nx * self.ny * self.nk, -1, dtype=np.int64)
+        self.local_of[flat] = np.arange(len(flat))
+        self.center = np.stack([self.grid.lower[0] + (self.i + 0.5) * self.grid.eta[0],
+                                self.grid.lower[1] + (self.j + 0.5) * self.grid.eta[1]], axis=1)
+
+
+def _pair_successors(rb: _Robot, loc: np.ndarray, inp: np.ndarray):
+    """Recompute every (cell, input) pair's successors from the model: returns ``(ok, reason, sp, succ,
+    hull)``; ``succ`` local cells in CSR ``sp``; ``hull`` the closed world box (x0, x1, y0, y1)."""
+    part, grid = rb.part, rb.grid
+    n = len(loc)
+    ok = np.ones(n, dtype=bool)
+    reason = np.zeros(n, dtype=np.int64)
+    idx = np.stack([rb.i[loc], rb.j[loc]] + ([rb.k[loc]] if grid.ndim > 2 else []), axis=1)
+    park = (part.goal_kind == "park") & part.goal[loc] & (inp == part.park_input)
+    u = part.inputs[np.maximum(inp, 0)]
+    bounds = np.ones(n, dtype=bool)
+    for q, axis in enumerate(rb.robot.input_axes):
+        bounds &= (u[:, q] >= axis.min() - 1e-9) & (u[:, q] <= axis.max() + 1e-9)
+    bad = (inp < 0) | (inp >= len(part.inputs)) | ~bounds
+    ok &= ~bad
+    reason[bad] = 1
+    lo, hi = grid.cell_box(idx)
+    rlo, rhi = rb.robot.model.reach_box(lo, hi, u, rb.robot.sampling_time, rb.robot.disturbance, part.reach)
+    first = np.floor((rlo - grid.lower) / grid.eta).astype(np.int64)
+    last = np.maximum(np.ceil((rhi - grid.lower) / grid.eta).astype(np.int64) - 1, first)
+    if park.any():
+        zero = np.all(np.abs(part.inputs[part.park_input]) < 1e-12)
+        moved = rb.robot.model.post(rb.grid.cell_center(idx[park]), np.zeros((park.sum(), rb.robot.model.m)),
+                                    rb.robot.sampling_time)[:, :2] - rb.grid.cell_center(idx[park])[:, :2]
+        if not zero or np.abs(moved).max(initial=0.0) > 1e-12:
+            ok[park] = False
+            reason[park] = 6
+        first[park] = idx[park]
+        last[park] = idx[park]
+    if grid.ndim == 2:
+        first = np.concatenate([first, np.zeros((n, 1), np.int64)], axis=1)
+        last = np.concatenate([last, np.zeros((n, 1), np.int64)], axis=1)
+        cell_k = np.zeros(n, np.int64)
+    else:
+        cell_k = idx[:, 2]
+    outside = (first[:, 0] < 0) | (last[:, 0] >= rb.nx) | (first[:, 1] < 0) | (last[:, 1] >= rb.ny)
+    if not rb.periodic_k:
+        outside |= (first[:, 2] < 0) | (last[:, 2] >= rb.nk)
+    reason[ok & outside] = 2
+    ok &= ~outside
+    hx0 = np.minimum(first[:, 0], idx[:, 0])
+    hx1 = np.maximum(last[:, 0], idx[:, 0])
+    hy0 = np.minimum(first[:, 1], idx[:, 1])
+    hy1 = np.maximum(last[:, 1], idx[:, 1])
+    if part.intersample:
+        box = np.stack([hx0, hx1, hy0, hy1], axis=1)
+    else:
+        box = np.stack([first[:, 0], last[:, 0], first[:, 1], last[:, 1]], axis=1)
+    sp, succ, code = _enumerate(first, last, box, idx[:, :2], cell_k, ok, rb.obstacles, rb.local_of,
+                                rb.nx, rb.ny, rb.nk, rb.periodic_k)
+    bad = (code > 0) & ok
+    reason[bad] = code[bad]
+    ok &= code == 0
+    eta = grid.eta
+    hull = np.stack([grid.lower[0] + hx0 * eta[0], grid.lower[0] + (hx1 + 1) * eta[0],
+                     grid.lower[1] + hy0 * eta[1], grid.lower[1] + (hy1 + 1) * eta[1]], axis=1)
+    return ok, reason, sp, succ, hull
+
+
+@nb.njit(cache=True)
+def _enumerate(first, last, box, cell, cell_k, ok, obstacles, local_of, nx, ny, nk, periodic_k):
+    """Successor local cells of each pair (CSR) and a code: 3 obstacle, 4 successor outside the universe."""
+    n = first.shape[0]
+    sp = np.zeros(n + 1, dtype=np.int64)
+    code = np.zeros(n, dtype=np.int64)
+    for p in range(n):
+        count = 0
+        if ok[p]:
+            span = last[p, 2] - first[p, 2] + 1
+            if span > nk:
+                span = nk
+            count = (last[p, 0] - first[p, 0] + 1) * (last[p, 1] - first[p, 1] + 1) * span
+        sp[p + 1] = sp[p] + count
+    succ = np.full(sp[n], -1, dtype=np.int64)
+    for p in range(n):
+        if not ok[p]:
+            continue
+        if obstacles[cell[p, 0], cell[p, 1]]:
+            code[p] = 3
+            continue
+        blocked = False
+        for a in range(box[p, 0], box[p, 1] + 1):
+            for b in range(box[p, 2], box[p, 3] + 1):
+                if a < 0 or b < 0 or a >= nx or b >= ny or obstacles[a, b]:
+                    blocked = True
+        if blocked:
+            code[p] = 3
+            continue
+        span = last[p, 2] - first[p, 2] + 1
+        if span > nk:
+            span = nk
+        t = sp[p]
+        for a in range(first[p, 0], last[p, 0] + 1):
+            for b in range(first[p, 1], last[p, 1] + 1):
+                for s in range(span):
+                    kk = first[p, 2] + s
+                    if periodic_k:
+                        kk %= nk
+                    loc = local_of[(a * ny + b) * nk + kk]
+                    if loc < 0:
+                        code[p] = 4
+                    succ[t] = loc
+                    t += 1
+    return sp, succ, code
+
+
+def _unpack(jc: JointController, q: int) -> np.ndarray:
+    masks = np.ascontiguousarray(jc.robots[q].mask.astype("<u8"))
+    bits = np.unpackbits(masks.view(np.uint8), axis=1, bitorder="little")
+    nbx, nby = jc.block_shape
+    return bits.reshape(len(masks), nbx, -1)[:, :, :nby].astype(bool)
+
+
+def _pack(bits: np.ndarray, words: int) -> np.ndarray:
+    n, nbx, nby = bits.shape
+    full = np.zeros((n, nbx, words * 64), dtype=bool)
+    full[:, :, :nby] = bits
+    packed = np.packbits(full, axis=2, bitorder="little")
+    return np.ascontiguousarray(packed).view("<u8").reshape(n, nbx * words).astype(np.uint64)
+
+
+def _grow(bits: np.ndarray, axis: int, r: int) -> np.ndarray:
+    """OR of the 2r+1 shifts of a bool array along ``axis`` (blocks beyond the raster are empty)."""
+    if r <= 0:
+        return bits
+    out = bits.copy()
+    n = bits.shape[axis]
+    for s in range(1, min(r, n - 1) + 1):
+        lo = [slice(None)] * bits.ndim
+        hi = [slice(None)] * bits.ndim
+        lo[axis], hi[axis] = slice(s, None), slice(None, n - s)
+        out[tuple(lo)] |= bits[tuple(hi)]
+        out[tuple(hi)] |= bits[tuple(lo)]
+    return out
+
+
+@nb.njit(cache=True)
+def _check_masks(loc, sp, succ, blocks, masks, words):
+    """Index of the first pair whose hull blocks or successor masks escape its cell's mask (-1: none)."""
+    for p in range(loc.shape[0]):
+        row = masks[loc[p]]
+        for bx in range(blocks[p, 0], blocks[p, 1] + 1):
+            for by in range(blocks[p, 2], blocks[p, 3] + 1):
+                if not (row[bx * words + (by >> 6)] >> np.uint64(by & 63)) & np.uint64(1):
+                    return p
+        for t in range(sp[p], sp[p + 1]):
+            other = masks[succ[t]]
+            for w in range(row.shape[0]):
+                if other[w] & ~row[w]:
+                    return p
+    return -1
+
+
+@nb.njit(cache=True)
+def _coupled(a, la, b, lb, off, dil, dil_off, masks):
+    ra = dil_off[a, b] + la
+    rb = off[b] + lb
+    for w in range(masks.shape[1]):
+        if dil[ra, w] & masks[rb, w]:
+            return True
+    return False
+
+
+@nb.njit(cache=True)
+def _resolve(loc, off, n_loc, stride, dil, dil_off, masks, single, table_of, t_start, t_end, t_keys, t_value):
+    """The value the loader's rule gives a joint state (local cell per robot, -1 absent), -1 if none."""
+    n = loc.shape[0]
+    parent = np.arange(n)
+    for a in range(n):
+        if loc[a] < 0:
+            continue
+        for b in range(a + 1, n):
+            if loc[b] < 0:
+                continue
+            if _coupled(a, loc[a], b, loc[b], off, dil, dil_off, masks):
+                ra = a
+                while parent[ra] != ra:
+                    ra = parent[ra]
+                rb = b
+                while parent[rb] != rb:
+                    rb = parent[rb]
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+    worst = 0
+    for a in range(n):
+        if loc[a] < 0:
+            continue
+        ra = a
+        while parent[ra] != ra:
+            ra = parent[ra]
+        if ra != a:
+            continue
+        members = 0
+        only = -1
+        subset = 0
+        key = 0
+        for b in range(n):
+            rb = b
+            while parent[rb] != rb:
+                rb = parent[rb]
+            if loc[b] >= 0 and rb == a:
+                members += 1
+                only = b
+                subset |= 1 << b
+                key += loc[b] * stride[b]
+            else:
+                key += n_loc[b] * stride[b]
+        if members == 1:
+            v = single[off[only] + loc[only]]
+        else:
+            t = table_of[subset]
+            if t < 0:
+                return -1
+            lo = t_start[t]
+            hi = t_end[t]
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if t_keys[mid] < key:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if lo >= t_end[t] or t_keys[lo] != key:
+                return -1
+            v = t_value[lo]
+        if v < 0:
+            return -1
+        if v > worst:
+            worst = v
+    return worst
+
+
+@nb.njit(cache=True)
+def _check_rows(rows_loc, rows_pair, rows_value, off, n_loc, stride, centers, pair_sp, pair_succ, pair_hull,
+                pair_ok, d, marg, gamma, intersample, dil, dil_off, masks, single, table_of, t_start, t_end, t_keys,
+                t_value):
+    """First failing joint-table row and its reason code (-1, 0 if none): 1 value < 1, 2 inadmissible move,
+    3 too close now, 4 a successor pair breaks the corrected safety condition, 5 hulls too close,
+    6 a joint successor is not resolved, 7 a joint successor without a smaller value."""
+    nrow, n = rows_loc.shape
+    loc = np.empty(n, np.int64)
+    idx = np.zeros(n, np.int64)
+    # memo of resolved joint successors (a state is the successor of many rows)
+    cap = 1
+    while cap < 8 * nrow + 1024:
+        cap *= 2
+    memo_key = np.full(cap, -1, np.int64)
+    memo_val = np.zeros(cap, np.int64)
+    used = 0
+    for row in range(nrow):
+        v = rows_value[row]
+        if v < 1:
+            return row, 1
+        for a in range(n):
+            if rows_loc[row, a] >= 0 and not pair_ok[rows_pair[row, a]]:
+                return row, 2
+        for a in range(n):
+            if rows_loc[row, a] < 0:
+                continue
+            pa = rows_pair[row, a]
+            ga = off[a] + rows_loc[row, a]
+            for b in range(a + 1, n):
+                if rows_loc[row, b] < 0:
+                    continue
+                pb = rows_pair[row, b]
+                gb = off[b] + rows_loc[row, b]
+                h_now = max(abs(centers[ga, 0] - centers[gb, 0]), abs(centers[ga, 1] - centers[gb, 1])) \
+                    - marg[a, b] - d[a, b]
+                if h_now < 0:
+                    return row, 3
+                h_min = 1e300
+                for s in range(pair_sp[pa], pair_sp[pa + 1]):
+                    sa = off[a] + pair_succ[s]
+                    for t in range(pair_sp[pb], pair_sp[pb + 1]):
+                        sb = off[b] + pair_succ[t]
+                        h = max(abs(centers[sa, 0] - centers[sb, 0]), abs(centers[sa, 1] - centers[sb, 1])) \
+                            - marg[a, b] - d[a, b]
+                        if h < h_min:
+                            h_min = h
+                if h_min < 0 or h_min < (1.0 - gamma) * h_now:
+                    return row, 4
+                if intersample:
+                    gx = max(0.0, max(pair_hull[pb, 0] - pair_hull[pa, 1], pair_hull[pa, 0] - pair_hull[pb, 1]))
+                    gy = max(0.0, max(pair_hull[pb, 2] - pair_hull[pa, 3], pair_hull[pa, 2] - pair_hull[pb, 3]))
+                    if max(gx, gy) < d[a, b]:
+                        return row, 5
+        for a in range(n):
+            idx[a] = 0
+        while True:
+            for a in range(n):
+                if rows_loc[row, a] < 0:
+                    loc[a] = -1
+                else:
+                    loc[a] = pair_succ[pair_sp[rows_pair[row, a]] + idx[a]]
+            key = 0
+            for a in range(n):
+                key += (loc[a] if loc[a] >= 0 else n_loc[a]) * stride[a]
+            h = (key * 0x9E3779B1) & (cap - 1)
+            while memo_key[h] != -1 and memo_key[h] != key:
+                h = (h + 1) & (cap - 1)
+            if memo_key[h] == key:
+                w = memo_val[h]
+            else:
+                w = _resolve(loc, off, n_loc, stride, dil, dil_off, masks, single, table_of, t_start, t_end,
+                             t_keys, t_value)
+                if used < cap // 2:
+                    memo_key[h] = key
+                    memo_val[h] = w
+                    used += 1
+            if w < 0:
+                return row, 6
+            if w >= v:
+                return row, 7
+            a = n - 1
+            while a >= 0:
+                if rows_loc[row, a] >= 0:
+                    idx[a] += 1
+                    if idx[a] < pair_sp[rows_pair[row, a] + 1] - pair_sp[rows_pair[row, a]]:
+                        break
+                    idx[a] = 0
+                a -= 1
+            if a < 0:
+                break
+    return -1, 0
+
+
+_PAIR_REASONS = {1: "the input is not one of the robot's inputs or outside its bounds",
+                 2: "its successor box leaves the grid",
+                 3: "the cell, its successor box or their hull meets an obstacle",
+                 4: "a successor cell is outside the robot's universe (no table there)",
+                 6: "a park input must be the zero input of a model that stays put under it"}
+_ROW_REASONS = {1: "a joint state outside the target has a value below 1",
+                2: "a robot's stored input is not admissible there",
+                3: "two robots are already closer than d_ij + (eta_i + eta_j)/2 (Lemma 3.8, corrected)",
+                4: "a pair of successor cells breaks min dist_hat(x') >= (1 - gamma) dist_hat(x) "
+                   "(Definition 3.10, corrected: every successor)",
+                5: "the hulls of two robots' motion during the step are closer than d_ij",
+                6: "a joint successor has no entry in the controller",
+                7: "a joint successor does not have a smaller value"}
+
+
+def verify_joint(jc: JointController, occ_map, team=None, check_digest: bool = True) -> Verdict:
+    """Re-check every guarantee of a loaded joint controller on ``occ_map`` from scratch (see the module)."""
+    if jc.format != FORMAT:
+        return Verdict(False, 0, f"not a joint controller (format {jc.format!r})")
+    if check_digest and jc.map_digest != occ_map.digest:
+        return Verdict(False, 0, f"map digest mismatch: controller made for {jc.map_digest[:12]}, "
+                                 f"map is {occ_map.digest[:12]}")
+    n = len(jc.ids)
+    d = jc.d.copy()
+    gamma = jc.gamma
+    if team is not None:
+        for q, rid in enumerate(jc.ids):
+            if rid not in team.ids:
+                return Verdict(False, 0, f"robot {rid} is not in the team {team.ids}")
+            if not _same_robot(jc.robots[q].model, team.entry(rid).robot.source):
+                return Verdict(False, 0, f"robot {rid}: the controller was made for another robot configuration")
+        d = np.array([[0.0 if a == b else float(team.d_ij(a, b)) for b in jc.ids] for a in jc.ids])
+        gamma = float(team.gamma)
+    if not 0.0 < gamma <= 1.0:
+        return Verdict(False, 0, f"gamma must be in (0, 1], got {gamma}")
+    robots = [_Robot(part, occ_map) for part in jc.robots]
+    marg = np.array([[max(np.asarray(a.part.eta[:2]) + np.asarray(b.part.eta[:2])) / 2.0 for b in robots]
+                     for a in robots])
+
+    def fail(message, info=None):
+        return Verdict(False, 0, message, info)
+
+    # ---------------------------------------------------------------- every (cell, input) pair in use
+    used = [[] for _ in range(n)]
+    for q, rb in enumerate(robots):
+        part = rb.part
+        if len(part.value) != part.size or len(part.input) != part.size or len(part.goal) != part.size:
+            return fail(f"robot {jc.ids[q]}: per-cell arrays do not match its universe")
+        if np.any(np.diff(part.cells) <= 0):
+            return fail(f"robot {jc.ids[q]}: universe cells are not sorted and unique")
+        dom = np.nonzero(part.value >= 0)[0]
+        used[q].append(np.stack([dom, part.input[dom]], axis=1))
+    for tab in jc.tables:
+        for q in tab.robots:
+            loc = np.array([robots[q].local_of[c] if c >= 0 else -1 for c in tab.states[:, q]], dtype=np.int64)
+            if np.any(loc < 0):
+                return fail(f"table {tab.robots}: a state of robot {jc.ids[q]} is not in its universe")
+            used[q].append(np.stack([loc, tab.input[:, q].astype(np.int64)], axis=1))
+    pairs = []
+    for q, rb in enumerate(robots):
+        allp = np.unique(np.concatenate(used[q]), axis=0)
+        ok, reason, sp, succ, hull = _pair_successors(rb, allp[:, 0], allp[:, 1])
+        pairs.append((allp, ok, reason, sp, succ, hull))
+
+    def pair_index(q, loc, inp):
+        allp = pairs[q][0]
+        keys = allp[:, 0] * (len(robots[q].part.inputs) + 1) + allp[:, 1]
+        want = np.asarray(loc) * (len(robots[q].part.inputs) + 1) + np.asarray(inp)
+        return np.searchsorted(keys, want)
+
+    # --------------------------------------------------------------------------- each robot's own table
+    for q, rb in enumerate(robots):
+        part = rb.part
+        allp, ok, reason, sp, succ, hull = pairs[q]
+        dom = np.nonzero(part.value >= 0)[0]
+        if np.any(part.goal != (part.value == 0)):
+            bad = np.nonzero(part.goal != (part.value == 0))[0][0]
+            return fail(f"robot {jc.ids[q]}: goal cells and value-0 cells differ at cell {int(part.cells[bad])}")
+        pid = pair_index(q, dom, part.input[dom])
+        if np.any(~ok[pid]):
+            bad = int(np.argmax(~ok[pid]))
+            return fail(f"robot {jc.ids[q]}, cell {int(part.cells[dom[bad]])} (own table): "
+                        f"{_PAIR_REASONS.get(int(reason[pid[bad]]), 'inadmissible')}")
+        zero = dom[part.value[dom] == 0]
+        lo = np.stack([rb.center[zero, 0] - part.eta[0] / 2, rb.center[zero, 1] - part.eta[1] / 2], axis=1)
+        hi = lo + part.eta[:2]
+        xmin, xmax, ymin, ymax = part.target
+        inside = ((lo[:, 0] >= xmin - 1e-9) & (hi[:, 0] <= xmax + 1e-9) & (lo[:, 1] >= ymin - 1e-9)
+                  & (hi[:, 1] <= ymax + 1e-9))
+        if not inside.all():
+            return fail(f"robot {jc.ids[q]}: a goal cell is not inside its target box {part.target}")
+        for l, p in zip(dom, pid):
+            s = succ[sp[p]:sp[p + 1]]
+            v = part.value[l]
+            if v == 0:
+                if part.value[s].min() != 0 or part.value[s].max() != 0:
+                    return fail(f"robot {jc.ids[q]}, cell {int(part.cells[l])}: its hold input lets it leave "
+                                f"its goal set")
+            elif part.value[s].min() < 0 or part.value[s].max() >= v:
+                return fail(f"robot {jc.ids[q]}, cell {int(part.cells[l])}: a successor is outside its own "
+                            f"table's domain or has no smaller value")
+
+    # ------------------------------------------------------------------------------- joint table moves
+    for q in range(n):
+        allp, ok, reason, sp, succ, hull = pairs[q]
+        if not ok.all():
+            bad = int(np.argmax(~ok))
+            return fail(f"robot {jc.ids[q]}, cell {int(robots[q].part.cells[allp[bad, 0]])}, input "
+                        f"{int(allp[bad, 1])}: {_PAIR_REASONS.get(int(reason[bad]), 'inadmissible')}")
+
+    # ---------------------------------------------------------------------------------- future masks
+    nbx, nby = jc.block_shape
+    words = (nby + 63) // 64
+    bits = []
+    for q, rb in enumerate(robots):
+        part = rb.part
+        if part.mask.shape != (part.size, nbx * words):
+            return fail(f"robot {jc.ids[q]}: mask array has shape {part.mask.shape}, expected "
+                        f"{(part.size, nbx * words)}")
+        allp, ok, reason, sp, succ, hull = pairs[q]
+        bl = jc.block_lower
+        bs = jc.block_size
+        # blocks covering each hull; a hull edge on a block edge does not reach into the next block
+        blocks = np.stack([np.floor((hull[:, 0] - bl[0]) / bs[0] + 1e-9),
+                           np.ceil((hull[:, 1] - bl[0]) / bs[0] - 1e-9) - 1,
+                           np.floor((hull[:, 2] - bl[1]) / bs[1] + 1e-9),
+                           np.ceil((hull[:, 3] - bl[1]) / bs[1] - 1e-9) - 1], axis=1).astype(np.int64)
+        if (blocks[:, 0].min() < 0 or blocks[:, 2].min() < 0 or blocks[:, 1].max() >= nbx
+                or blocks[:, 3].max() >= nby):
+            return fail(f"robot {jc.ids[q]}: a move's hull lies outside the block raster")
+        p = _check_masks(allp[:, 0], sp, succ, blocks, part.mask, words)
+        if p >= 0:
+            return fail(f"robot {jc.ids[q]}, cell {int(part.cells[allp[p, 0]])}: its future mask misses part of "
+                        f"what it can sweep from there")
+        bits.append(_unpack(jc, q))
+    # dilation by each pair's d_ij, done here: blocks closer than d_ij to the mask (closed blocks); a robot
+    # alone in its group needs it only at its start cell (the decoupling check)
+    start = np.full(n, -1, dtype=np.int64)
+    for q, rb in enumerate(robots):
+        start[q] = rb.part.local(rb.part.flat_cell(rb.part.start))
+        if start[q] < 0:
+            return fail(f"robot {jc.ids[q]}: its start state is outside its universe")
+    dil_rows, dil_off, row, cache = [], np.zeros((n, n), dtype=np.int64), 0, {}
+    for a in range(n):
+        alone = int(np.sum(jc.groups == jc.groups[a])) == 1
+        for b in range(n):
+            if a == b:
+                continue
+            rx, ry = (int(math.ceil(d[a, b] / float(s) + 1e-9)) for s in jc.block_size)
+            if (a, rx, ry) not in cache:
+                if alone:
+                    grown = np.zeros_like(bits[a])
+                    grown[start[a]] = _grow(_grow(bits[a][start[a]: start[a] + 1], 1, rx), 2, ry)[0]
+                else:
+                    grown = _grow(_grow(bits[a], 1, rx), 2, ry)
+                dil_rows.append(_pack(grown, words))
+                cache[(a, rx, ry)] = row
+                row += robots[a].part.size
+            dil_off[a, b] = cache[(a, rx, ry)]
+    dil = np.concatenate(dil_rows) if dil_rows else np.zeros((0, nbx * words), np.uint64)
+    masks = np.concatenate([r.part.mask for r in robots]).astype(np.uint64)
+    n_loc = np.array([r.part.size for r in robots], dtype=np.int64)
+    off = np.concatenate([[0], np.cumsum(n_loc)[:-1]]).astype(np.int64)
+    stride = np.ones(n, dtype=np.int64)
+    for q in range(1, n):
+        stride[q] = stride[q - 1] * (n_loc[q - 1] + 1)
+    if not np.array_equal(stride, jc.key_strides):
+        return fail("key_strides do not match the universes")
+    single = np.concatenate([r.part.value for r in robots]).astype(np.int64)
+    centers = np.concatenate([r.center for r in robots])
+
+    # --------------------------------------------------------------------------------- joint tables
+    table_of = np.full(1 << n, -1, dtype=np.int64)
+    t_start, t_end, t_keys, t_value = [], [], [], []
+    pos = 0
+    for t, tab in enumerate(jc.tables):
+        mask_bits = sum(1 << q for q in tab.robots)
+        if len(tab.robots) < 2 or table_of[mask_bits] >= 0:
+            return fail(f"table {t}: a joint table needs two or more robots and one table per group")
+        table_of[mask_bits] = t
+        loc = np.full(tab.states.shape, -1, dtype=np.int64)
+        for q in tab.robots:
+            loc[:, q] = robots[q].local_of[tab.states[:, q]]
+        keys = (np.where(loc >= 0, loc, n_loc[None, :]) * stride[None, :]).sum(axis=1)
+        if not np.array_equal(keys, tab.keys) or np.any(np.diff(keys) <= 0):
+            return fail(f"table {tab.robots}: keys do not match its states or are not sorted")
+        t_start.append(pos)
+        pos += len(keys)
+        t_end.append(pos)
+        t_keys.append(keys)
+        t_value.append(tab.value.astype(np.int64))
+    t_start = np.asarray(t_start, dtype=np.int64)
+    t_end = np.asarray(t_end, dtype=np.int64)
+    t_keys = np.concatenate(t_keys) if t_keys else np.zeros(0, np.int64)
+    t_value = np.concatenate(t_value) if t_value else np.zeros(0, np.int64)
+    pair_off = np.concatenate([[0], np.cumsum([len(p[0]) for p in pairs])[:-1]]).astype(np.int64)
+    succ_off = np.concatenate([[0], np.cumsum([len(p[4]) for p in pairs])[:-1]]).astype(np.int64)
+    pair_sp = np.concatenate([p[3][:-1] + succ_off[q] for q, p in enumerate(pairs)] + [[sum(len(p[4]) for p in pairs)]])
+    pair_succ = np.concatenate([p[4] for p in pairs]).astype(np.int64)
+    pair_hull = np.concatenate([p[5] for p in pairs])
+    pair_ok = np.concatenate([p[1] for p in pairs])
+    checked = int(single.size)
+    for t, tab in enumerate(jc.tables):
+        loc = np.full(tab.states.shape, -1, dtype=np.int64)
+        pid = np.full(tab.states.shape, -1, dtype=np.int64)
+        for q in tab.robots:
+            loc[:, q] = robots[q].local_of[tab.states[:, q]]
+            pid[:, q] = pair_off[q] + pair_index(q, loc[:, q], tab.input[:, q].astype(np.int64))
+        bad, code = _check_rows(loc, pid, tab.value.astype(np.int64), off, n_loc, stride, centers,
+                                pair_sp.astype(np.int64), pair_succ, pair_hull, pair_ok, d, marg, float(gamma),
+                                bool(jc.intersample), dil, dil_off, masks, single, table_of, t_start, t_end,
+                                t_keys, t_value)
+        if bad >= 0:
+            state = {jc.ids[q]: int(tab.states[bad, q]) for q in tab.robots}
+            return fail(f"joint table {[jc.ids[q] for q in tab.robots]}, state {state} (value "
+                        f"{int(tab.value[bad])}): {_ROW_REASONS[int(code)]}",
+                        {"table": [jc.ids[q] for q in tab.robots], "cells": state, "value": int(tab.value[bad]),
+                         "reason": int(code)})
+        checked += len(tab.keys)
+
+    # ------------------------------------------------------------------ start states and decoupling
+    groups = sorted(set(jc.groups.tolist()))
+    for g in groups:
+        members = [q for q in range(n) if jc.groups[q] == g]
+        loc = np.where(np.isin(np.arange(n), members), start, -1)
+        if _resolve(loc, off, n_loc, stride, dil, dil_off, masks, single, table_of, t_start, t_end, t_keys,
+                    t_value) < 0:
+            return fail(f"group {[jc.ids[q] for q in members]}: its start state has no entry in the controller")
+        for a in members:
+            for b in range(n):
+                if jc.groups[b] != g and _coupled(a, start[a], b, start[b], off, dil, dil_off, masks):
+                    return fail(f"robots {jc.ids[a]} and {jc.ids[b]} are in different groups but their futures "
+                                f"come within d_ij = {d[a, b]:.3f} m")
+    return Verdict(True, checked, f"ok: {checked} states checked ({len(jc.tables)} joint tables, "
+                                  f"{sum(len(t.keys) for t in jc.tables)} joint states, groups "
+                                  f"{[[jc.ids[q] for q in range(n) if jc.groups[q] == g] for g in groups]})")
