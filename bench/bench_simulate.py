@@ -25,7 +25,7 @@ from symexp_cli.team import load_team  # noqa: E402
 
 WORLD = ROOT / "maps" / "arena_rooms" / "arena_rooms.yaml"
 TEAM = ROOT / "configs" / "teams" / "paper3.yaml"
-PLANNERS = ("frontier", "rrt")
+PLANNERS = ("symbolic", "frontier", "rrt")
 SEEDS = range(5)
 MAX_TIME_S = 600.0
 
@@ -38,7 +38,8 @@ def main():
         for planner in PLANNERS:
             run_episode(world, team, planner, prepare_episode_dir(Path(tmp) / f"warm_{planner}"), seed=99,
                         max_time=30.0)  # compile / load numba's cache
-            wall = sim_s = plan_s = 0.0
+            wall = sim_s = plan_s = synth_s = 0.0
+            slowest_round = 0.0
             episodes = []
             for seed in SEEDS:
                 t0 = time.perf_counter()
@@ -49,6 +50,9 @@ def main():
                 wall += dt
                 sim_s += m["exploration_time_s"]
                 plan_s += ep["timing"]["planning_wall_s"]
+                if planner == "symbolic":
+                    synth_s += sum(m["synthesis_s"])
+                    slowest_round = max([slowest_round] + m["synthesis_s"])
                 episodes.append({"seed": seed, "termination": m["termination"],
                                  "exploration_time_s": m["exploration_time_s"], "wall_s": round(dt, 4),
                                  "explored_fraction": m["explored_fraction"],
@@ -60,6 +64,10 @@ def main():
                 "wall_per_simulated_s": round(wall / sim_s, 6),
                 "planner_wall_per_simulated_s": round(plan_s / sim_s, 6),
                 "simulator_wall_per_simulated_s": round((wall - plan_s) / sim_s, 6),
+                "synthesis_share_of_wall": round(synth_s / wall, 4) if synth_s else None,
+                "slowest_round_synthesis_s": round(slowest_round, 4) if synth_s else None,
+                "target_symbolic_episode_s": 120.0 if planner == "symbolic" else None,
+                "slowest_episode_wall_s": max(e["wall_s"] for e in episodes),
                 "per_episode": episodes,
             })
             print(json.dumps({k: v for k, v in results[-1].items() if k != "per_episode"}), file=sys.stderr)

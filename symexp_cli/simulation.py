@@ -32,6 +32,7 @@ it)::
                        "planning_s": float, wall time this call spent planning (summed per round)
                        "synthesis_s": float, the synthesis part of it (summed per round)
                        "targets": {id: [xmin, xmax, ymin, ymax]}, current targets (drawn in episode.png)
+                       "termination": with done, why the planner stopped (default "complete")
                        "events": list of dicts, each written to events.jsonl (with t and step added;
                                  "type" defaults to "planner"), e.g. {"type": "synthesis_failure", ...}
 
@@ -81,7 +82,8 @@ executed motion (0 at contact); ``min_separation_m`` / ``min_separation_inf_m`` 
 distance of two robots, Euclidean / infinity norm; ``path_length_m`` per robot; ``rounds`` = distinct
 ``info["round"]`` values; ``synthesis_s`` / ``planning_s`` = per round, the sums of ``info["synthesis_s"]``
 / ``info["planning_s"]`` (``synthesis_s`` falls back to ``planning_s`` for a planner that does not report
-it); ``termination`` = complete | max_time | stalled.
+it); ``termination`` = complete | max_time | stalled, or the planner's own reason (``info["termination"]``
+with ``done``, e.g. the symbolic planner's no_joint_strategy).
 
 Everything random comes from ``numpy.random.SeedSequence(seed)`` and its children (dynamics, sensing, planner),
 so one seed gives the same trajectory, events and map; only wall-clock timing fields differ.
@@ -627,7 +629,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         planning_wall += dt_plan
         rec.planner_info(step, t, info or {}, dt_plan)
         if done:
-            termination = "complete"
+            termination = (info or {}).get("termination", "complete")
             break
         inputs, clipped = sim.saturate(inputs)
         if clipped:
