@@ -67,15 +67,20 @@ def write_npz(path, **arrays) -> None:
     write_bytes(path, buf.getvalue())
 
 
-def read_yaml(path) -> dict:
-    """Read a YAML mapping; any problem is an ``InputError`` naming the file."""
-    path = Path(path)
+def read_text(path) -> str:
+    """A UTF-8 text file; a missing or unreadable file is an ``InputError`` naming it."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError("file not found", path) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read: {exc}", path) from None
+
+
+def read_yaml(path) -> dict:
+    """Read a YAML mapping; any problem is an ``InputError`` naming the file."""
+    path = Path(path)
+    text = read_text(path)
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -89,12 +94,7 @@ def read_yaml(path) -> dict:
 
 def read_json(path) -> dict:
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read: {exc}", path) from None
+    text = read_text(path)
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

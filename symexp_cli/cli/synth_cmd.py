@@ -166,13 +166,7 @@ def verify(controller_path, map_path, team_path, as_json):
         except (KeyError, ValueError) as exc:
             raise InputError(f"joint controller file is missing or has a bad field: {exc}", controller_path) from None
         verdict = verify_joint(joint, load_map(map_path), load_team(team_path) if team_path else None)
-        if as_json:
-            emit_json({"ok": verdict.ok, "checked_cells": verdict.checked_cells, "message": verdict.message,
-                       "counterexample": verdict.counterexample})
-        if not verdict.ok:
-            raise SymexpFailure(f"{controller_path}: {verdict.message}")
-        if not as_json:
-            log(f"{controller_path}: {verdict.message}")
+        _report_verdict(controller_path, verdict, as_json)
         return
     if str(data.get("format", "")) != FORMAT:
         raise InputError(f"not a symexp reach controller (format {str(data.get('format'))!r})", controller_path)
@@ -181,7 +175,11 @@ def verify(controller_path, map_path, team_path, as_json):
     except (KeyError, ValueError) as exc:
         raise InputError(f"controller file is missing or has a bad field: {exc}", controller_path) from None
     occ_map = load_map(map_path)
-    verdict = verify_controller(ctrl, occ_map)
+    _report_verdict(controller_path, verify_controller(ctrl, occ_map), as_json)
+
+
+def _report_verdict(controller_path, verdict, as_json: bool) -> None:
+    """Print a verification verdict (one JSON line with --json) and exit 1 on a counterexample."""
     if as_json:
         emit_json({"ok": verdict.ok, "checked_cells": verdict.checked_cells, "message": verdict.message,
                    "counterexample": verdict.counterexample})
