@@ -90,6 +90,7 @@ from typing import Callable
 
 from .errors import InputError
 from .fileio import read_json, write_json
+from .team import parse_pose
 
 SWEEP_FORMAT = "symexp-sweep-1"
 DEFAULT_STALL_LIMIT_S = 300.0
@@ -214,21 +215,6 @@ def _whole(value, path, key, minimum=0) -> int:
     return int(value)
 
 
-def _pose(value, default_theta: float, path, key) -> tuple:
-    if not isinstance(value, (list, tuple)) or len(value) not in (2, 3):
-        raise InputError(f"expected [x, y] or [x, y, theta], got {value!r}", path, key)
-    out = []
-    for item in value:
-        if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
-            raise InputError(f"expected finite numbers, got {value!r}", path, key)
-        out.append(float(item))
-    if len(out) == 2:
-        out.append(float(default_theta))
-    if not -math.pi <= out[2] < math.pi:
-        out[2] = (out[2] + math.pi) % (2 * math.pi) - math.pi
-    return tuple(out)
-
-
 def _unknown_keys(data: dict, allowed, path, where: str) -> None:
     unknown = sorted(set(data) - set(allowed), key=str)
     if unknown:
@@ -342,7 +328,8 @@ def _start_sets(spec, world, team, path, key) -> list[StartSet]:
             for rid, value in raw.items():
                 if rid not in team.ids:
                     raise InputError(f"robot id {rid!r} is not in the team {team.ids}", path, f"{skey}.poses.{rid}")
-                poses[rid] = _pose(value, float(team.entry(rid).start[2]), path, f"{skey}.poses.{rid}")
+                poses[rid] = tuple(float(v) for v in parse_pose(value, path, f"{skey}.poses.{rid}",
+                                                              default_theta=float(team.entry(rid).start[2])))
             missing = [rid for rid in team.ids if rid not in poses]
             if missing:
                 raise InputError(f"no pose for robot(s) {missing}", path, f"{skey}.poses")

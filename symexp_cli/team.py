@@ -113,7 +113,7 @@ def _positive(data: dict, key: str, default, path, *, upper=None, integer=False)
     return int(value) if integer else float(value)
 
 
-def _pose(value, path, key, default_theta: float = 0.0) -> np.ndarray:
+def parse_pose(value, path, key, default_theta: float = 0.0) -> np.ndarray:
     """``[x, y]`` or ``[x, y, theta]`` -> ``(3,)`` float array, theta wrapped to ``[-pi, pi)``."""
     if not isinstance(value, (list, tuple)) or len(value) not in (2, 3):
         raise InputError(f"expected [x, y] or [x, y, theta], got {value!r}", path, key)
@@ -123,8 +123,9 @@ def _pose(value, path, key, default_theta: float = 0.0) -> np.ndarray:
             raise InputError(f"expected finite numbers, got {value!r}", path, key)
         out.append(float(item))
     if len(out) == 2:
-        out.append(default_theta)
-    out[2] = (out[2] + math.pi) % (2 * math.pi) - math.pi
+        out.append(float(default_theta))
+    if not -math.pi <= out[2] < math.pi:  # leave in-range headings bit for bit as written
+        out[2] = (out[2] + math.pi) % (2 * math.pi) - math.pi
     return np.asarray(out, dtype=float)
 
 
@@ -160,7 +161,7 @@ def team_from_dict(data: dict, path=None) -> Team:
         robot = load_robot(robot_path)
         if "start" not in spec:
             raise InputError("missing key", path, f"{key}.start")
-        start = _pose(spec["start"], path, f"{key}.start")
+        start = parse_pose(spec["start"], path, f"{key}.start")
         unknown = set(spec) - {"id", "robot", "start"}
         if unknown:
             raise InputError(f"unknown key(s) {sorted(unknown)}", path, f"{key}.{sorted(unknown)[0]}")
@@ -232,7 +233,7 @@ def load_poses(path, team: Team) -> dict[str, np.ndarray]:
     for rid, value in data.items():
         if rid not in team.ids:
             raise InputError(f"robot id {rid!r} is not in the team {team.ids}", path, str(rid))
-        poses[rid] = _pose(value, path, str(rid), default_theta=float(team.entry(rid).start[2]))
+        poses[rid] = parse_pose(value, path, str(rid), default_theta=float(team.entry(rid).start[2]))
     missing = [rid for rid in team.ids if rid not in poses]
     if missing:
         raise InputError(f"no pose for robot(s) {missing}", path)
