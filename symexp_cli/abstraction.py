@@ -12,8 +12,8 @@ Nothing here stores the transition relation. It is described by three small piec
   successors are a subset, so the winning domain and the values are exactly the same without it.
 
 A transition ``(cell, u)`` exists iff its successor box lies in the grid (else overflow) and meets no obstacle
-cell; with inter-sample safety (default, beyond the paper) the box hull of the cell and its successor box
-must be obstacle-free too, which covers the straight motion between two sampling instants.
+cell; with inter-sample safety (default, beyond the paper) the model's sweep box (``models.Model.sweep_box``:
+every state between two sampling instants, the arc of the unicycle included) must be obstacle-free too.
 """
 
 from __future__ import annotations
@@ -97,7 +97,8 @@ class Stencils:
     ``succ[k, u] = (ax, bx, ay, by, ak, bk)``: successors of ``(i, j, k)`` are cells ``i+ax..i+bx``,
     ``j+ay..j+by`` and headings ``k+ak..k+bk`` (wrapped; a range covering every heading is ``0..nk-1``).
     ``check[k, u] = (cx0, cx1, cy0, cy1)``: the position offsets that must be obstacle-free for the
-    transition to exist (the successor box, or its hull with the source cell under inter-sample safety).
+    transition to exist (the successor box; under inter-sample safety also the source cell and the cells of
+    the sweep box, so every position between the samples).
     """
 
     succ: np.ndarray
@@ -138,10 +139,14 @@ def successor_stencils(robot, grid: Grid, inputs: np.ndarray, intersample: bool 
             succ[full, 5] = nk - 1
     check = succ[:, :4].copy()
     if intersample:
-        check[:, 0] = np.minimum(check[:, 0], 0)
-        check[:, 2] = np.minimum(check[:, 2], 0)
-        check[:, 1] = np.maximum(check[:, 1], 0)
-        check[:, 3] = np.maximum(check[:, 3], 0)
+        # every position between the samples (the model's sweep box: for the arc model more than the hull of
+        # the cell and the successor box), and the successor box itself
+        slo, shi = robot.model.sweep_box(lo, hi, u_rep, robot.sampling_time, robot.disturbance)
+        for q in range(2):
+            first_q = np.floor(slo[:, q] / grid.eta[q]).astype(np.int64)
+            last_q = np.maximum(np.ceil(shi[:, q] / grid.eta[q]).astype(np.int64) - 1, first_q)
+            check[:, 2 * q] = np.minimum(np.minimum(check[:, 2 * q], first_q), 0)
+            check[:, 2 * q + 1] = np.maximum(np.maximum(check[:, 2 * q + 1], last_q), 0)
     return Stencils(succ=succ.reshape(nk, nu, 6).astype(np.int32), check=check.reshape(nk, nu, 4).astype(np.int32))
 
 

@@ -62,10 +62,18 @@ def scaled_range(scale: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.
 
 # ------------------------------------------------------------------------------------------------------- models
 class Model:
-    """Base class: a discrete-time robot model ``x+ = f(x, u) + w`` with translation structure.
+    """Base class: a sampled-data robot model ``x+ = f(x, u) + w`` with translation structure.
 
     Subclasses set ``name``, ``state_names``, ``input_names``, ``periodic`` (per state dimension) and implement
-    ``post``, ``reach_interval`` and ``growth_bound``. Arrays are batched: states ``(N, n)``, inputs ``(N, m)``.
+    ``post``, ``reach_interval``, ``growth_bound`` and ``motion``. Arrays are batched: states ``(N, n)``,
+    inputs ``(N, m)``.
+
+    **Between samples** (what ``motion`` and ``sweep_box`` are about): the input is held for the sampling
+    period and the state at time ``s`` in ``[0, tau]`` is ``phi(x, u, s) + (s / tau) w``, where ``phi`` is the
+    robot's continuous-time flow and ``w`` the disturbance of that step (``|w| <= disturbance`` componentwise):
+    the error of driving grows linearly over the step and is ``w`` at the next sample, consistent with
+    ``x+ = f(x, u) + w`` whenever ``f(x, u) = phi(x, u, tau)``. A robot given the zero input stays exactly
+    where it is (the disturbance models the error of driving; the simulator applies the same rule).
     """
 
     name: str = ""
@@ -85,6 +93,12 @@ class Model:
         """Nominal successor ``f(x, u)`` (no disturbance, headings not wrapped)."""
         raise NotImplementedError
 
+    def motion(self, x: np.ndarray, u: np.ndarray, tau: float, w: np.ndarray, fractions) -> np.ndarray:
+        """The physical robot's state at times ``s = g * tau`` of one sampling period, ``g`` in ``fractions``
+        (``(K,)`` in ``[0, 1]``), from the single state ``x`` ``(n,)`` under the held input ``u`` ``(m,)``
+        and the step's disturbance ``w`` ``(n,)``: ``(K, n)``, headings not wrapped (see the class)."""
+        raise NotImplementedError
+
     def reach_interval(self, lo, hi, u, tau):
         """Exact interval image of the box ``[lo, hi]`` under ``f(., u)``: ``(lo', hi')``."""
         raise NotImplementedError
@@ -99,9 +113,7 @@ class Model:
         ``method`` is ``interval`` (exact interval arithmetic, the default) or ``growth_bound`` (the classic
         centre-plus-radius bound of feedback refinement relations, Reissig et al. 2017).
         """
-        lo = np.atleast_2d(np.asarray(lo, dtype=float))
-        hi = np.atleast_2d(np.asarray(hi, dtype=float))
-        u = np.atleast_2d(np.asarray(u, dtype=float))
+        lo, hi, u = _batch(lo, hi, u)
         w = np.asarray(disturbance, dtype=float)
         if method == "interval":
             rlo, rhi = self.reach_interval(lo, hi, u, tau)
@@ -115,14 +127,150 @@ class Model:
             raise ValueError(f"unknown reach method {method!r}; expected one of {REACH_METHODS}")
         return rlo - w - OUTWARD_ROUNDING, rhi + w + OUTWARD_ROUNDING
 
+    def sweep_box(self, lo, hi, u, tau, disturbance):
+        """Box containing every intermediate state ``phi(x, u, s) + (s / tau) w``, ``s`` in ``[0, tau]``, for
+        every ``x`` in ``[lo, hi]`` and ``|w| <= disturbance`` (the motion between two samples).
+
+        Models whose flow is a straight segment (``phi(x, u, s) = x + (s / tau) (f(x, u) - x)``) use this
+        default: the state at ``s`` is ``x + (s / tau) (f(x, u) + w - x)``, a convex combination of ``x``
+        (in the cell) and ``f(x, u) + w`` (in the reach box), so it lies in the box hull of the two.
+        """
+        lo, hi, u = _batch(lo, hi, u)
+        rlo, rhi = self.reach_box(lo, hi, u, tau, disturbance, "interval")
+        return np.minimum(lo, rlo), np.maximum(hi, rhi)
+
+
+def _batch(lo, hi, u):
+    return (np.atleast_2d(np.asarray(lo, dtype=float)), np.atleast_2d(np.asarray(hi, dtype=float)),
+            np.atleast_2d(np.asarray(u, dtype=float)))
+
+
+def chord_length(v, omega, s):
+    """Signed chord of the arc driven in time ``s`` at speed ``v``, turn rate ``omega``:
+    ``v s sinc(omega s / 2)`` (``sinc(a) = sin(a) / a``, 1 at 0)."""
+    return v * s * np.sinc(omega * s / (2.0 * math.pi))
+
+
+# The sweep box of the arc model splits the sampling period into this many equal pieces; the slack of the
+# bound shrinks with the piece length (see ``Unicycle.sweep_box``).
+SWEEP_PIECES = 8
+
 
 class Unicycle(Model):
-    """Differential drive (the paper's R1): ``x+ = x + tau v cos(th)``, ``y+ = y + tau v sin(th)``, ``th+ = th + tau w``."""
+    """Differential drive (the paper's R1), sampled exactly: the input ``(v, omega)`` is held for ``tau`` and
+    the robot drives the arc ``x(s) = x + c(s) cos(th + omega s / 2)``, ``y(s) = y + c(s) sin(th + omega s / 2)``,
+    ``th(s) = th + omega s`` with the chord ``c(s) = v s sinc(omega s / 2)``; ``f(x, u)`` is the arc's end
+    point (``s = tau``). At ``omega = 0`` this is the straight segment of the Euler map ``UnicycleEuler``.
+
+    Translation structure holds: the position update ``c(tau) (cos, sin)(th + omega tau / 2)`` depends on the
+    heading and the input only, so the reach box of a cell is the cell shifted by an offset box.
+    """
 
     name = "unicycle"
     state_names = ("x", "y", "theta")
     input_names = ("v", "omega")
     periodic = (False, False, True)
+
+    def post(self, x, u, tau):
+        x = np.atleast_2d(x)
+        u = np.atleast_2d(u)
+        v, om = u[:, 0], u[:, 1]
+        th = x[:, 2]
+        c = chord_length(v, om, tau)
+        mid = th + 0.5 * tau * om
+        return np.stack([x[:, 0] + c * np.cos(mid), x[:, 1] + c * np.sin(mid), th + tau * om], axis=1)
+
+    def motion(self, x, u, tau, w, fractions):
+        s = tau * np.asarray(fractions, dtype=float)
+        v, om = float(u[0]), float(u[1])
+        c = chord_length(v, om, s)
+        mid = x[2] + 0.5 * om * s
+        g = (s / tau)[:, None]
+        return np.stack([x[0] + c * np.cos(mid), x[1] + c * np.sin(mid), x[2] + om * s], axis=1) + g * w[None, :]
+
+    def reach_interval(self, lo, hi, u, tau):
+        # The chord is one number per input; the heading interval is shifted by omega tau / 2.
+        v, om = u[:, 0], u[:, 1]
+        c = chord_length(v, om, tau)
+        shift = 0.5 * tau * om
+        cmin, cmax = cos_range(lo[:, 2] + shift, hi[:, 2] + shift)
+        smin, smax = sin_range(lo[:, 2] + shift, hi[:, 2] + shift)
+        dx_lo, dx_hi = scaled_range(c, cmin, cmax)
+        dy_lo, dy_hi = scaled_range(c, smin, smax)
+        rlo = np.stack([lo[:, 0] + dx_lo, lo[:, 1] + dy_lo, lo[:, 2] + tau * om], axis=1)
+        rhi = np.stack([hi[:, 0] + dx_hi, hi[:, 1] + dy_hi, hi[:, 2] + tau * om], axis=1)
+        return rlo, rhi
+
+    def growth_bound(self, radius, u, tau):
+        # d(x+)/d(th) = -c sin(th + omega tau / 2), |.| <= |c|; positions enter with slope 1.
+        chord = np.abs(chord_length(u[:, 0], u[:, 1], tau))
+        return np.stack([radius[:, 0] + chord * radius[:, 2], radius[:, 1] + chord * radius[:, 2], radius[:, 2]],
+                        axis=1)
+
+    def sweep_box(self, lo, hi, u, tau, disturbance):
+        """Box containing the arc between two samples, disturbance included (see ``Model``).
+
+        The box hull of the cell and the reach box is *not* enough: when the heading crosses an axis
+        direction during the step, the arc bulges beyond both end points (by up to ``R (1 - cos a)``, ``R =
+        |v / omega|``, ``a`` half the turn).
+
+        Proof of the bound used. Split ``[0, tau]`` into pieces ``[s_j, s_j+1]`` of length ``h``. For ``s`` in a
+        piece and a state ``x`` of the cell with heading ``th`` in ``[th_lo, th_hi]``, the position is
+
+            p(s) = p + D(s_j) + (D(s) - D(s_j)) + (s / tau) w_p,   D(s) = integral_0^s v (cos, sin)(th + omega t) dt.
+
+        (1) ``p`` lies in the cell. (2) ``D(s_j) = c(s_j) (cos, sin)(th + omega s_j / 2)``, whose range over the
+        heading interval is computed exactly as in ``reach_interval`` (chord constant, heading interval
+        shifted). (3) ``D(s) - D(s_j)`` is the integral over ``[s_j, s]`` of ``v cos(phi)`` with ``phi`` in the
+        interval ``Phi_j = th_lo + omega [s_j, s_j+1] .. th_hi + omega [s_j, s_j+1]``, so by the mean value
+        theorem it equals ``(s - s_j) q`` with ``q`` in ``[a, b]``, the exact range of ``v cos`` over ``Phi_j``,
+        hence lies in ``[min(0, h a), max(0, h b)]`` (the same for ``sin``). (4) ``(s / tau) w_p`` lies in
+        ``(s_j+1 / tau) [-W, W]``. The sum of the four boxes contains ``p(s)``; the union over pieces is
+        their hull. The heading ``th + omega s + (s / tau) w_th`` is bounded the same way. Upper bounds are
+        suprema that are not attained (the cell is half-open), so the half-open cell rule applies, and the
+        box is rounded outward like every reach box. Piece 0 contains the cell and the last piece contains
+        the reach box, so the sweep box also contains their hull.
+        """
+        lo, hi, u = _batch(lo, hi, u)
+        W = np.broadcast_to(np.asarray(disturbance, dtype=float), (self.n,))
+        v, om = u[:, 0], u[:, 1]
+        h = tau / SWEEP_PIECES
+        slo = np.full(lo.shape, np.inf)
+        shi = np.full(hi.shape, -np.inf)
+        for j in range(SWEEP_PIECES):
+            s0, s1 = j * h, (j + 1) * h
+            c = chord_length(v, om, s0)
+            shift = 0.5 * s0 * om
+            cmin, cmax = cos_range(lo[:, 2] + shift, hi[:, 2] + shift)
+            smin, smax = sin_range(lo[:, 2] + shift, hi[:, 2] + shift)
+            dx0 = scaled_range(c, cmin, cmax)
+            dy0 = scaled_range(c, smin, smax)
+            turn_lo = np.minimum(om * s0, om * s1)
+            turn_hi = np.maximum(om * s0, om * s1)
+            cmin, cmax = cos_range(lo[:, 2] + turn_lo, hi[:, 2] + turn_hi)
+            smin, smax = sin_range(lo[:, 2] + turn_lo, hi[:, 2] + turn_hi)
+            ax, bx = scaled_range(v, cmin, cmax)
+            ay, by = scaled_range(v, smin, smax)
+            grow = (s1 / tau) * W
+            plo = np.stack([lo[:, 0] + dx0[0] + np.minimum(0.0, h * ax) - grow[0],
+                            lo[:, 1] + dy0[0] + np.minimum(0.0, h * ay) - grow[1],
+                            lo[:, 2] + turn_lo - grow[2]], axis=1)
+            phi = np.stack([hi[:, 0] + dx0[1] + np.maximum(0.0, h * bx) + grow[0],
+                            hi[:, 1] + dy0[1] + np.maximum(0.0, h * by) + grow[1],
+                            hi[:, 2] + turn_hi + grow[2]], axis=1)
+            slo = np.minimum(slo, plo)
+            shi = np.maximum(shi, phi)
+        return slo - OUTWARD_ROUNDING, shi + OUTWARD_ROUNDING
+
+
+class UnicycleEuler(Unicycle):
+    """The paper's R1 model as printed, the Euler map ``x+ = x + tau v cos(th)``, ``y+ = y + tau v sin(th)``,
+    ``th+ = th + tau w``. Kept for comparison only: the physical robot (``motion``, what the simulator
+    integrates) follows arcs, which leave these reach boxes by up to about ``v tau^2 |omega| / 2`` per axis
+    (1.2 cm for R1), more than its disturbance bound. Its sweep box is the straight-segment hull of the
+    paper's sampling-instant model, not a bound on the arc."""
+
+    name = "unicycle_euler"
 
     def post(self, x, u, tau):
         x = np.atleast_2d(x)
@@ -144,11 +292,15 @@ class Unicycle(Model):
     def growth_bound(self, radius, u, tau):
         # Jacobian bound over the whole space: d(x+)/d(th) = -tau v sin(th), |.| <= tau |v|.
         speed = tau * np.abs(u[:, 0])
-        return np.stack([radius[:, 0] + speed * radius[:, 2], radius[:, 1] + speed * radius[:, 2], radius[:, 2]], axis=1)
+        return np.stack([radius[:, 0] + speed * radius[:, 2], radius[:, 1] + speed * radius[:, 2], radius[:, 2]],
+                        axis=1)
+
+    sweep_box = Model.sweep_box
 
 
 class Omni(Model):
-    """Omnidirectional robot (the paper's R2, R3): ``x+ = x + tau vx``, ``y+ = y + tau vy``."""
+    """Omnidirectional robot (the paper's R2, R3): ``x+ = x + tau vx``, ``y+ = y + tau vy`` (exact: the
+    velocity is held, so the robot moves along the straight segment)."""
 
     name = "omni"
     state_names = ("x", "y")
@@ -158,6 +310,10 @@ class Omni(Model):
     def post(self, x, u, tau):
         return np.atleast_2d(x) + tau * np.atleast_2d(u)
 
+    def motion(self, x, u, tau, w, fractions):
+        g = np.asarray(fractions, dtype=float)[:, None]
+        return x[None, :] + g * (tau * np.asarray(u, dtype=float)[None, :] + w[None, :])
+
     def reach_interval(self, lo, hi, u, tau):
         return lo + tau * u, hi + tau * u
 
@@ -165,15 +321,29 @@ class Omni(Model):
         return np.broadcast_to(radius, (max(len(radius), len(u)), 2)).copy()
 
 
-MODELS: dict[str, type[Model]] = {cls.name: cls for cls in (Unicycle, Omni)}
+MODELS: dict[str, type[Model]] = {cls.name: cls for cls in (Unicycle, UnicycleEuler, Omni)}
 
 
 # ------------------------------------------------------------------------------------------------------ configs
+NOISE_MODELS = ("uniform", "gaussian")
+
+
 @dataclass(frozen=True)
 class SensorConfig:
+    """A 2D lidar (``sensing``): ``range`` (m), ``beams`` per scan, and its range noise.
+
+    ``noise`` is the *bound* (m) on the range error: every measured hit range lies within ``noise`` of the
+    true one, which is what lets the map update stay sound (``sensing.update_map``). ``noise_model`` says how
+    the error is drawn in simulation: ``uniform`` in ``[-noise, noise]``, or ``gaussian`` with standard
+    deviation ``noise_std`` truncated (redrawn) at the bound. In the robot file ``sensor.noise`` is either a
+    number (the bound, uniform) or ``{model: uniform, bound: B}`` / ``{model: gaussian, std: S, bound: B}``.
+    """
+
     range: float = 8.0
     beams: int = 360
     noise: float = 0.0
+    noise_model: str = "uniform"
+    noise_std: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -327,11 +497,34 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
     if not isinstance(sensor_spec, dict):
         raise InputError("expected a mapping {range, beams, noise}", path, "sensor")
     sensor_spec = {"range": 8.0, "beams": 360, "noise": 0.0, **sensor_spec}
+    noise = sensor_spec["noise"]
+    if isinstance(noise, dict):
+        noise_model = noise.get("model", "uniform")
+        if noise_model not in NOISE_MODELS:
+            raise InputError(f"unknown noise model {noise_model!r}; expected one of {list(NOISE_MODELS)}", path,
+                             "sensor.noise.model")
+        unknown = set(noise) - {"model", "bound", "std"}
+        if unknown:
+            raise InputError(f"unknown key(s) {sorted(unknown)}", path, "sensor.noise")
+        bound = _number(noise, "bound", path, nonnegative=True, prefix="sensor.noise.")
+        std = 0.0
+        if noise_model == "gaussian":
+            std = _number(noise, "std", path, positive=True, prefix="sensor.noise.")
+            if bound <= 0:
+                raise InputError("a gaussian noise needs a bound > 0 (it is truncated there)", path,
+                                 "sensor.noise.bound")
+        elif "std" in noise:
+            raise InputError("std only applies to the gaussian noise model", path, "sensor.noise.std")
+    else:
+        noise_model, std = "uniform", 0.0
+        bound = _number(sensor_spec, "noise", path, nonnegative=True, prefix="sensor.")
     sensor = SensorConfig(
         range=_number(sensor_spec, "range", path, positive=True, prefix="sensor."),
         beams=int(_number(sensor_spec, "beams", path, positive=True, prefix="sensor.")),
-        noise=_number(sensor_spec, "noise", path, nonnegative=True, prefix="sensor."),
+        noise=bound, noise_model=noise_model, noise_std=std,
     )
+    if sensor.noise >= sensor.range:
+        raise InputError("the noise bound must be smaller than the range", path, "sensor.noise")
     source = json.loads(json.dumps(data, default=str))
     return RobotConfig(model=model, radius=radius, eta=eta, lower=lower, upper=upper, periodic=tuple(periodic),
                        input_axes=tuple(axes), disturbance=disturbance, sampling_time=tau, reach=reach,

@@ -43,11 +43,15 @@ the modules in ``PLANNER_MODULES`` first, so a module registering planners at im
 
 The step
 --------
-All robots share one sampling time ``tau``. From pose ``p_k`` a robot's proposed pose is
-``post(p_k, u_k, tau) + w_k`` (``w_k`` uniform in ``[-disturbance, disturbance]``, headings wrapped to
-[-pi, pi)); the disturbance models the error of driving, so a robot given the zero input (at rest) stays
-exactly where it is (the composition's "park" goal relies on this); between samples positions move along the straight segment, evaluated at ``substeps`` points
-(more when a step is longer than half a map cell). A robot whose footprint (disc of its radius) would overlap
+All robots share one sampling time ``tau``. Robots move with their true continuous-time dynamics
+(``models.Model.motion``): the input is held for the period, a unicycle drives the exact arc (whatever model
+its controller was synthesized with: ``unicycle_euler`` is only the paper's approximation of the same robot),
+an omni robot the straight segment, and the disturbance ``w_k`` (uniform in ``[-disturbance, disturbance]``,
+or at its bound with ``extreme``) grows linearly over the period, ``(s / tau) w_k`` at time ``s``, so the pose
+at the next sample is the flow's end point plus ``w_k`` (headings wrapped to [-pi, pi)). The disturbance
+models the error of driving, so a robot given the zero input (at rest) stays exactly where it is (the
+composition's "park" goal relies on this). Contacts are checked along the true path (the arc, not its
+chord), at ``substeps`` points (more when a step is longer than half a map cell). A robot whose footprint (disc of its radius) would overlap
 a true obstacle (occupied or unknown cell of the true map, or outside it) or another robot's footprint
 (centre distance < r_i + r_j) stops where the contact begins (bisection, to 1e-4 of the step); its heading
 still turns (a disc's footprint does not depend on it). Contacts are counted once per contact event: a new
@@ -375,57 +379,87 @@ class Simulator:
 
     # --------------------------------------------------------------------------------------- step
     def propose(self, inputs) -> np.ndarray:
-        """Proposed poses ``(N, 3)`` after one period: true dynamics plus a uniform disturbance (drawn for
-        every robot, in team order, every step, so the random stream does not depend on contacts)."""
+        """Proposed poses ``(N, 3)`` after one period: the true continuous-time motion plus the disturbance
+        (``motion`` at the end of the period). Draws the disturbances and keeps them (``self.step_w``)."""
+        self._draw(inputs)
         proposed = self.poses.copy()
         for i, robot in enumerate(self.robots):
-            n = robot.model.n
-            x = self.poses[i, :n][None, :]
-            u = np.asarray(inputs[i], dtype=float)
-            nxt = robot.model.post(x, u[None, :], self.tau)[0]
-            w = self.dynamics_rng.uniform(-robot.disturbance, robot.disturbance)
-            if self.extreme:  # every component at its bound, a random sign each
-                w = np.where(w < 0, -robot.disturbance, robot.disturbance)
-            if np.any(u != 0.0):  # the disturbance models the error of driving: a robot at rest stays put
-                nxt = nxt + w
-            proposed[i, :n] = nxt
+            proposed[i, :robot.model.n] = self._motion(i, np.array([1.0]))[0]
         proposed[:, 2] = (proposed[:, 2] + math.pi) % (2 * math.pi) - math.pi
         return proposed
 
+    def _draw(self, inputs) -> None:
+        """This period's inputs and disturbances, drawn for every robot in team order every step (so the
+        random stream does not depend on contacts); a robot given the zero input gets none (it stays put)."""
+        self.step_start = self.poses.copy()
+        self.step_u, self.step_w = [], []
+        for robot, u in zip(self.robots, inputs):
+            u = np.asarray(u, dtype=float).reshape(-1)
+            w = self.dynamics_rng.uniform(-robot.disturbance, robot.disturbance)
+            if self.extreme:  # every component at its bound, a random sign each
+                w = np.where(w < 0, -robot.disturbance, robot.disturbance)
+            if not np.any(u != 0.0):  # the disturbance models the error of driving: a robot at rest stays put
+                w = np.zeros_like(w)
+            self.step_u.append(u)
+            self.step_w.append(np.asarray(w, dtype=float))
+
+    def _motion(self, i: int, fractions) -> np.ndarray:
+        """Robot i's state ``(K, n)`` at fractions ``g`` of the current period: the model's continuous-time
+        motion (the exact arc for a unicycle) with the disturbance growing linearly, ``g * w``
+        (``models.Model``); the zero input keeps the robot exactly where it is."""
+        robot = self.robots[i]
+        n = robot.model.n
+        x0 = self.step_start[i, :n]
+        g = np.atleast_1d(np.asarray(fractions, dtype=float))
+        if not np.any(self.step_u[i] != 0.0):
+            return np.repeat(x0[None, :], len(g), axis=0)
+        return robot.model.motion(x0, self.step_u[i], self.tau, self.step_w[i], g)
+
+    def _position(self, i: int, g) -> np.ndarray:
+        """Robot i's position ``(K, 2)`` at fractions ``g`` (array) of the current period."""
+        return self._motion(i, g)[:, :2]
+
     def step(self, inputs) -> StepOutcome:
-        """Advance every robot one sampling period with ``inputs`` (already saturated), resolving contacts."""
+        """Advance every robot one sampling period with ``inputs`` (already saturated), resolving contacts
+        along the true motion (arcs, not chords)."""
         p0 = self.poses[:, :2].copy()
         proposed = self.propose(inputs)
-        delta = proposed[:, :2] - p0
         n = len(self.ids)
-        longest = float(np.sqrt((delta ** 2).sum(axis=1)).max()) if n else 0.0
+        # path length per robot, from a fine polyline of the motion (sets the substep count)
+        fine = np.linspace(0.0, 1.0, 33)
+        tracks = [self._position(i, fine) for i in range(n)]
+        reach = np.array([float(np.sqrt((np.diff(t, axis=0) ** 2).sum(axis=1)).sum()) for t in tracks])
+        moving = np.array([float(np.abs(t - t[0]).max()) > 0.0 for t in tracks], dtype=bool)
+        longest = float(reach.max()) if n else 0.0
         k = max(self.substeps, int(math.ceil(longest / (0.5 * self.world.resolution))))
         fractions = np.arange(1, k + 1) / k
 
-        # Robot-obstacle: the first contact along each robot's own segment.
+        # Robot-obstacle: the first contact along each robot's own path.
         contact = np.full(n, np.inf)
         for i in range(n):
-            if not np.any(delta[i]):
+            if not moving[i]:
                 continue
-            d = self.distance(p0[i] + fractions[:, None] * delta[i])
+            d = self.distance(self._position(i, fractions))
             bad = np.nonzero(d < self.radii[i])[0]
             if len(bad):
                 s = bad[0]
                 lo = fractions[s - 1] if s > 0 else 0.0
-                contact[i] = self._bisect(lambda g, i=i: self.distance(p0[i] + g * delta[i])[0] >= self.radii[i],
-                                          lo, fractions[s])
+                contact[i] = self._bisect(
+                    lambda g, i=i: self.distance(self._position(i, [g]))[0] >= self.radii[i], lo, fractions[s])
         stop = np.minimum(contact, 1.0)
+
+        def at(i, g):
+            return self._position(i, [min(g, stop[i])])[0]
 
         # Robot-robot: walk the substeps; stop both members of an overlapping pair where contact begins.
         blocked_pairs = set()
-        reach = np.sqrt((delta ** 2).sum(axis=1))
         pairs = [(a, b) for a in range(n) for b in range(a + 1, n)
                  if np.linalg.norm(p0[a] - p0[b]) < self.radii[a] + self.radii[b] + reach[a] + reach[b] + 1e-9]
         if pairs:
             f_prev = 0.0
             for f in fractions:
                 for _ in range(4 * n * n):
-                    pos = p0 + np.minimum(f, stop)[:, None] * delta
+                    pos = np.array([at(i, f) for i in range(n)])
                     hit = next(((a, b) for a, b in pairs
                                 if np.linalg.norm(pos[a] - pos[b]) < self.radii[a] + self.radii[b]), None)
                     if hit is None:
@@ -433,9 +467,7 @@ class Simulator:
                     a, b = hit
 
                     def apart(g, a=a, b=b):
-                        pa = p0[a] + min(g, stop[a]) * delta[a]
-                        pb = p0[b] + min(g, stop[b]) * delta[b]
-                        return np.linalg.norm(pa - pb) >= self.radii[a] + self.radii[b]
+                        return np.linalg.norm(at(a, g) - at(b, g)) >= self.radii[a] + self.radii[b]
 
                     g = self._bisect(apart, f_prev, f)
                     stop[a] = min(stop[a], g)
@@ -447,12 +479,12 @@ class Simulator:
 
         blocked_obstacle = np.isfinite(contact) & (stop >= contact)
         new = proposed.copy()
-        new[:, :2] = p0 + stop[:, None] * delta
+        new[:, :2] = np.array([at(i, 1.0) for i in range(n)]).reshape(n, 2)
         displacement = stop * reach
         self.poses = new
 
         # Independent monitor along the executed motion.
-        pos = p0[None, :, :] + np.minimum(fractions[:, None], stop[None, :])[:, :, None] * delta[None, :, :]
+        pos = np.stack([self._position(i, np.minimum(fractions, stop[i])) for i in range(n)], axis=1)
         flat = pos.reshape(-1, 2)
         clear = self.monitor.distance(flat).reshape(k, n) - self.radii[None, :]
         out = StepOutcome(poses=new.copy(), displacement=displacement, blocked_obstacle=blocked_obstacle,

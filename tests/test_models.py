@@ -26,20 +26,25 @@ def _robot(name, **overrides):
 
 
 def _true_successor(robot, x, u, w):
-    """The real dynamics written out by hand (not the model class): f(x, u) + w."""
+    """The real dynamics written out by hand (not the model class): the exact arc of a differential drive
+    that holds (v, omega) for tau, integrated in closed form (x + (v / omega) (sin(th + omega tau) - sin th),
+    a straight line at omega = 0), plus w; for the omni robot x + tau u + w."""
     tau = robot.sampling_time
     if robot.model.name == "unicycle":
-        return np.stack([x[:, 0] + tau * u[:, 0] * np.cos(x[:, 2]) + w[:, 0],
-                         x[:, 1] + tau * u[:, 0] * np.sin(x[:, 2]) + w[:, 1],
-                         x[:, 2] + tau * u[:, 1] + w[:, 2]], axis=1)
+        v, om, th = u[:, 0], u[:, 1], x[:, 2]
+        turning = om != 0.0
+        r = np.where(turning, v / np.where(turning, om, 1.0), 0.0)
+        dx = np.where(turning, r * (np.sin(th + om * tau) - np.sin(th)), tau * v * np.cos(th))
+        dy = np.where(turning, r * (np.cos(th) - np.cos(th + om * tau)), tau * v * np.sin(th))
+        return np.stack([x[:, 0] + dx + w[:, 0], x[:, 1] + dy + w[:, 1], th + om * tau + w[:, 2]], axis=1)
     return x + tau * u + w
 
 
 @pytest.mark.parametrize("name", sorted(ROBOTS))
 @pytest.mark.parametrize("method", ["interval", "growth_bound"])
 def test_reach_box_contains_every_sampled_successor(name, method):
-    """10^6 random (cell, input, disturbance, point) samples: every successor lies in the reach box and in
-    the cells the half-open rule assigns to it. Zero escapes."""
+    """10^6 random (cell, input, disturbance, point) samples of the true dynamics (exact arcs for R1): every
+    successor lies in the reach box and in the cells the half-open rule assigns to it. Zero escapes."""
     robot = _robot(name, disturbance=np.full(2 if name != "r1_unicycle" else 3, 0.01))
     rng = np.random.default_rng(1234)
     n = robot.model.n

@@ -1,5 +1,7 @@
 # The paper's R1: a TurtleBot3-size differential-drive robot (section IV-A).
-# x+ = x + tau v cos(theta), y+ = y + tau v sin(theta), theta+ = theta + tau omega, plus a bounded disturbance.
+# Sampled exactly: (v, omega) held for tau, the robot drives an arc with chord v tau sinc(omega tau / 2) at
+# heading theta + omega tau / 2, theta+ = theta + tau omega, plus a bounded disturbance (model unicycle_euler is
+# the paper's Euler map x+ = x + tau v cos(theta), kept for comparison).
 model: unicycle
 radius: 0.113            # circumscribed radius of the footprint, m (TurtleBot3 Burger: 105 mm x 89 mm half-extents)
 # State quantization: x, y in m; theta = 2*pi/63 rad. 0.05 m rather than 0.1 m because a cell only makes
@@ -14,4 +16,5 @@ inputs:
 disturbance: [0.005, 0.005, 0.002]   # bound on the additive model error per step (m, m, rad)
 sampling_time: 1.0       # s; the paper's step model is the tau = 1 discretization
 reach: interval          # interval | growth_bound
+# noise: the bound (m) on the range error (uniform within it), or {model: gaussian, std: S, bound: B}
 sensor: {range: 8.0, beams: 360, noise: 0.0}   # RPLIDAR A2-class 360-degree lidar
