@@ -1,14 +1,18 @@
 """Independent re-check of a joint controller file (DESIGN section 4; paper Lemmas 3.8, 3.11, Theorem 3.13).
 
-Shares no code with ``composition``: it reads the file through the numpy-only loader ``joint`` (whose
-lookup rule is what a robot executes) and recomputes everything else from the robot models (the reach box of
-``models``), the grid cell rule and the map (``verify.obstacle_cells_direct``). A joint controller passes iff
+Shares no code with ``composition`` or ``models``: it reads the file through the numpy-only loader ``joint``
+(whose lookup rule is what a robot executes) and recomputes everything else with the verifier's own reach and
+sweep boxes (``verify_reach``), the grid cell rule and the map (``verify.obstacle_cells_direct``). A joint controller passes iff
 
-* the map digest matches; with a team file, every robot's configuration matches the team's and the team's
-  ``d_ij`` and ``gamma`` are the ones checked (so a file is rejected for a team that asks more);
+* the map digest matches; with a team file, every robot's configuration matches the team's, the file's
+  ``d_ij`` (what the loader splits components with, so what runs) is at least the team's for every pair, and
+  the team's ``gamma`` is checked (so a file is rejected for a team that asks more);
 * every move any table can make (cell, input) is admissible: the input lies in the robot's input bounds, the
   successor box (recomputed cell by cell from the reach box) stays in the grid, and neither the cell nor the
-  successor box nor, with the robot's inter-sample flag, their hull meets an obstacle; every successor cell
+  successor box nor, with the robot's inter-sample flag, the hull of them and the sweep box (every position
+  between the samples, the arc included) meets an obstacle. (The masks and the pairwise separation between
+  samples below still use the hull of the cell and the successor box, as ``composition`` builds them; for
+  the arc model the sweep box exceeds that hull by up to ``R (1 - cos a)``, about 3 mm for R1.); every successor cell
   is in the robot's universe. A ``park`` move is the zero input at a cell of the target, under which the
   model's nominal motion is zero (the robot is assumed to stay put);
 * each robot's own table: value 0 exactly on its goal cells, which lie wholly in its target box; a hold
@@ -41,6 +45,7 @@ import numpy as np
 from .grid import Grid
 from .joint import FORMAT, JointController
 from .models import robot_config_from_dict
+from . import verify_reach
 from .verify import Verdict, obstacle_cells_direct
 
 
@@ -87,18 +92,25 @@ def _pair_successors(rb: _Robot, loc: np.ndarray, inp: np.ndarray):
     ok &= ~bad
     reason[bad] = 1
     lo, hi = grid.cell_box(idx)
-    rlo, rhi = rb.robot.model.reach_box(lo, hi, u, rb.robot.sampling_time, rb.robot.disturbance, part.reach)
+    name, tau, w = rb.robot.model.name, rb.robot.sampling_time, rb.robot.disturbance
+    rlo, rhi = verify_reach.reach_box(name, lo, hi, u, tau, w)
+    slo, shi = verify_reach.sweep_box(name, lo, hi, u, tau, w)
+    s_first = np.floor((slo[:, :2] - grid.lower[:2]) / grid.eta[:2]).astype(np.int64)
+    s_last = np.maximum(np.ceil((shi[:, :2] - grid.lower[:2]) / grid.eta[:2]).astype(np.int64) - 1, s_first)
     first = np.floor((rlo - grid.lower) / grid.eta).astype(np.int64)
     last = np.maximum(np.ceil((rhi - grid.lower) / grid.eta).astype(np.int64) - 1, first)
     if park.any():
         zero = np.all(np.abs(part.inputs[part.park_input]) < 1e-12)
-        moved = rb.robot.model.post(rb.grid.cell_center(idx[park]), np.zeros((park.sum(), rb.robot.model.m)),
-                                    rb.robot.sampling_time)[:, :2] - rb.grid.cell_center(idx[park])[:, :2]
+        centre = rb.grid.cell_center(idx[park])
+        still_lo, still_hi = verify_reach.sweep_box(name, centre, centre, np.zeros((len(centre), 2)), tau, 0.0)
+        moved = np.maximum(np.abs(still_lo - centre), np.abs(still_hi - centre))[:, :2] - verify_reach.ROUND_OUT
         if not zero or np.abs(moved).max(initial=0.0) > 1e-12:
             ok[park] = False
             reason[park] = 6
         first[park] = idx[park]
         last[park] = idx[park]
+        s_first[park] = idx[park, :2]
+        s_last[park] = idx[park, :2]
     if grid.ndim == 2:
         first = np.concatenate([first, np.zeros((n, 1), np.int64)], axis=1)
         last = np.concatenate([last, np.zeros((n, 1), np.int64)], axis=1)
@@ -115,7 +127,9 @@ def _pair_successors(rb: _Robot, loc: np.ndarray, inp: np.ndarray):
     hy0 = np.minimum(first[:, 1], idx[:, 1])
     hy1 = np.maximum(last[:, 1], idx[:, 1])
     if part.intersample:
-        box = np.stack([hx0, hx1, hy0, hy1], axis=1)
+        # obstacles: every position between the samples, the hull and the sweep box (the arc's bulge)
+        box = np.stack([np.minimum(hx0, s_first[:, 0]), np.maximum(hx1, s_last[:, 0]),
+                        np.minimum(hy0, s_first[:, 1]), np.maximum(hy1, s_last[:, 1])], axis=1)
     else:
         box = np.stack([first[:, 0], last[:, 0], first[:, 1], last[:, 1]], axis=1)
     sp, succ, code = _enumerate(first, last, box, idx[:, :2], cell_k, ok, rb.obstacles, rb.local_of,
@@ -426,7 +440,13 @@ def verify_joint(jc: JointController, occ_map, team=None, check_digest: bool = T
                 return Verdict(False, 0, f"robot {rid} is not in the team {team.ids}")
             if not _same_robot(jc.robots[q].model, team.entry(rid).robot.source):
                 return Verdict(False, 0, f"robot {rid}: the controller was made for another robot configuration")
-        d = np.array([[0.0 if a == b else float(team.d_ij(a, b)) for b in jc.ids] for a in jc.ids])
+        # The loader splits robots into components with the file's d, so the file's d is what is checked;
+        # it must be at least what the team asks.
+        for a, ra in enumerate(jc.ids):
+            for b, rb_id in enumerate(jc.ids):
+                if a < b and d[a, b] < float(team.d_ij(ra, rb_id)) - 1e-12:
+                    return Verdict(False, 0, f"d_ij of {ra}-{rb_id} in the file is {d[a, b]:g} m, below the "
+                                             f"team's {float(team.d_ij(ra, rb_id)):g} m")
         gamma = float(team.gamma)
     if not 0.0 < gamma <= 1.0:
         return Verdict(False, 0, f"gamma must be in (0, 1], got {gamma}")
