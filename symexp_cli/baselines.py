@@ -502,7 +502,7 @@ class _GoalFollower:
         else:
             target = path[min(self.path_index[i] + 1, len(path) - 1)]
         remaining = min(float(np.hypot(*(path[-1] - pose[:2]))), float(np.hypot(*(target - pose[:2]))))
-        u, turning = pure_pursuit(self.robots[i].model.name, pose, target, remaining, self.lower[i], self.upper[i],
+        u, turning = pure_pursuit("unicycle" if self.robots[i].model.name.startswith("unicycle") else "omni", pose, target, remaining, self.lower[i], self.upper[i],
                                   self.tau, self.params["rotate_threshold_rad"])
         if turning:
             self.progress_at[i] = step  # turning towards the path is progress for a unicycle
@@ -514,7 +514,7 @@ class _GoalFollower:
         if self.hold[i] is None:
             self.hold[i] = np.asarray(pose[:2], dtype=float).copy()
         back = (self.hold[i] - pose[:2]) / self.tau
-        if self.robots[i].model.name == "unicycle":
+        if self.robots[i].model.name.startswith("unicycle"):
             v = math.cos(pose[2]) * back[0] + math.sin(pose[2]) * back[1]
             return np.clip(np.array([v, 0.0]), self.lower[i], self.upper[i])
         return np.clip(back, self.lower[i], self.upper[i])

@@ -7,13 +7,16 @@ stops at the first cell of the *true* map that is not free: occupied and unknown
 both reflect (unknown counts as obstacle), a ray that leaves the grid or runs ``max_range`` metres has no
 hit. The true range of a hit is the distance to the boundary of the hit cell, where the ray enters it.
 
-Optional Gaussian range noise (standard deviation ``noise`` m) is added to the hit ranges only.
+Range noise (``models.SensorConfig``): the robot file states a *bound* ``noise`` (m) on the error of a hit
+range, and how it is drawn (uniform within it, or a Gaussian truncated at it). Noise-free is bound 0.
 
 The map update of robot i's map M_i (``int8``, same grid as the true map, row 0 = lowest y, see the package
-docstring) follows each ray up to its measured range: every cell the ray crosses before the measured range is
-marked free, the cell the measured end point falls in is marked occupied when the beam is a hit, nothing
-beyond is touched. A cell that is already occupied stays occupied (the paper's max rule, Remark 2.3, is
-applied again when the robots' maps are merged with ``maps.merge_maps``).
+docstring) is sound for any error within the bound: a beam is reflected where it enters the first non-free
+cell, so the cells it entered before ``measured range - bound`` are certainly free and become free; on a hit
+the reflecting cell is one of the cells entered within ``measured range +- bound``, and those still unknown
+become occupied (a free cell may be marked occupied, never an obstacle cell free). A max-range reading frees
+only up to ``range - bound``. Known cells are never changed (the paper's max rule, Remark 2.3, is applied
+again when the robots' maps are merged with ``maps.merge_maps``).
 
 >>> import numpy as np
 >>> true = np.zeros((20, 20), np.int8); true[:, 15] = 1          # a wall at x in [1.5, 1.6)
@@ -78,12 +81,18 @@ def _cast(obstacle, gx, gy, angles, max_cells):
 
 
 @nb.njit(cache=True)
-def _update(occ, gx, gy, angles, ranges, hits):
-    """Mark each ray's cells in ``occ`` (in place): free before ``ranges[k]`` (cells), occupied where the
-    measured end point lies when ``hits[k]``; occupied cells stay occupied. Returns the number of cells whose
-    value changed."""
+def _update(occ, gx, gy, angles, ranges, hits, bound):
+    """Mark each ray's cells in ``occ`` (in place), all distances in cells along the ray. ``bound`` is the
+    noise bound: the true range lies in ``[ranges[k] - bound, ranges[k] + bound]``.
+
+    A ray is reflected where it *enters* the first non-free cell, so every cell it entered before the true
+    range is free: cells entered before ``ranges[k] - bound`` become free (unknown -> free). On a hit the
+    true reflecting cell is one of those entered within ``[range - bound, range + bound]``: those still
+    unknown become occupied. A miss (max-range reading) frees cells entered before ``max range - bound`` (a
+    true hit just inside the range may read as a miss). Returns the number of cells whose value changed."""
     rows, cols = occ.shape
     changed = 0
+    tol = 1e-9  # ranges went m -> cells; never free a cell entered within rounding of the certain range
     for k in range(angles.shape[0]):
         dx = math.cos(angles[k])
         dy = math.sin(angles[k])
@@ -91,28 +100,28 @@ def _update(occ, gx, gy, angles, ranges, hits):
         r = int(math.floor(gy))
         sx, tx, ddx = _first_step(gx, dx)
         sy, ty, ddy = _first_step(gy, dy)
-        limit = ranges[k]
-        # Hit ranges were converted m -> cells; the tolerance keeps the last free cell free despite rounding.
-        hit_at = limit + 1e-9
+        certain = ranges[k] - bound - tol
+        band_end = ranges[k] + bound + tol
+        t_enter = 0.0
         while True:
             if r < 0 or r >= rows or c < 0 or c >= cols:
                 break
-            t_exit = tx if tx < ty else ty
-            if hits[k] and t_exit > hit_at:
-                # The measured end point lies in this cell (t_enter <= range < t_exit).
-                if occ[r, c] != 1:
+            if t_enter < certain:
+                if occ[r, c] == -1:
+                    occ[r, c] = 0
+                    changed += 1
+            elif hits[k] and t_enter <= band_end:
+                if occ[r, c] == -1:
                     occ[r, c] = 1
                     changed += 1
-                break
-            if occ[r, c] == -1:
-                occ[r, c] = 0
-                changed += 1
-            if not hits[k] and t_exit >= limit:
+            else:
                 break
             if tx < ty:
+                t_enter = tx
                 tx += ddx
                 c += sx
             else:
+                t_enter = ty
                 ty += ddy
                 r += sy
     return changed
@@ -150,33 +159,52 @@ def cast_rays(true_occ, resolution: float, origin, pose, beams: int = 360, max_r
     return ranges
 
 
-def measure(true_ranges: np.ndarray, noise: float, max_range: float, rng: np.random.Generator | None):
-    """Measured ranges and hit flags from true ranges: Gaussian noise of standard deviation ``noise`` (m) on
-    the hits, clipped to ``[0, max_range]``; a noisy hit at or beyond ``max_range`` becomes a max-range
-    reading (no hit). Misses read ``max_range``. Returns ``(ranges (beams,), hits bool (beams,))``."""
+def measure(true_ranges: np.ndarray, noise: float, max_range: float, rng: np.random.Generator | None,
+            noise_model: str = "uniform", noise_std: float = 0.0):
+    """Measured ranges and hit flags from true ranges. ``noise`` is the bound (m) on the range error of a hit:
+    ``uniform`` in ``[-noise, noise]``, or ``gaussian`` of standard deviation ``noise_std`` redrawn until
+    within the bound (``models.SensorConfig``). Ranges are clipped at 0; a noisy hit at or beyond
+    ``max_range`` becomes a max-range reading (no hit). Misses read ``max_range``. Returns ``(ranges
+    (beams,), hits bool (beams,))``."""
     ranges = np.asarray(true_ranges, dtype=float).copy()
     hits = np.isfinite(ranges)
     if noise > 0.0 and rng is not None:
-        ranges[hits] += rng.normal(0.0, noise, size=int(hits.sum()))
+        count = int(hits.sum())
+        if noise_model == "gaussian":
+            err = rng.normal(0.0, noise_std, size=count)
+            for _ in range(1000):
+                out = np.abs(err) > noise
+                if not out.any():
+                    break
+                err[out] = rng.normal(0.0, noise_std, size=int(out.sum()))
+            err = np.clip(err, -noise, noise)
+        elif noise_model == "uniform":
+            err = rng.uniform(-noise, noise, size=count)
+        else:
+            raise ValueError(f"unknown noise model {noise_model!r}")
+        ranges[hits] += err
         np.clip(ranges, 0.0, None, out=ranges)
         hits &= ranges < max_range
     ranges[~hits] = max_range
     return ranges, hits
 
 
-def update_map(occ: np.ndarray, resolution: float, origin, pose, ranges: np.ndarray, hits: np.ndarray) -> int:
+def update_map(occ: np.ndarray, resolution: float, origin, pose, ranges: np.ndarray, hits: np.ndarray,
+               noise: float = 0.0) -> int:
     """Apply one scan to a robot's own map ``occ`` (int8 ``(rows, cols)``, modified in place).
 
-    ``ranges`` (m) and ``hits`` (bool) per beam, beams laid out as in ``beam_angles``. Cells crossed before
-    the measured range become free (unknown -> free; occupied stays occupied), the cell holding a hit's end
-    point becomes occupied. Returns the number of cells that changed.
+    ``ranges`` (m) and ``hits`` (bool) per beam, beams laid out as in ``beam_angles``; ``noise`` (m) bounds
+    the range error. Only cells the beam certainly entered (before ``range - noise``) become free (unknown
+    -> free); on a hit, the unknown cells the beam enters within ``range +- noise`` become occupied (the true
+    reflecting cell is one of them). Occupied and free cells are never changed. Returns the number of cells
+    that changed.
     """
     theta = float(pose[2]) if len(pose) > 2 else 0.0
     gx = (float(pose[0]) - origin[0]) / resolution
     gy = (float(pose[1]) - origin[1]) / resolution
     angles = beam_angles(theta, len(ranges))
     return int(_update(occ, gx, gy, angles, np.asarray(ranges, dtype=float) / resolution,
-                       np.asarray(hits, dtype=np.bool_)))
+                       np.asarray(hits, dtype=np.bool_), float(noise) / resolution))
 
 
 def scan(true_occ, obstacle, own_occ, resolution, origin, pose, sensor, rng=None) -> int:
@@ -184,5 +212,5 @@ def scan(true_occ, obstacle, own_occ, resolution, origin, pose, sensor, rng=None
     ``measure``, ``update_map``). ``sensor`` has ``range``, ``beams``, ``noise`` (``models.SensorConfig``).
     Returns the number of cells of ``own_occ`` that changed."""
     true_ranges = cast_rays(true_occ, resolution, origin, pose, sensor.beams, sensor.range, obstacle=obstacle)
-    ranges, hits = measure(true_ranges, sensor.noise, sensor.range, rng)
-    return update_map(own_occ, resolution, origin, pose, ranges, hits)
+    ranges, hits = measure(true_ranges, sensor.noise, sensor.range, rng, sensor.noise_model, sensor.noise_std)
+    return update_map(own_occ, resolution, origin, pose, ranges, hits, sensor.noise)
