@@ -237,3 +237,20 @@ def test_sampling_instants_only_is_recorded_and_checked_as_such(blocks):
     assert not jc.intersample
     verdict = verify_joint(jc, blocks, team)
     assert verdict.ok, verdict.message
+
+
+def test_a_halved_d_in_the_file_is_rejected_by_verify_team(blocks, chain, tmp_path):
+    """The loader splits robots into components with the file's d, so that d is what is checked; a file whose
+    d was halved after composing is rejected against the team (it used to pass, checked with the team's d)."""
+    arrays, team = chain
+    d = arrays["d"].copy() / 2.0
+    verdict = verify_joint(_mutated(arrays, d=d), blocks, team)
+    assert not verdict.ok and "below the team's" in verdict.message
+    path = tmp_path / "halved.npz"
+    np.savez(path, **{**dict(arrays), "d": d})
+    team_path = tmp_path / "team.yaml"
+    team_path.write_text(yaml.safe_dump({"robots": [{"id": rid, "robot": str(ROBOTS / f"{name}.yaml"),
+                                                     "start": list(start)} for rid, name, _, start in CHAIN],
+                                         "gamma": 0.5}))
+    result = CliRunner().invoke(main, ["verify", str(path), "--map", str(BLOCKS), "--team", str(team_path)])
+    assert result.exit_code == 1 and "below the team's" in result.output
