@@ -166,6 +166,23 @@ def _check_successors(cells, values, first, last, hull_first, hull_last, shape3,
     return -1, 0
 
 
+def sweep_cells(name, grid: Grid, idx, lo, hi, u, tau, w) -> tuple[np.ndarray, np.ndarray]:
+    """First and last position cells ``(N, 2)`` (inclusive) of the sweep boxes of cells ``idx``.
+
+    The sweep box includes the cell itself, whose upper faces are cell boundaries exactly, where the world
+    coordinates ``lower + (i + 1) eta`` may round either way. Positions enter the dynamics additively, so
+    the box is computed for the cell moved to the origin (``[0, eta)``, exact) and shifted back by index.
+    """
+    rel_lo = lo.copy()
+    rel_hi = hi.copy()
+    rel_lo[:, :2] = 0.0
+    rel_hi[:, :2] = grid.eta[:2]
+    slo, shi = verify_reach.sweep_box(name, rel_lo, rel_hi, u, tau, w)
+    first = np.floor(slo[:, :2] / grid.eta[:2]).astype(np.int64)
+    last = np.maximum(np.ceil(shi[:, :2] / grid.eta[:2]).astype(np.int64) - 1, first)
+    return idx[:, :2] + first, idx[:, :2] + last
+
+
 _REASONS = {1: "a successor leaves the grid (overflow)",
             2: "a successor box (or the sweep box between the samples) meets an obstacle",
             3: "a successor is outside the winning domain or has no smaller value"}
@@ -248,9 +265,7 @@ def _verify(ctrl: Controller, occ_map, check_digest: bool, spec: Specification |
         last = np.concatenate([last, np.zeros((len(last), 1), np.int64)], axis=1)
     hull_first, hull_last = first[:, :2].copy(), last[:, :2].copy()
     if ctrl.intersample:
-        slo, shi = verify_reach.sweep_box(name, lo, hi, u, tau, w)
-        s_first = np.floor((slo[:, :2] - grid.lower[:2]) / grid.eta[:2]).astype(np.int64)
-        s_last = np.maximum(np.ceil((shi[:, :2] - grid.lower[:2]) / grid.eta[:2]).astype(np.int64) - 1, s_first)
+        s_first, s_last = sweep_cells(name, grid, cells[:, : grid.ndim], lo, hi, u, tau, w)
         hull_first = np.minimum(np.minimum(hull_first, cells[:, :2]), s_first)
         hull_last = np.maximum(np.maximum(hull_last, cells[:, :2]), s_last)
     periodic_k = bool(grid.ndim > 2 and grid.periodic[2])

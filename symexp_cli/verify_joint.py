@@ -46,7 +46,7 @@ from .grid import Grid
 from .joint import FORMAT, JointController
 from .models import robot_config_from_dict
 from . import verify_reach
-from .verify import Verdict, obstacle_cells_direct
+from .verify import Verdict, obstacle_cells_direct, sweep_cells
 
 
 def _same_robot(a: dict, b: dict) -> bool:
@@ -94,9 +94,7 @@ def _pair_successors(rb: _Robot, loc: np.ndarray, inp: np.ndarray):
     lo, hi = grid.cell_box(idx)
     name, tau, w = rb.robot.model.name, rb.robot.sampling_time, rb.robot.disturbance
     rlo, rhi = verify_reach.reach_box(name, lo, hi, u, tau, w)
-    slo, shi = verify_reach.sweep_box(name, lo, hi, u, tau, w)
-    s_first = np.floor((slo[:, :2] - grid.lower[:2]) / grid.eta[:2]).astype(np.int64)
-    s_last = np.maximum(np.ceil((shi[:, :2] - grid.lower[:2]) / grid.eta[:2]).astype(np.int64) - 1, s_first)
+    s_first, s_last = sweep_cells(name, grid, idx, lo, hi, u, tau, w)
     first = np.floor((rlo - grid.lower) / grid.eta).astype(np.int64)
     last = np.maximum(np.ceil((rhi - grid.lower) / grid.eta).astype(np.int64) - 1, first)
     if park.any():

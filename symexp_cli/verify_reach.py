@@ -123,6 +123,10 @@ def sweep_box(model_name: str, lo, hi, u, tau: float, disturbance) -> tuple[np.n
     ranges exactly as in ``reach_box`` and ``D(s) - D(s0) = (s - s0) * mean of v (cos, sin)(th + omega t)``
     over ``t`` in ``[s0, s]``, a value in the range of ``v cos`` (``v sin``) over the headings of the piece;
     the disturbance term lies in ``(s1 / tau) [-W, W]``. The hull of the pieces' boxes is returned.
+
+    The box contains ``[lo, hi]`` itself, not rounded outward: when converting it to cells, a face on a cell
+    boundary must not count the neighbour, so pass the cell moved to the origin (positions enter additively)
+    or take the cell's own index, as ``verify.sweep_cells`` does.
     """
     lo, hi, u, w = _arrays(model_name, lo, hi, u, disturbance)
     tau = float(tau)
