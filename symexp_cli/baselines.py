@@ -502,7 +502,8 @@ class _GoalFollower:
         else:
             target = path[min(self.path_index[i] + 1, len(path) - 1)]
         remaining = min(float(np.hypot(*(path[-1] - pose[:2]))), float(np.hypot(*(target - pose[:2]))))
-        u, turning = pure_pursuit("unicycle" if self.robots[i].model.name.startswith("unicycle") else "omni", pose, target, remaining, self.lower[i], self.upper[i],
+        kind = "unicycle" if self.robots[i].model.name.startswith("unicycle") else "omni"
+        u, turning = pure_pursuit(kind, pose, target, remaining, self.lower[i], self.upper[i],
                                   self.tau, self.params["rotate_threshold_rad"])
         if turning:
             self.progress_at[i] = step  # turning towards the path is progress for a unicycle

@@ -11,6 +11,12 @@ never attained, which is what lets grids map boxes to cells with the half-open r
 States are ``(x, y)`` or ``(x, y, theta)``; headings in radians; lengths in metres; ``tau`` is the sampling
 time in seconds and inputs are velocities (m/s, rad/s), so the paper's step-wise models are ``tau = 1``.
 
+Models: ``unicycle`` (R1, the differential drive sampled exactly: the arc driven under a held input),
+``unicycle_euler`` (the paper's Euler map of the same robot, for comparison; not sound for the real robot)
+and ``omni`` (R2, R3). Besides the reach box at the next sample each model gives ``motion`` (the physical
+robot between samples, what the simulator integrates) and ``sweep_box`` (a box holding every intermediate
+state, for inter-sample safety). The verifiers do not use this module's boxes (``verify_reach``).
+
 Robot configurations (``configs/robots/*.yaml``) are parsed by ``load_robot`` into a validated ``RobotConfig``;
 errors name the file and the key.
 """
