@@ -163,12 +163,12 @@ class RobotController:
     @staticmethod
     def from_file(path) -> "RobotController":
         """Load a ``symexp synth`` controller file; bad files are ``InputError`` naming the file."""
-        from .controller import FORMAT, Controller
+        from .controller import FORMATS, Controller
         from .fileio import read_npz
         from .models import robot_config_from_dict
 
         data = read_npz(path)
-        if str(data.get("format", "")) != FORMAT:
+        if str(data.get("format", "")) not in FORMATS:
             raise InputError(f"not a symexp reach controller (format {str(data.get('format'))!r})", path)
         try:
             ctrl = Controller(data)

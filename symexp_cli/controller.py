@@ -8,10 +8,12 @@ the standard library) and run::
     u = ctrl.input([x, y, theta])     # best input (v, omega), or None in the target / outside the domain
     k = ctrl.value([x, y, theta])     # worst-case steps to the target, 0 in it, -1 outside the domain
 
-Keys: ``format`` ("symexp-controller/1"), ``model`` (JSON of the robot configuration), ``lower``, ``eta``,
+Keys: ``format`` ("symexp-controller/2"; version 1 files, without ``window``, load too), ``model`` (JSON of the robot configuration), ``lower``, ``eta``,
 ``shape``, ``periodic`` (the grid), ``map_digest``, ``target`` ([xmin, xmax, ymin, ymax] in metres),
 ``value`` (int32 over the grid), ``inputs`` (one row per input), ``best_input`` (int32 index into ``inputs``
-per cell, -1 where none), ``intersample`` and ``reach`` (how the abstraction was built), ``version``.
+per cell, -1 where none), ``intersample`` and ``reach`` (how the abstraction was built), ``version``,
+``window`` ([xmin, xmax, ymin, ymax], the synthesis window the grid covers: everything outside it counted as
+an obstacle; ``windows``).
 A state is in cell ``floor((state - lower) / eta)``, heading wrapped (cells are half-open).
 """
 
@@ -22,7 +24,8 @@ import math
 
 import numpy as np
 
-FORMAT = "symexp-controller/1"
+FORMAT = "symexp-controller/2"
+FORMATS = ("symexp-controller/1", FORMAT)
 
 
 class Controller:
@@ -42,6 +45,9 @@ class Controller:
         self.best_input = np.asarray(data["best_input"], dtype=np.int32)
         self.intersample = bool(data["intersample"])
         self.reach = str(data["reach"])
+        upper = self.lower + self.eta * np.asarray(self.shape)
+        default = [self.lower[0], upper[0], self.lower[1], upper[1]]
+        self.window = tuple(float(w) for w in data.get("window", default))
 
     def cell(self, state):
         """Cell index tuple of a concrete state, or None outside the grid."""
@@ -77,7 +83,7 @@ def load(path) -> Controller:
     """Load a controller file written by ``symexp synth``."""
     with np.load(path, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files}
-    if str(arrays.get("format", "")) != FORMAT:
+    if str(arrays.get("format", "")) not in FORMATS:
         raise ValueError(f"{path}: not a symexp reach controller (format {arrays.get('format')!r})")
     return Controller(arrays)
 
@@ -99,4 +105,5 @@ def controller_arrays(ctrl) -> dict:
         "best_input": ctrl.best_input.astype(np.int32),
         "intersample": np.array(bool(ctrl.intersample)),
         "reach": np.array(ctrl.method),
+        "window": np.asarray([grid.lower[0], grid.upper[0], grid.lower[1], grid.upper[1]], dtype=float),
     }

@@ -1,27 +1,36 @@
-"""The paper's exploration loop as a simulator planner (paper section III, Problem 2.4).
+"""The exploration loop without a round barrier (paper section III and Problem 2.4, coordinated by
+reservations; ``--coordination paper`` gives the paper's rounds, ``exploration_rounds``).
 
-Each round: merge the robots' maps (the simulator hands the merged map), find safe frontier targets
-(``targets.detect_targets``, section III-A), synthesize one reach controller per robot for its best target
-whose winning domain holds the robot (``synthesis.synthesize``, III-B; lower ranks when it does not), compose
-them with the corrected distance conditions into a joint controller (``composition.compose``, III-C/D), and
-execute it until every robot is in its goal set; then sense and repeat until no robot has a safe target it
-can reach.
+Every robot has a plan at all times (``reservations.Plan``; at the start, and whenever it has nothing to do,
+it is parked where it stands). A robot whose plan has ended (it is parked in its target) gets a **decision**
+at once, while the others keep executing theirs:
 
-A robot without a safe frontier target in a round gets a *parking* target, the box ``pose +- tau_win``
-around where it stands, so it keeps a controller (and its guarantees) while the others explore.
+1. safe frontier targets on the merged map (``targets.detect_targets``; the paper's exhausted-window rule
+   below), ranked; targets farther than ``max_target_m`` along the footprint geodesic are reached through a
+   transit target on that path first, so every synthesis stays local;
+2. for each candidate, a reach controller on a local window (``windows``), widened once and then refined to
+   half the quantization when the robot's state is not winning;
+3. a plan against the other robots' current plans, re-based to now (``coordination.plan_robot``); if none
+   exists, the robot is planned first and one robot that is still driving is re-planned after it;
+4. otherwise the robot stays parked (always safe: every other plan keeps away from its cell) and tries again
+   when the map or the others' plans change.
 
-Beyond the paper: unknown cells that stay unknown after a robot stood in the target whose frontier window
-held them (cells inside walls, grazing-angle corners no scan can reach) are *exhausted*. The round's map
-marks them occupied, so they stop attracting targets and the loop terminates; marking unknown as occupied
-only adds obstacles (both already are obstacles for ``Obs_i``), so every guarantee is kept.
+Each decision that gives a robot a plan is written under ``decisions/NNNN/`` in the stand-alone commands'
+formats: ``map.npz``, ``poses.json``, ``targets.json``, ``<id>.npz`` (the reach controller of each re-planned
+robot), ``reserved.npz`` (the plans it was planned against, ``symexp-joint/2``), ``joint.npz`` (every robot's
+plan from then on) and ``decision.json``. ``symexp compose <id>.npz --reserved reserved.npz --order ...``
+reproduces ``joint.npz``, and ``symexp verify joint.npz`` re-checks it (tests do both).
 
-Every round's artefacts are written under ``rounds/NNN/`` in the formats of the stand-alone commands
-(``map.npz``, ``poses.json``, ``targets.json``, ``<id>.npz``, ``joint.npz``), so a round can be replayed with
-``symexp targets``, ``symexp synth`` and ``symexp compose`` (tests do this).
+Beyond the paper: unknown cells that stay unknown after a robot stood in the target whose frontier window held
+them are *exhausted*: marked occupied in later decisions (only adds obstacles). Termination is honest: the
+episode is ``complete`` only when no frontier cell is reachable by a footprint on the known map; when robots
+are idle with reachable frontiers left and nothing changes for ``stuck_s`` simulated seconds, it ends
+``stuck`` with the reason (no safe target, no winning controller, no joint strategy).
 """
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -29,230 +38,390 @@ import numpy as np
 
 from .errors import SymexpFailure
 
-
-def _box_of(entry) -> tuple[float, float, float, float]:
-    (x0, y0), (x1, y1) = entry["T"]
-    return float(x0), float(x1), float(y0), float(y1)
+REASONS = ("no_safe_target", "no_winning_controller", "no_joint_strategy")
 
 
-class SymbolicPlanner:
-    """Symbolic-control exploration (the planner ``symbolic`` of ``symexp simulate``)."""
+class ReservationPlanner:
+    """Symbolic-control exploration with reservations (the planner ``symbolic`` of ``symexp simulate``)."""
 
     name = "symbolic"
 
-    def __init__(self, intersample: bool = True, max_combinations: int = 4):
-        self.params = {"intersample": bool(intersample), "max_combinations": int(max_combinations)}
-        self.team = None
-        self.episode_dir = None
-        self.round = 0
-        self.joint = None
-        self.round_targets = {}
-        self.frontier_windows = []
-        self.exhausted = None
+    def __init__(self, intersample: bool = True, decision_wall: float = 20.0, max_target_m: float = 5.0,
+                 first_speed: float | None = 0.06, retry_s: float = 5.0, stuck_s: float = 30.0,
+                 candidates: int = 4, refine: bool = True):
+        self.params = {"coordination": "reservations", "intersample": bool(intersample),
+                       "decision_wall_s": float(decision_wall), "max_target_m": float(max_target_m),
+                       "first_speed": first_speed, "retry_s": float(retry_s), "stuck_s": float(stuck_s),
+                       "candidates": int(candidates), "refine": bool(refine)}
+        self.deadline = None  # an episode's wall budget (time.monotonic()), set by the simulator
 
+    # -------------------------------------------------------------------------------------------- set-up
     def reset(self, team, world, rng, episode_dir) -> None:
         self.team = team
+        self.tau = world.sampling_time
         self.episode_dir = Path(episode_dir)
-        self.round = 0
-        self.joint = None
-        self.round_targets = {}
-        self.frontier_windows = []
+        self.plans, self.t0, self.bases, self.chosen = {}, {}, {}, {}
+        self.last_try: dict = {}
+        self.failure: dict = {}
+        self.decisions = 0
         self.exhausted = np.zeros(world.shape, dtype=bool)
+        self.idle_since = None
+        self.version = 0  # bumps whenever a plan changes, so idle robots know when to try again
 
     # ------------------------------------------------------------------------------------------------ act
     def act(self, step, merged_map, poses):
-        ids = list(self.team.ids)
-        states = {rid: np.asarray(p, dtype=float) for rid, p in zip(ids, poses)}
-        info = {"round": self.round}
-        if self.joint is None or all(self.joint.in_goal(self._model_states(states)).values()):
-            t0 = time.perf_counter()
-            done, round_info = self._new_round(merged_map, states)
-            info = {"round": self.round, "planning_s": time.perf_counter() - t0, **round_info}
-            if done:
-                return [np.zeros(e.robot.model.m) for e in self.team.robots], True, info
-        inputs = self.joint.inputs(self._model_states(states))
+        from .reservations import parked_plan
+
+        team = self.team
+        states = {e.id: np.asarray(p, dtype=float)[: e.robot.model.n] for e, p in zip(team.robots, poses)}
+        info = {"events": [], "synthesis_s": 0.0}
+        t_act = time.perf_counter()
+        if not self.plans:
+            for e in team.robots:
+                self.plans[e.id] = parked_plan(e.id, e.robot, states[e.id], merged_map.digest)
+                self.t0[e.id] = step
+        known = int(np.count_nonzero(np.asarray(merged_map.occ) != -1))
+        for e in team.robots:
+            rid = e.id
+            if not self._finished(rid, step):
+                continue
+            key = (known, self.version)
+            last = self.last_try.get(rid)
+            arrived = bool(self.chosen.get(rid))
+            if not arrived and last is not None and (
+                    last[1] == key or step - last[0] < self.params["retry_s"] / self.tau):
+                continue
+            if self.deadline is not None and time.monotonic() > self.deadline:
+                break
+            self._arrived(rid, merged_map)
+            self.last_try[rid] = (step, key)
+            self._decide(rid, step, merged_map, states, info)
+            known = int(np.count_nonzero(np.asarray(merged_map.occ) != -1))
+        done, termination = self._termination(step, merged_map, states, info)
+        info["round"] = self.decisions
+        info["planning_s"] = time.perf_counter() - t_act
+        info["targets"] = {rid: list(c["target"]) for rid, c in self.chosen.items() if c}
+        if done:
+            info["termination"] = termination
+            return [np.zeros(e.robot.model.m) for e in team.robots], True, info
         out = []
-        for entry in self.team.robots:
-            u = inputs[entry.id]
+        for e in team.robots:
+            u, v = self.plans[e.id].input_at(step - self.t0[e.id], states[e.id])
             if u is None:
-                raise SymexpFailure(f"robot {entry.id} left the joint controller's domain in round {self.round}: "
-                                    "a guarantee was violated (please report this)")
-            out.append(np.asarray(u, dtype=float))
-        info["targets"] = self.round_targets
+                raise SymexpFailure(f"robot {e.id} left its plan's tube at step {step}: a guarantee was violated "
+                                    "(please report this)")
+            out.append(u)
         return out, False, info
 
-    def _model_states(self, states: dict) -> dict:
-        return {e.id: states[e.id][: e.robot.model.n] for e in self.team.robots}
+    def _finished(self, rid, step) -> bool:
+        return step - self.t0[rid] >= self.plans[rid].horizon
 
-    # ------------------------------------------------------------------------------------------ a round
-    def _new_round(self, merged_map, states: dict):
-        """Targets, synthesis and composition for one round; returns (exploration complete?, info)."""
-        from .composition import RobotController, compose
-        from .controller import controller_arrays
-        from .fileio import write_json, write_npz
-        from .maps import save_npz
-        from .synthesis import synthesize
-        from .targets import detect_targets
+    def _arrived(self, rid, merged_map) -> None:
+        """Unknown cells of the frontier window of the target a robot just reached are exhausted."""
+        chosen = self.chosen.get(rid)
+        if not chosen or chosen.get("F") is None:
+            return
+        (x0, y0), (x1, y1) = chosen["F"]
+        res, (ox, oy) = merged_map.resolution, merged_map.origin
+        c0, c1 = max(int(np.floor((x0 - ox) / res)), 0), max(int(np.ceil((x1 - ox) / res)), 0)
+        r0, r1 = max(int(np.floor((y0 - oy) / res)), 0), max(int(np.ceil((y1 - oy) / res)), 0)
+        occ = np.asarray(merged_map.occ)
+        self.exhausted[r0:r1, c0:c1] |= occ[r0:r1, c0:c1] == -1
+        chosen["F"] = None
 
-        merged_map = self._without_exhausted(merged_map)
-        self.round += 1
-        folder = self.episode_dir / "rounds" / f"{self.round:03d}"
-        folder.mkdir(parents=True, exist_ok=True)
-        save_npz(merged_map, folder / "map.npz")
-        write_json(folder / "poses.json", {rid: [float(v) for v in s] for rid, s in states.items()})
-        found = detect_targets(merged_map, self.team, states)
-        document = found.to_json()
-        write_json(folder / "targets.json", document)
-        events = [{"type": "round", "round": self.round,
-                   "targets": {rid: len(v) for rid, v in document["robots"].items()}}]
-        if found.complete:
-            events.append({"type": "exploration_complete", "round": self.round})
-            return True, {"events": events, "synthesis_s": 0.0}
-
-        t_synth = time.perf_counter()
-        controllers, chosen = {}, {}
-        for entry in self.team.robots:
-            ctrl, rank = self._controller_for(entry, merged_map, states[entry.id], document, synthesize)
-            if ctrl is None:
-                raise SymexpFailure(f"round {self.round}: robot {entry.id} has neither a reachable frontier "
-                                    "target nor room to park")
-            if rank is None:
-                events.append({"type": "parking", "robot": entry.id, "round": self.round})
-            write_npz(folder / f"{entry.id}.npz", **controller_arrays(ctrl))
-            controllers[entry.id] = RobotController.from_synthesis(ctrl, source=f"rounds/{self.round:03d}/{entry.id}.npz")
-            chosen[entry.id] = {"rank": rank, "target": list(ctrl.target)}
-            if rank is not None:
-                self.frontier_windows.append(document["robots"][entry.id][rank - 1]["F"])
-        if all(c["rank"] is None for c in chosen.values()):
-            events.append({"type": "exploration_complete", "round": self.round,
-                           "reason": "no robot can reach a safe frontier target"})
-            return True, {"events": events, "synthesis_s": time.perf_counter() - t_synth}
-        composition = self._compose(controllers, chosen, merged_map, states, document, events, synthesize)
-        if composition is None:
-            events.append({"type": "exploration_stopped", "round": self.round,
-                           "reason": "no joint strategy, even with all but one robot parked"})
-            return True, {"events": events, "synthesis_s": time.perf_counter() - t_synth,
-                          "termination": "no_joint_strategy"}
-        arrays = composition.to_arrays()
-        write_npz(folder / "joint.npz", **arrays)
-        from .joint import JointController
-
-        self.joint = JointController(arrays)
-        synthesis_s = time.perf_counter() - t_synth
-        self.round_targets = {rid: list(map(float, c["target"])) for rid, c in chosen.items()}
-        write_json(folder / "round.json", {"round": self.round, "chosen": chosen, "synthesis_s": synthesis_s,
-                                           "composition": composition.stats})
-        events.append({"type": "targets", "round": self.round, "chosen": chosen})
-        return False, {"events": events, "synthesis_s": synthesis_s}
-
-    def _compose(self, controllers, chosen, merged_map, states, document, events, synthesize):
-        """Compose the round's controllers; if no joint strategy exists, park robots until one does.
-
-        First the per-robot choices (best rank whose domain holds the robot), with compose falling back on
-        lower-ranked combinations from targets.json; the round's controller files are rewritten to what
-        compose used, so they replay through ``symexp compose`` without ``--targets``.
-
-        Parking more robots removes moves from the joint game, never adds risk: a parked robot's controller
-        is a reach controller to the box it already stands in. Robots are parked worst-ranked first.
-        """
-        import itertools
-
-        from .composition import RobotController, compose
-
-        from .controller import controller_arrays
-        from .fileio import write_npz
-
-        poses = self._model_states(states)
-        folder = self.episode_dir / "rounds" / f"{self.round:03d}"
-        try:
-            composition = compose(controllers, self.team, poses, occ_map=merged_map, targets=document,
-                                  max_combinations=self.params["max_combinations"],
-                                  intersample=self.params["intersample"])
-        except SymexpFailure as failure:
-            events.append({"type": "synthesis_failure", "round": self.round, "message": str(failure)[:500]})
-        else:
-            # compose may have fallen back on lower-ranked targets: the round's files are what it used
-            for plan in composition.plans:
-                target = [float(t) for t in plan.ctrl.target]
-                if target != [float(t) for t in chosen[plan.id]["target"]]:
-                    ctrl = synthesize(merged_map, self.team.entry(plan.id).robot, tuple(target),
-                                      intersample=self.params["intersample"])
-                    write_npz(folder / f"{plan.id}.npz", **controller_arrays(ctrl))
-                    chosen[plan.id] = {"rank": composition.stats["ranks"].get(plan.id), "target": target}
-            return composition
-        movers = sorted((rid for rid, c in chosen.items() if c["rank"] is not None),
-                        key=lambda rid: (-chosen[rid]["rank"], rid))
-        parked = {}
-        for count in range(1, len(movers)):
-            for group in itertools.combinations(movers, count):
-                trial = dict(controllers)
-                for rid in group:
-                    if rid not in parked:
-                        ctrl = self._parking(self.team.entry(rid).robot, merged_map, states[rid], synthesize)
-                        if ctrl is None:
-                            break
-                        parked[rid] = ctrl
-                    trial[rid] = RobotController.from_synthesis(parked[rid], source=f"rounds/{self.round:03d}/{rid}.npz")
-                else:
-                    try:
-                        composition = compose(trial, self.team, poses, occ_map=merged_map, targets=None,
-                                              intersample=self.params["intersample"])
-                    except SymexpFailure:
-                        continue
-                    for rid in group:
-                        write_npz(folder / f"{rid}.npz", **controller_arrays(parked[rid]))
-                        chosen[rid] = {"rank": None, "target": list(parked[rid].target)}
-                        events.append({"type": "parking", "robot": rid, "round": self.round,
-                                       "reason": "no joint strategy with its frontier target"})
-                    return composition
-        return None
-
-    def _parking(self, robot, merged_map, state, synthesize):
-        """A reach controller to the box ``state +- tau_win`` the robot stands in, or None."""
-        w = self.team.tau_win
-        box = (state[0] - w, state[0] + w, state[1] - w, state[1] + w)
-        ctrl = synthesize(merged_map, robot, box, intersample=self.params["intersample"])
-        return ctrl if _value_at(ctrl, state) >= 0 else None
-
-    def _without_exhausted(self, merged_map):
-        """The merged map with the unknown cells of already visited frontier windows marked occupied."""
+    def _known_map(self, merged_map):
         from .maps import OccupancyMap
 
         occ = np.asarray(merged_map.occ)
-        res, (ox, oy) = merged_map.resolution, merged_map.origin
-        for (x0, y0), (x1, y1) in self.frontier_windows:
-            c0, c1 = int(np.floor((x0 - ox) / res)), int(np.ceil((x1 - ox) / res))
-            r0, r1 = int(np.floor((y0 - oy) / res)), int(np.ceil((y1 - oy) / res))
-            window = occ[max(r0, 0):max(r1, 0), max(c0, 0):max(c1, 0)] == -1
-            self.exhausted[max(r0, 0):max(r1, 0), max(c0, 0):max(c1, 0)] |= window
-        self.frontier_windows = []
-        if not self.exhausted.any():
+        if not (self.exhausted & (occ == -1)).any():
             return merged_map
         marked = occ.copy()
         marked[self.exhausted & (occ == -1)] = 1
-        return OccupancyMap(occ=marked, resolution=res, origin=(ox, oy))
+        return OccupancyMap(occ=marked, resolution=merged_map.resolution, origin=merged_map.origin)
 
-    def _controller_for(self, entry, merged_map, state, document, synthesize):
-        """The best-ranked target whose winning domain holds the robot; else a parking target."""
-        robot = entry.robot
-        for target in document["robots"].get(entry.id, []):
-            ctrl = synthesize(merged_map, robot, _box_of(target), intersample=self.params["intersample"])
-            if _value_at(ctrl, state) >= 0:
-                return ctrl, int(target["rank"])
-        return self._parking(robot, merged_map, state, synthesize), None
+    # ------------------------------------------------------------------------------------------ decisions
+    def _others(self, rid, step, states, exclude=()):
+        from .reservations import rebase
+
+        out = {}
+        for other, plan in self.plans.items():
+            if other == rid or other in exclude:
+                continue
+            if self.t0[other] != step:
+                plan = rebase(plan, step - self.t0[other], states[other])
+                self.plans[other], self.t0[other] = plan, step
+            out[other] = plan
+        return out
+
+    def _decide(self, rid, step, merged_map, states, info) -> None:
+        from .coordination import base_value, plan_robot
+        from .targets import detect_targets
+
+        t0 = time.perf_counter()
+        deadline = time.monotonic() + self.params["decision_wall_s"]
+        if self.deadline is not None:
+            deadline = min(deadline, self.deadline)
+        known = self._known_map(merged_map)
+        entry = self.team.entry(rid)
+        found = detect_targets(known, self.team, {k: np.r_[v, [0.0] * (3 - len(v))] for k, v in states.items()},
+                               first_speed=self.params["first_speed"])
+        document = found.to_json()
+        candidates = self._candidates(rid, known, states[rid], document)
+        reason = "no_safe_target" if not candidates else "no_winning_controller"
+        others = self._others(rid, step, states)
+        d = {o: self.team.d_ij(rid, o) for o in others}
+        attempts = []
+        previous = self.chosen.get(rid)
+        first_speed = self.params["first_speed"] if previous and previous.get("S") is not None else None
+        for cand in candidates:
+            if time.monotonic() > deadline:
+                info["events"].append({"type": "decision_budget", "robot": rid, "reason": "wall budget spent"})
+                break
+            info["status"] = f"{rid}: synthesizing target {cand['label']}"
+            base, eta_note = self._base(entry.robot, known, states[rid], cand["box"])
+            attempts.append({"target": cand["label"], "eta": eta_note})
+            if base is None:
+                continue
+            reason = "no_joint_strategy"
+            plan, pinfo = plan_robot(rid, base, states[rid], known, [(p, d[o]) for o, p in others.items()],
+                                     first_speed, deadline=deadline)
+            replanned = {}
+            if plan is None:
+                plan, replanned = self._with_yield(rid, base, step, known, states, others, first_speed, deadline)
+            if plan is None:
+                attempts[-1]["result"] = pinfo.get("result")
+                continue
+            self._commit(rid, plan, base, cand, step, known, states, document, others, replanned, info,
+                         time.perf_counter() - t0, eta_note)
+            return
+        self.failure[rid] = reason
+        self.chosen[rid] = None
+        info["events"].append({"type": "no_plan", "robot": rid, "reason": reason, "attempts": attempts[:6]})
+
+    def _with_yield(self, rid, base, step, known, states, others, first_speed, deadline):
+        """Plan ``rid`` first and re-plan one robot that is still driving after it (same target)."""
+        from .coordination import plan_robot
+
+        for other in sorted(others, key=lambda o: -others[o].horizon):
+            if others[other].horizon == 0 or other not in self.bases:
+                continue
+            rest = {o: p for o, p in others.items() if o != other}
+            mine, _ = plan_robot(rid, base, states[rid], known,
+                                 [(p, self.team.d_ij(rid, o)) for o, p in rest.items()], first_speed, deadline=deadline)
+            if mine is None:
+                continue
+            against = [(p, self.team.d_ij(other, o)) for o, p in rest.items()] + [(mine, self.team.d_ij(other, rid))]
+            theirs, _ = plan_robot(other, self.bases[other], states[other], known, against, None, deadline=deadline)
+            if theirs is not None:
+                return mine, {other: theirs}
+        return None, {}
+
+    def _base(self, robot, known, state, box):
+        """A reach controller for ``box`` on a local window holding ``state``: the window, once widened, then
+        at half the position quantization. Returns ``(controller or None, eta used)``."""
+        from .coordination import base_value
+        from .synthesis import synthesize
+        from .windows import widen, window_for
+
+        window = window_for(known, robot, state, box)
+        tried = []
+        for attempt in range(3):
+            ctrl = synthesize(known, robot, box, grid=window.grid, intersample=self.params["intersample"])
+            tried.append([float(e) for e in robot.eta[:2]])
+            if base_value(ctrl, state) >= 0:
+                return ctrl, tried[-1]
+            if attempt == 0:
+                wider = widen(window, known, robot, state, box)
+                if wider is not None and wider.grid.size * (1 if wider.grid.ndim == 2 else 1) <= 4_000_000:
+                    window = wider
+                    continue
+            if attempt <= 1 and self.params["refine"]:
+                eta = np.asarray(robot.eta, dtype=float).copy()
+                eta[:2] = eta[:2] / 2.0
+                finer = robot.with_overrides(eta=eta)
+                w2 = window_for(known, finer, state, box, margin=window.margin)
+                if w2.grid.size <= 3_000_000:
+                    robot, window = finer, w2
+                    continue
+            break
+        return None, tried[-1] if tried else None
+
+    def _candidates(self, rid, known, state, document) -> list:
+        """Targets to try, best first: ranked frontier targets within ``max_target_m`` along the footprint
+        geodesic, else a transit target on the path to the nearest one."""
+        from .windows import geodesic_from, path_to
+
+        entry = self.team.entry(rid)
+        targets = document["robots"].get(rid, [])
+        dist = geodesic_from(known, entry.radius, np.asarray(state)[None, :2])
+        res, (ox, oy) = known.resolution, known.origin
+        out, far = [], []
+        for t in targets:
+            cx, cy = t["center"]
+            r, c = int(np.floor((cy - oy) / res)), int(np.floor((cx - ox) / res))
+            if not (0 <= r < dist.shape[0] and 0 <= c < dist.shape[1]) or not np.isfinite(dist[r, c]):
+                continue
+            (x0, y0), (x1, y1) = t["T"]
+            item = {"label": f"rank {t['rank']}", "rank": int(t["rank"]), "box": (x0, x1, y0, y1), "T": t["T"],
+                    "S": t["S"], "F": t["F"], "geodesic_m": float(dist[r, c]), "rc": (r, c)}
+            (out if dist[r, c] <= self.params["max_target_m"] else far).append(item)
+        out.sort(key=lambda it: (it["geodesic_m"] > 2.0, it["rank"]))
+        out = out[: self.params["candidates"]]
+        if not out and not far:
+            # stand where the robot's whole cell is clear, not just its centre: a controller can hold there
+            slack = float(np.max(entry.robot.eta[:2]))
+            visit = self._visit(entry, known, geodesic_from(known, entry.radius + slack, np.asarray(state)[None, :2]))
+            if visit is not None:
+                out.append(visit)
+        if not out and far:
+            nearest = min(far, key=lambda it: it["geodesic_m"])
+            cells = path_to(dist, nearest["rc"])
+            along = dist[cells[:, 0], cells[:, 1]]
+            q = int(np.searchsorted(along, 0.8 * self.params["max_target_m"]))
+            q = min(max(q, 1), len(cells) - 1)
+            px, py = known.cell_center(cells[q, 0], cells[q, 1])
+            w = max(float(np.max(entry.robot.eta[:2])), 0.1)
+            out.append({"label": f"transit towards rank {nearest['rank']}", "rank": None,
+                        "box": (float(px) - w, float(px) + w, float(py) - w, float(py) + w),
+                        "T": [[float(px) - w, float(py) - w], [float(px) + w, float(py) + w]], "S": None, "F": None,
+                        "geodesic_m": float(along[q])})
+            out.append(nearest)
+        return out
+
+    def _visit(self, entry, known, dist):
+        """Where no safe frontier target fits (the paper's target structure needs more room than there is), a
+        *visit*: the footprint cell nearest (by footprint geodesic) to a reachable frontier cell, to stand in
+        and scan. Its unknown cells left unseen afterwards are exhausted, like a target's frontier window."""
+        from scipy import ndimage
+
+        from .targets import frontier_cells
+        from .windows import footprint_halfwidth
+
+        occ = np.asarray(known.occ)
+        front = frontier_cells(occ)
+        for other in self.chosen.values():  # not where another robot is going
+            if other and other.get("F") is not None:
+                (x0, y0), (x1, y1) = other["F"]
+                r0, c0 = known.cell_of(x0, y0)
+                r1, c1 = known.cell_of(x1, y1)
+                front[max(int(r0), 0):max(int(r1) + 1, 0), max(int(c0), 0):max(int(c1) + 1, 0)] = False
+        if not front.any():
+            return None
+        w = float(np.max(entry.robot.eta[:2]))
+        h = footprint_halfwidth(entry.radius + w, known.resolution) + 1
+        near = ndimage.minimum_filter(np.where(np.isfinite(dist), dist, np.inf), size=2 * h + 1, mode="constant",
+                                      cval=np.inf)
+        score = np.where(front, near, np.inf)
+        if not np.isfinite(score).any():
+            return None
+        fr, fc = np.unravel_index(int(np.argmin(score)), score.shape)
+        r0, r1 = max(fr - h, 0), min(fr + h + 1, occ.shape[0])
+        c0, c1 = max(fc - h, 0), min(fc + h + 1, occ.shape[1])
+        win = dist[r0:r1, c0:c1]
+        wr, wc = np.unravel_index(int(np.argmin(np.where(np.isfinite(win), win, np.inf))), win.shape)
+        px, py = known.cell_center(r0 + wr, c0 + wc)
+        fx, fy = known.cell_center(fr, fc)
+        w *= 1.5
+        reach = entry.radius + w + 2 * known.resolution
+        return {"label": "visit a frontier", "rank": None,
+                "box": (float(px) - w, float(px) + w, float(py) - w, float(py) + w),
+                "T": [[float(px) - w, float(py) - w], [float(px) + w, float(py) + w]], "S": None,
+                "F": [[float(fx) - reach, float(fy) - reach], [float(fx) + reach, float(fy) + reach]],
+                "geodesic_m": float(score[fr, fc])}
+
+    def _commit(self, rid, plan, base, cand, step, known, states, document, others, replanned, info, planning_s,
+                eta_note) -> None:
+        from .controller import controller_arrays
+        from .fileio import write_json, write_npz
+        from .maps import save_npz
+        from .plans import plans_to_arrays
+
+        self.plans[rid], self.t0[rid], self.bases[rid] = plan, step, base
+        for other, p in replanned.items():
+            self.plans[other], self.t0[other] = p, step
+        self.chosen[rid] = {"rank": cand["rank"], "target": list(cand["box"]), "T": cand["T"], "S": cand["S"],
+                            "F": cand["F"]}
+        self.failure.pop(rid, None)
+        self.version += 1
+        self.decisions += 1
+        ids = list(self.team.ids)
+        folder = self.episode_dir / "decisions" / f"{self.decisions:04d}"
+        folder.mkdir(parents=True, exist_ok=True)
+        save_npz(known, folder / "map.npz")
+        write_json(folder / "poses.json", {k: [float(x) for x in v] for k, v in states.items()})
+        write_json(folder / "targets.json", document)
+        order = [rid] + list(replanned)
+        for r in order:
+            write_npz(folder / f"{r}.npz", **controller_arrays(base if r == rid else self.bases[r]))
+        d = np.array([[0.0 if a == b else self.team.d_ij(a, b) for b in ids] for a in ids])
+        rest = [o for o in ids if o not in order]
+        sub = [ids.index(o) for o in rest]
+        write_npz(folder / "reserved.npz", **plans_to_arrays({o: self.plans[o] for o in rest}, d[np.ix_(sub, sub)],
+                                                             rest, rest, known.digest))
+        write_npz(folder / "joint.npz", **plans_to_arrays(self.plans, d, ids, rest + order, known.digest))
+        record = {"decision": self.decisions, "step": int(step), "t": round(step * self.tau, 9), "robots": order,
+                  "order": order, "chosen": {rid: self.chosen[rid]}, "eta": eta_note,
+                  "modes": {r: self.plans[r].mode for r in order},
+                  "horizons": {r: self.plans[r].horizon for r in order}, "planning_s": round(planning_s, 4),
+                  "first_speed": plan.first_speed, "geodesic_m": cand.get("geodesic_m")}
+        write_json(folder / "decision.json", record)
+        info["synthesis_s"] += planning_s
+        info["events"].append({"type": "decision", "decision": self.decisions, "robot": rid, "target": cand["label"],
+                               "mode": plan.mode, "horizon": plan.horizon, "eta": eta_note,
+                               "replanned": list(replanned), "planning_s": round(planning_s, 4)})
+
+    # ---------------------------------------------------------------------------------------- termination
+    def _termination(self, step, merged_map, states, info):
+        """``(done, termination)``: complete when every robot is idle and no frontier is reachable; stuck
+        when robots are idle with reachable frontiers and nothing changed for ``stuck_s``."""
+        from .targets import frontier_cells
+        from .windows import reachable_frontier
+
+        idle = all(self._finished(r, step) and not self.chosen.get(r) for r in self.plans)
+        if not idle:
+            self.idle_since = None
+            return False, None
+        key = (self.version, int(np.count_nonzero(np.asarray(merged_map.occ) != -1)))
+        if self.idle_since is not None and self.idle_since[1] == key:
+            if (step - self.idle_since[0]) * self.tau < self.params["stuck_s"]:
+                return False, None
+        known = self._known_map(merged_map)
+        occ = np.asarray(known.occ)
+        radius = min(e.radius for e in self.team.robots)
+        rc = [known.cell_of(s[0], s[1]) for s in states.values()]
+        reach = reachable_frontier(occ, known.resolution, radius, np.array([[int(r), int(c)] for r, c in rc]),
+                                   frontier_cells(occ))
+        area = float(reach.sum() * known.resolution ** 2)
+        if area == 0.0:
+            info["events"].append({"type": "exploration_complete"})
+            return True, "complete"
+        if self.idle_since is None or self.idle_since[1] != key:
+            self.idle_since = (step, key)
+            return False, None
+        if (step - self.idle_since[0]) * self.tau >= self.params["stuck_s"]:
+            reasons = [self.failure.get(r, "no_safe_target") for r in self.plans]
+            reason = max(REASONS, key=lambda x: (reasons.count(x), REASONS.index(x)))
+            info["events"].append({"type": "stuck", "reason": reason, "reachable_frontier_m2": round(area, 4)})
+            info["termination_detail"] = {"stuck_reason": reason, "reachable_frontier_m2": round(area, 4)}
+            return True, "stuck"
+        return False, None
 
 
-def _value_at(ctrl, state) -> int:
-    idx = ctrl.grid.cell_of(np.asarray(state, dtype=float)[: ctrl.grid.ndim])
-    if not ctrl.grid.contains(idx)[0]:
-        return -1
-    return int(ctrl.value[tuple(idx[0])])
+def make_symbolic_planner(coordination: str = "reservations", **params):
+    """The ``symbolic`` planner: reservations (default, no round barrier) or the paper's rounds."""
+    if coordination == "paper":
+        from .exploration_rounds import RoundPlanner
+
+        return RoundPlanner(**params)
+    if coordination != "reservations":
+        raise ValueError(f"unknown coordination {coordination!r}")
+    return ReservationPlanner(**params)
 
 
 def _register() -> None:
     from .simulation import register_planner
 
-    register_planner("symbolic", SymbolicPlanner)
+    register_planner("symbolic", make_symbolic_planner)
 
 
 _register()

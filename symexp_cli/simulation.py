@@ -16,7 +16,8 @@ it)::
         world:       WorldInfo: the map frame only (shape, resolution, origin), the common sampling time,
                      max_time_s and the robot ids; never the true map's contents
         rng:         numpy.random.Generator, the planner's own child of the episode seed (use only this)
-        episode_dir: pathlib.Path of the episode folder; a planner may write rounds/NNN/ there
+        episode_dir: pathlib.Path of the episode folder; a planner may write decisions/NNNN/ (or the paper
+                     coordination's rounds/NNN/) there
 
     act(step, merged_map, poses) -> (inputs, done, info)
         step:        int, the sampling instant k (time k * tau)
@@ -69,7 +70,8 @@ python), ``metrics``, ``timing`` (wall clock: ``wall_s``, ``planning_wall_s``). 
 on; for an omni robot ``v`` is the speed ``hypot(vx, vy)``, ``omega`` is 0 and ``theta`` its fixed start
 heading; the last row of each robot has zero input. ``events.jsonl``: one JSON object per line with ``t``,
 ``step``, ``type`` (``collision`` with ``kind`` robot_obstacle / robot_robot, ``round``, ``targets``,
-``saturated``, ``termination``, and whatever the planner reports). ``rounds/NNN/``: the planner's.
+``saturated``, ``termination``, and whatever the planner reports). ``decisions/NNNN/`` (or ``rounds/NNN/``):
+the planner's.
 ``final_map.yaml/.pgm``: the merged map at the end (ROS map_saver format). ``episode.png``: the picture.
 
 Metrics: ``exploration_time_s`` = steps x tau; ``explored_fraction`` = true free cells known free in the
@@ -520,8 +522,9 @@ def prepare_episode_dir(path, overwrite: bool = False) -> Path:
                      "episode.png"):
             (path / name).unlink(missing_ok=True)
         shutil.rmtree(path / "rounds", ignore_errors=True)
+        shutil.rmtree(path / "decisions", ignore_errors=True)
     try:
-        (path / "rounds").mkdir(parents=True, exist_ok=True)
+        path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"cannot create the episode folder: {exc.strerror or exc}", path) from None
     return path
@@ -568,7 +571,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         raise InputError(f"max_time must be a positive number of seconds, got {max_time!r}")
     poses0 = {i: np.asarray(p, dtype=float).copy() for i, p in (starts or team.start_poses()).items()}
     validate_starts(world, team, poses0, starts_path if starts_path is not None else team.path)
-    (episode_dir / "rounds").mkdir(parents=True, exist_ok=True)
+    episode_dir.mkdir(parents=True, exist_ok=True)
 
     seeds = np.random.SeedSequence(int(seed)).spawn(3)
     dynamics_rng, sensing_rng, planner_rng = (np.random.default_rng(s) for s in seeds)
@@ -581,7 +584,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
 
     true_free = np.asarray(world.occ) == FREE
     n_true_free = int(true_free.sum())
-    reachable = _reachable_free(world, sim.poses)
+    reachable = _reachable_free(world, sim.poses, float(sim.radii.min()))
     n_reachable = int(reachable.sum())
     cell_area = world.resolution ** 2
 
@@ -600,6 +603,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
 
     step = 0
     termination = None
+    termination_detail: dict = {}
     last_progress = 0
     anchor = sim.poses[:, :2].copy()
     known_before = -1
@@ -630,6 +634,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         rec.planner_info(step, t, info or {}, dt_plan)
         if done:
             termination = (info or {}).get("termination", "complete")
+            termination_detail = (info or {}).get("termination_detail", {})
             break
         inputs, clipped = sim.saturate(inputs)
         if clipped:
@@ -689,6 +694,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         "synthesis_s": [round(r["synthesis_s"], 6) for r in rec.rounds.values()],
         "planning_s": [round(r["planning_s"], 6) for r in rec.rounds.values()],
         "termination": termination,
+        **termination_detail,
     }
     episode = {
         "format": EPISODE_FORMAT,
@@ -713,7 +719,9 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         "metrics": metrics,
         "timing": {"wall_s": None, "planning_wall_s": round(planning_wall, 6)},
         "files": {"trajectory": "trajectory.csv", "events": "events.jsonl", "final_map": "final_map.yaml",
-                  "picture": "episode.png", "rounds": "rounds/"},
+                  "picture": "episode.png",
+                  "decisions": "decisions/" if (episode_dir / "decisions").is_dir() else None,
+                  "rounds": "rounds/" if (episode_dir / "rounds").is_dir() else None},
     }
     _write_episode(episode_dir, episode, rec, world, merged, sim)
     episode["timing"]["wall_s"] = round(time.perf_counter() - wall0, 6)
@@ -727,16 +735,30 @@ def _jsonable(obj):
     return json.loads(json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
 
 
-def _reachable_free(world: OccupancyMap, poses: np.ndarray) -> np.ndarray:
-    """True free cells 8-connected to a start cell (the part of the world the team could ever see up close)."""
+def _reachable_free(world: OccupancyMap, poses: np.ndarray, radius: float) -> np.ndarray:
+    """True free cells reachable by the footprint from the starts: the union of the box footprints (half-width
+    ``radius``) of every centre cell whose footprint lies on true free cells and that is 8-connected through
+    such cells to a start (``windows.footprint_cells``). A room behind a gap narrower than the footprint is
+    not reachable, even when a scan sees into it."""
     from scipy import ndimage
 
-    free = np.asarray(world.occ) == FREE
-    labels, _ = ndimage.label(free, structure=np.ones((3, 3), dtype=int))
+    from .windows import footprint_cells, footprint_halfwidth
+
+    occ = np.asarray(world.occ)
+    free = occ == FREE
+    centres = footprint_cells(occ, world.resolution, radius)
     rows, cols = world.cell_of(poses[:, 0], poses[:, 1])
     inside = world.in_bounds(rows, cols)
+    for r, c, ok in zip(rows, cols, inside):
+        if ok and free[r, c]:
+            centres[r, c] = True
+    labels, _ = ndimage.label(centres, structure=np.ones((3, 3), dtype=int))
     keep = {int(labels[r, c]) for r, c, ok in zip(rows, cols, inside) if ok and labels[r, c] > 0}
-    return np.isin(labels, sorted(keep)) if keep else np.zeros_like(free)
+    if not keep:
+        return np.zeros_like(free)
+    h = footprint_halfwidth(radius, world.resolution)
+    touched = ndimage.maximum_filter(np.isin(labels, sorted(keep)), size=2 * h + 1, mode="constant", cval=0)
+    return touched & free
 
 
 class _Recorder:

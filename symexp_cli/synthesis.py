@@ -153,13 +153,17 @@ def _peak_rss_mb() -> float:
 
 
 def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bool = True, prune: bool = True,
-               method: str | None = None, inputs: np.ndarray | None = None, progress=None) -> ReachController:
+               method: str | None = None, inputs: np.ndarray | None = None, progress=None,
+               extra_obstacles: np.ndarray | None = None) -> ReachController:
     """Solve the reach game for ``robot`` on ``occ_map`` towards the position box ``target``.
 
     ``target`` is ``(xmin, xmax, ymin, ymax)`` in world metres (any heading). The grid defaults to the known
     free space's bounding box plus one cell (``grid.grid_for_robot``). ``prune=False`` keeps every stencil
     (same values, slower; used to test that pruning is exact). ``progress(done, total)``, if given, is called
     as the fixed point settles cells (``total`` is the number of obstacle-free cells, an upper bound).
+    ``extra_obstacles``: bool ``(nx, ny)`` position cells of ``grid`` that count as obstacles too (the cells
+    other robots reserve for ever, ``reservations``); adding obstacles only removes transitions, so the
+    controller stays sound on the map alone.
     """
     method = method or robot.reach
     inputs = robot.inputs if inputs is None else np.asarray(inputs, dtype=float)
@@ -169,6 +173,8 @@ def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bo
     nx, ny, nk = grid.shape3
     periodic_k = bool(grid.ndim > 2 and grid.periodic[2])
     obstacles = obstacle_mask(occ_map, grid, robot.radius)
+    if extra_obstacles is not None:
+        obstacles = obstacles | np.asarray(extra_obstacles, dtype=bool)
     from .abstraction import summed_area_table
 
     sat = summed_area_table(obstacles)

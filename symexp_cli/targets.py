@@ -213,11 +213,23 @@ def _state_boxes(robot, lo_xy, hi_xy, pieces: int):
     return lo, hi
 
 
-def safety_window(robot, T: np.ndarray, pieces: int = HEADING_PIECES) -> np.ndarray:
-    """``S`` for the target window ``T`` (``(2, 2)``, metres): the bounding box ``(2, 2)`` of the reach boxes of
-    ``T x O_i`` (every heading) under every input of ``robot.inputs`` and every disturbance (paper eq. 5)."""
-    lo, hi = _state_boxes(robot, T[0], T[1], pieces)
+def first_step_inputs_of(robot, first_speed: float | None) -> np.ndarray:
+    """The inputs a plan may use at its first step from a target window: every speed component at most
+    ``first_speed`` m/s (all inputs when None). The next plan honours the same bound
+    (``reservations.first_step_inputs``), so ``S`` may be computed from these inputs only."""
+    from .reservations import first_step_inputs
+
     inputs = robot.inputs
+    ok = first_step_inputs(robot, inputs, first_speed)
+    return inputs if ok is None else inputs[ok]
+
+
+def safety_window(robot, T: np.ndarray, pieces: int = HEADING_PIECES, first_speed: float | None = None) -> np.ndarray:
+    """``S`` for the target window ``T`` (``(2, 2)``, metres): the bounding box ``(2, 2)`` of the reach boxes of
+    ``T x O_i`` (every heading) under every input the next plan may use at its first step
+    (``first_step_inputs_of``) and every disturbance (paper eq. 5)."""
+    lo, hi = _state_boxes(robot, T[0], T[1], pieces)
+    inputs = first_step_inputs_of(robot, first_speed)
     nb_boxes = len(lo)
     lo_rep = np.repeat(lo, len(inputs), axis=0)
     hi_rep = np.repeat(hi, len(inputs), axis=0)
@@ -226,23 +238,24 @@ def safety_window(robot, T: np.ndarray, pieces: int = HEADING_PIECES) -> np.ndar
     return np.array([rlo[:, :2].min(axis=0), rhi[:, :2].max(axis=0)])
 
 
-def safety_offsets(robot, tau_win: float, pieces: int = HEADING_PIECES) -> np.ndarray:
+def safety_offsets(robot, tau_win: float, pieces: int = HEADING_PIECES, first_speed: float | None = None) -> np.ndarray:
     """``S`` of the window centred at the origin: ``(2, 2)`` offsets, so ``S(p) = p + offsets`` (metres).
 
     Exact up to rounding for models with translation structure (every model in ``models``).
     """
     T = np.array([[-tau_win, -tau_win], [tau_win, tau_win]], dtype=float)
-    return safety_window(robot, T, pieces)
+    return safety_window(robot, T, pieces, first_speed)
 
 
-def target_boxes(robot, center, tau_win: float, phi_win: float, pieces: int = HEADING_PIECES):
+def target_boxes(robot, center, tau_win: float, phi_win: float, pieces: int = HEADING_PIECES,
+                 first_speed: float | None = None):
     """``(T, S, F)`` of the candidate centre ``center`` ``(2,)``, each ``(2, 2)`` in metres (paper eqs. 3-5).
 
     ``F`` is the bounding box of ``T u S`` grown by ``phi_win`` (a superset of the paper's F).
     """
     center = np.asarray(center, dtype=float)
     T = np.array([center - tau_win, center + tau_win])
-    S = safety_window(robot, T, pieces)
+    S = safety_window(robot, T, pieces, first_speed)
     hull = np.array([np.minimum(T[0], S[0]), np.maximum(T[1], S[1])])
     F = np.array([hull[0] - phi_win, hull[1] + phi_win])
     return T, S, F
@@ -347,7 +360,7 @@ def _screen(sat_bad, sat_unknown, sat_front, rows, cols, rr, cc, res, hull_off, 
     return clear, unknown, front
 
 
-def check_target(occ_map, robot, center, tau_win, phi_win, sat_bad=None, sat_unknown=None):
+def check_target(occ_map, robot, center, tau_win, phi_win, sat_bad=None, sat_unknown=None, first_speed=None):
     """Exact SFTD conditions for one centre ``(2,)``: ``(T, S, F, unknown_cells)`` if it is a safe frontier
     target (hull of ``T u S`` inflated by the radius on free cells, ``F`` holds unknown cells), else None."""
     occ = np.asarray(occ_map.occ)
@@ -355,7 +368,7 @@ def check_target(occ_map, robot, center, tau_win, phi_win, sat_bad=None, sat_unk
         sat_bad = summed_area_table(occ != 0)
     if sat_unknown is None:
         sat_unknown = summed_area_table(occ == -1)
-    T, S, F = target_boxes(robot, center, tau_win, phi_win)
+    T, S, F = target_boxes(robot, center, tau_win, phi_win, first_speed=first_speed)
     hull = np.array([np.minimum(T[0], S[0]), np.maximum(T[1], S[1])])
     r = robot.radius
     if not box_is_clear(sat_bad, occ.shape, occ_map.resolution, occ_map.origin, hull + np.array([[-r], [r]])):
@@ -366,12 +379,31 @@ def check_target(occ_map, robot, center, tau_win, phi_win, sat_bad=None, sat_unk
     return T, S, F, unknown
 
 
-def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = None) -> SFTDResult:
+def target_windows(robot, tau_win: float) -> list[float]:
+    """Target half-widths tried, largest first: the team's ``tau_win``, then smaller ones where the clearance
+    is small, down to the robot's largest position quantization (so ``T`` still holds a whole cell)."""
+    floor = float(np.max(robot.eta[:2]))
+    out = [float(tau_win)]
+    for t in (0.1, 0.075, 0.05):
+        if t < out[-1] - 1e-12 and t >= floor - 1e-12:
+            out.append(t)
+    return out
+
+
+def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = None,
+                   first_speed: float | None = None) -> SFTDResult:
     """The SFTD (paper section III-A): ranked safe frontier targets for every robot of ``team``.
 
     ``occ_map``: a ``maps.OccupancyMap``; ``team``: a ``team.Team``; ``poses``: id -> ``(3,)`` pose (metres,
     radians), already checked with ``check_poses``. ``targets_per_robot`` defaults to the team's.
+    ``first_speed``: the speed bound of a plan's first step (``first_step_inputs_of``); ``S`` is computed
+    for those inputs. Where no target of half-width ``tau_win`` fits, smaller ones are tried
+    (``target_windows``). Submaps and geodesic distances are taken through footprint cells
+    (``windows.footprint_cells``: centres whose box footprint is on free cells), so every target is
+    reachable by the robot's footprint on the known map.
     """
+    from .windows import footprint_cells, footprint_halfwidth
+
     t0 = time.perf_counter()
     occ = np.asarray(occ_map.occ)
     rows, cols = occ.shape
@@ -383,10 +415,18 @@ def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = N
     for entry in team.robots:
         r, c = occ_map.cell_of(poses[entry.id][0], poses[entry.id][1])
         sources.append((int(r), int(c)))
-    owner, dist = geodesic_submaps(free, np.array(sources))
+    radius = min(e.radius for e in team.robots)
+    passable = footprint_cells(occ, res, radius)
+    for r, c in sources:  # a robot's own cell always belongs to it (its start was checked)
+        if 0 <= r < rows and 0 <= c < cols and free[r, c]:
+            passable[r, c] = True
+    owner, dist = geodesic_submaps(passable, np.array(sources))
+    # submaps hold every free cell nearest (by footprint geodesic) to a robot: grow the owners into the free
+    # cells a footprint touches but whose centre cannot stand there (frontier cells lie on such fringes)
+    owner, dist = _grow_owner(owner, dist, free, steps=footprint_halfwidth(radius, res) + 2)
     sat_bad = summed_area_table(~free)
     sat_unknown = summed_area_table(occ == -1)
-    tau, phi = float(team.tau_win), float(team.phi_win)
+    phi = float(team.phi_win)
     targets: dict[str, list[Target]] = {}
     counts: dict[str, dict] = {}
     for k, entry in enumerate(team.robots):
@@ -398,34 +438,46 @@ def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = N
         targets[entry.id] = []
         if not own_frontier.any():
             continue
-        # Only centres within reach of one of the robot's frontier cells can see it in F: screen that band.
-        s_off = safety_offsets(robot, tau)
-        hull_off = np.array([np.minimum(-tau, s_off[0]), np.maximum(tau, s_off[1])])
-        reach_cells = int(math.ceil((np.abs(hull_off).max() + phi) / res)) + 1
         fr, fc = np.nonzero(own_frontier)
         mr, mc = np.nonzero(mine)
-        r_lo, r_hi = max(fr.min() - reach_cells, mr.min()), min(fr.max() + reach_cells, mr.max())
-        c_lo, c_hi = max(fc.min() - reach_cells, mc.min()), min(fc.max() + reach_cells, mc.max())
-        rr, cc = np.arange(r_lo, r_hi + 1), np.arange(c_lo, c_hi + 1)
         sat_front = summed_area_table(own_frontier)
-        clear, unknown, front = _screen(sat_bad, sat_unknown, sat_front, rows, cols, rr, cc, res, hull_off,
-                                        robot.radius, phi)
-        clear &= mine[r_lo:r_hi + 1, c_lo:c_hi + 1]
-        ok = clear & (unknown > 0) & (front > 0)
-        counts[entry.id]["clear"] = int(clear.sum())
-        counts[entry.id]["candidates"] = int(ok.sum())
-        if not ok.any():
+        best_tau = None
+        cand_r = cand_c = cand_unknown = np.zeros(0, dtype=np.int64)
+        cand_tau = np.zeros(0)
+        for tau in target_windows(robot, team.tau_win):
+            # Only centres within reach of one of the robot's frontier cells can see it in F: screen that band.
+            s_off = safety_offsets(robot, tau, first_speed=first_speed)
+            hull_off = np.array([np.minimum(-tau, s_off[0]), np.maximum(tau, s_off[1])])
+            reach_cells = int(math.ceil((np.abs(hull_off).max() + phi) / res)) + 1
+            r_lo, r_hi = max(fr.min() - reach_cells, mr.min()), min(fr.max() + reach_cells, mr.max())
+            c_lo, c_hi = max(fc.min() - reach_cells, mc.min()), min(fc.max() + reach_cells, mc.max())
+            rr, cc = np.arange(r_lo, r_hi + 1), np.arange(c_lo, c_hi + 1)
+            clear, unknown, front = _screen(sat_bad, sat_unknown, sat_front, rows, cols, rr, cc, res, hull_off,
+                                            robot.radius, phi)
+            clear &= mine[r_lo:r_hi + 1, c_lo:c_hi + 1]
+            ok = clear & (unknown > 0) & (front > 0)
+            counts[entry.id]["clear"] += int(clear.sum())
+            if best_tau is None and ok.any():
+                best_tau = tau
+            ci, cj = np.nonzero(ok)
+            new_r, new_c = rr[ci], cc[cj]
+            if len(cand_r):  # a centre keeps the largest window that fits it
+                taken = set(zip(cand_r.tolist(), cand_c.tolist()))
+                fresh = np.array([(a, b) not in taken for a, b in zip(new_r.tolist(), new_c.tolist())], dtype=bool)
+            else:
+                fresh = np.ones(len(new_r), dtype=bool)
+            cand_r = np.concatenate([cand_r, new_r[fresh]])
+            cand_c = np.concatenate([cand_c, new_c[fresh]])
+            cand_unknown = np.concatenate([cand_unknown, unknown[ci, cj][fresh]])
+            cand_tau = np.concatenate([cand_tau, np.full(int(fresh.sum()), tau)])
+        counts[entry.id]["candidates"] = int(len(cand_r))
+        if not len(cand_r):
             continue
-        ci, cj = np.nonzero(ok)
-        cand_r, cand_c = rr[ci], cc[cj]
-        cand_unknown = unknown[ci, cj]
         cand_dist = dist[cand_r, cand_c]
-        order = np.lexsort((cand_dist, cand_unknown))
-        cand_r, cand_c = cand_r[order], cand_c[order]
+        order = np.lexsort((cand_dist, cand_unknown, -cand_tau))
+        cand_r, cand_c, cand_tau = cand_r[order], cand_c[order], cand_tau[order]
         cand_dist, alive = cand_dist[order], np.ones(len(order), dtype=bool)
         cx, cy = occ_map.cell_center(cand_r, cand_c)
-        # Centres closer than 2 tau_win (infinity norm) have overlapping T: one target, not two.
-        suppress = 2.0 * tau / res - 1e-9
         kept: list[Target] = []
         start = 0
         while len(kept) < keep:
@@ -436,18 +488,48 @@ def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = N
             start = q + 1
             alive[q] = False
             center = np.array([float(cx[q]), float(cy[q])])
-            exact = check_target(occ_map, robot, center, tau, phi, sat_bad, sat_unknown)
+            tau = float(cand_tau[q])
+            exact = check_target(occ_map, robot, center, tau, phi, sat_bad, sat_unknown, first_speed)
             if exact is None:
                 continue
             T, S, F, n_unknown = exact
             kept.append(Target(rank=len(kept) + 1, center=center, T=T, S=S, F=F, unknown_cells=n_unknown,
                                geodesic_m=float(cand_dist[q]) * res))
+            # Centres closer than 2 tau_win (infinity norm) have overlapping T: one target, not two.
+            suppress = 2.0 * tau / res - 1e-9
             near = (np.abs(cand_r[start:] - cand_r[q]) < suppress) & (np.abs(cand_c[start:] - cand_c[q]) < suppress)
             alive[start:] &= ~near
         targets[entry.id] = kept
     return SFTDResult(map_digest=occ_map.digest, ids=team.ids, targets=targets, owner=owner,
                       geodesic=np.where(np.isfinite(dist), dist * res, np.inf), frontier=frontier,
                       timing_s=time.perf_counter() - t0, counts=counts)
+
+
+def _grow_owner(owner: np.ndarray, dist: np.ndarray, free: np.ndarray, steps: int = 8):
+    """Give free cells next to a submap (within ``steps`` cells, 8-connected) the owner of their nearest
+    owned neighbour, with the distance grown by one cell per step."""
+    owner = owner.copy()
+    dist = dist.copy()
+    rows, cols = owner.shape
+    for _ in range(steps):
+        grew = False
+        pad_o = np.full((rows + 2, cols + 2), -1, dtype=owner.dtype)
+        pad_d = np.full((rows + 2, cols + 2), np.inf)
+        pad_o[1:-1, 1:-1], pad_d[1:-1, 1:-1] = owner, dist
+        best_o, best_d = owner.copy(), dist.copy()
+        for dr in (-1, 0, 1):
+            for dc in (-1, 0, 1):
+                if dr == dc == 0:
+                    continue
+                o = pad_o[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
+                dd = pad_d[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols] + math.hypot(dr, dc)
+                take = free & (owner < 0) & (o >= 0) & (dd < best_d)
+                best_o[take], best_d[take] = o[take], dd[take]
+                grew |= bool(take.any())
+        owner, dist = best_o, best_d
+        if not grew:
+            break
+    return owner, dist
 
 
 # ------------------------------------------------------------------------------------------ drawing

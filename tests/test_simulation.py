@@ -249,7 +249,7 @@ def test_same_seed_same_episode_and_the_folder_is_complete(tmp_path):
     assert (first / "trajectory.csv").read_bytes() != (third / "trajectory.csv").read_bytes()
     for name in ("episode.json", "trajectory.csv", "events.jsonl", "final_map.yaml", "final_map.pgm", "episode.png"):
         assert (first / name).is_file(), name
-    assert (first / "rounds").is_dir()
+    assert not (first / "decisions").exists()  # the frontier planner writes no decisions
     assert (first / "episode.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     header = (first / "trajectory.csv").read_text().splitlines()[0]
     assert header == "t,robot,x,y,theta,v,omega"

@@ -25,23 +25,40 @@ from .common import emit_json, json_option, log
 @click.option("--strategy", type=click.Choice(["auto", "priority", "concurrent"]), default="auto",
               show_default=True, help="Move order of the joint search (auto: priority, then concurrent, ...).")
 @click.option("--max-states", default=1_000_000, show_default=True,
-              help="Budget of explored joint states per group and move set.")
+              help="(paper) Budget of explored joint states per group and move set.")
+@click.option("--coordination", type=click.Choice(["reservations", "paper"]), default="reservations",
+              show_default=True,
+              help="reservations: robots planned in turn against each other's time-indexed tubes (they can wait "
+                   "and step aside); paper: the paper's distance-function composition.")
+@click.option("--reserved", "reserved_path", type=click.Path(dir_okay=False),
+              help="(reservations) A symexp-joint/2 file of robots that keep their plans; CTRL robots are planned "
+                   "against them (what simulate's decisions/NNNN/reserved.npz holds).")
+@click.option("--order", help="(reservations) Planning order, e.g. R2,R1 (default: try orders, best first).")
+@click.option("--max-wall", type=float, help="Wall-time budget in seconds; exit 1 when it runs out.")
+@click.option("--first-speed", type=float,
+              help="(reservations) Largest speed component (m/s) of the CTRL robots' first step: they stand in "
+                   "a target whose safety window was computed for such inputs (decision.json's first_speed).")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Joint controller .npz.")
 @json_option
 def compose(controllers, team_path, poses_path, targets_path, map_path, max_combinations, intersample, wait,
-            strategy, max_states, output, as_json):
+            strategy, max_states, coordination, reserved_path, order, max_wall, first_speed, output, as_json):
     """Compose per-robot controllers into one joint controller.
 
     Every robot reaches its target, touches no obstacle, and every pair keeps ||p_i - p_j||_inf >= d_ij at
     every sampling instant and between them. CTRL is a controller from `symexp synth`, one per robot: give
     ID=path, or name it ctrl/<id>.npz, or let its robot configuration (and the pose in its winning domain)
-    pick the robot. Robots that can never come within d_ij of each other keep their own controllers; the
-    others play a joint game built on the fly. If the targets admit no joint strategy, lower-ranked ones
-    from --targets are tried; exit 1 when none works.
+    pick the robot.
+
+    Default (--coordination reservations, needs --map): robots are planned in turn; the first keeps its
+    reach controller, each next one plays a reach game on (cell, step) against the closed-loop tubes of
+    those before it, so it may wait or step aside. Priority orders are tried until every robot has a plan
+    (exit 1 when none does within --max-wall). The file is symexp-joint/2 (symexp_cli/plans.py).
+    With --coordination paper: the paper's composition (robots that never meet keep their controllers, the
+    others play a joint game; lower-ranked --targets are tried), file symexp-joint/1.
 
     \b
       $ symexp compose ctrl/R1.npz ctrl/R2.npz ctrl/R3.npz --team configs/teams/paper3.yaml \\
-          --poses poses.json --map map.npz --targets targets.json -o joint.npz --json
+          --poses poses.json --map map.npz -o joint.npz --json
       $ symexp verify joint.npz --map map.npz --team configs/teams/paper3.yaml
     """
     from ..composition import compose as compose_team
@@ -52,6 +69,12 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
 
     team = load_team(team_path)
     poses = load_poses(poses_path, team)
+    if max_wall is not None and not (max_wall > 0 and max_wall < float("inf")):
+        raise click.BadParameter(f"must be a positive number of seconds, got {max_wall}", param_hint="--max-wall")
+    if coordination == "reservations":
+        _compose_reservations(controllers, team, poses, map_path, reserved_path, order, max_wall, first_speed, output,
+                              as_json)
+        return
     occ_map = load_map(map_path) if map_path else None
     targets = read_json(targets_path) if targets_path else None
     ctrls = match_controllers(controllers, team, poses)
@@ -73,6 +96,67 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
     else:
         log(f"wrote {output}: groups {stats['decoupling']}, every robot in its goal within "
             f"{stats['start_value']} steps ({stats['explored_states']} joint states explored)")
+
+
+def _compose_reservations(controllers, team, poses, map_path, reserved_path, order, max_wall, first_speed, output,
+                          as_json):
+    """`compose --coordination reservations`: plan the CTRL robots against --reserved and each other."""
+    import time
+
+    from ..coordination import controller_from_file, plan_team, reserved_from_file
+    from ..errors import InputError
+    from ..fileio import write_npz
+    from ..maps import load_map
+    from ..plans import plans_to_arrays
+
+    import numpy as np
+
+    if not map_path:
+        raise click.UsageError("--coordination reservations needs --map (obstacle checks and the static games)")
+    t0 = time.perf_counter()
+    occ_map = load_map(map_path)
+    reserved = reserved_from_file(reserved_path) if reserved_path else {}
+    bases = {}
+    for spec in controllers:
+        head, sep, tail = str(spec).partition("=")
+        path = tail if sep else head
+        ctrl = controller_from_file(path)
+        rid = head if sep else __import__("pathlib").Path(path).stem
+        if rid not in team.ids:
+            raise InputError(f"robot id {rid!r} is not in the team {team.ids} (name the file <id>.npz or give "
+                             "ID=path)", path)
+        if ctrl.map_digest != occ_map.digest:
+            raise InputError(f"controller made for map {ctrl.map_digest[:12]}, the map given is "
+                             f"{occ_map.digest[:12]}", path)
+        bases[rid] = ctrl
+    for rid in reserved:
+        if rid in bases:
+            raise InputError(f"robot {rid} is both reserved and to be planned", reserved_path)
+    missing = [r for r in team.ids if r not in bases and r not in reserved]
+    if missing:
+        raise InputError(f"no controller or reserved plan for robot(s) {missing}")
+    seq = [s.strip() for s in order.split(",")] if order else None
+    if seq and sorted(seq) != sorted(bases):
+        raise click.BadParameter(f"must list exactly the robots to plan {sorted(bases)}", param_hint="--order")
+    log(f"compose: planning {', '.join(bases)} against {len(reserved)} reserved plan(s)")
+    if first_speed is not None and not (0 <= first_speed < float("inf")):
+        raise click.BadParameter(f"must be a speed >= 0, got {first_speed}", param_hint="--first-speed")
+    plans, stats = plan_team(bases, team, poses, occ_map, reserved=reserved, order=seq, max_wall=max_wall,
+                             first_speed={r: first_speed for r in bases}, log=lambda message: log(message))
+    ids = list(team.ids)
+    allp = {**reserved, **plans}
+    d = np.array([[0.0 if a == b else team.d_ij(a, b) for b in ids] for a in ids])
+    stats["compose_s"] = round(time.perf_counter() - t0, 4)
+    write_npz(output, **plans_to_arrays(allp, d, ids, list(reserved) + stats["order"], occ_map.digest, stats))
+    summary = {"output": str(output), "ids": ids, "order": stats["order"], "coordination": "reservations",
+               "modes": {r: p.mode for r, p in plans.items()}, "horizons": {r: p.horizon for r, p in allp.items()},
+               "rows": {r: int(len(p.k)) for r, p in allp.items()}, "compose_s": stats["compose_s"],
+               "attempts": len(stats["attempts"])}
+    if as_json:
+        emit_json(summary)
+    else:
+        log(f"wrote {output}: order {'>'.join(stats['order'])}, every robot parked in its target within "
+            f"{max(p.horizon for p in allp.values())} steps ({stats['compose_s']:.2f} s)")
 
 
 COMMANDS = [compose]

@@ -24,12 +24,16 @@ PLANNER_CHOICES = ("symbolic", "frontier", "rrt")
 @click.option("--disturbance", type=click.Choice(["uniform", "extreme"]), default="uniform", show_default=True,
               help="Draw the model error uniformly within its bound, or always at the bound (worst case).")
 @click.option("--overwrite", is_flag=True, help="Replace an earlier episode in the output folder.")
+@click.option("--coordination", type=click.Choice(["reservations", "paper"]), default="reservations",
+              show_default=True,
+              help="symbolic planner: reservations (a robot gets its next target as soon as it reaches one, planned "
+                   "against the others' time-indexed tubes) or paper (rounds with the paper's composition).")
 @json_option
 def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts_path, disturbance, output, overwrite,
-             as_json):
+             coordination, as_json):
     """Explore WORLD (a ROS map or map.npz taken as ground truth; unknown cells are obstacles) with a team and
     write an episode folder: episode.json (inputs, versions, metrics), trajectory.csv, events.jsonl,
-    rounds/NNN/, final_map.yaml/.pgm, episode.png. Same seed, same episode.
+    decisions/NNNN/, final_map.yaml/.pgm, episode.png. Same seed, same episode.
 
     \b
       $ symexp simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/paper3.yaml \\
@@ -44,7 +48,7 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts
     team = load_team(team_path)
     starts = load_poses(starts_path, team) if starts_path else team.start_poses()
     validate_starts(world, team, starts, starts_path or team_path)
-    planner_obj = get_planner(planner)
+    planner_obj = get_planner(planner, **({"coordination": coordination} if planner == "symbolic" else {}))
     episode_dir = prepare_episode_dir(output, overwrite=overwrite)
 
     state = {"next_t": 60.0, "round": None, "round_t": -1e9}

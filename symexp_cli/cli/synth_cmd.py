@@ -55,9 +55,12 @@ def target_from_targets_file(path, robot_id: str, rank: int, map_digest: str | N
 @click.option("--intersample/--no-intersample", default=True, show_default=True,
               help="Also require the hull of each cell and its successors to be obstacle-free "
                    "(--no-intersample: the paper's sampling-instant semantics exactly).")
+@click.option("--window/--no-window", default=True, show_default=True,
+              help="With --start: synthesize on a local window (start, target and the footprint path between "
+                   "them, plus 1 m); outside it counts as obstacle. --no-window: the whole known free space.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Controller .npz to write.")
 @json_option
-def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta, reach, intersample, output,
+def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta, reach, intersample, window, output,
           as_json):
     """Synthesize a correct-by-construction reach controller for one robot.
 
@@ -104,9 +107,15 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
         box = target_from_targets_file(targets_path, robot_id, rank, occ_map.digest)
     start_state = _floats(start, "--start", (2, 3)) if start else None
 
+    grid = None
+    if start_state is not None and window:
+        from ..windows import window_for
+
+        padded = np.asarray(start_state + [0.0] * (robot.model.n - len(start_state)))[: robot.model.n]
+        grid = window_for(occ_map, robot, padded, box).grid
     log(f"symexp synth: {robot.model.name} on {map_path}, target {box}", level=1)
     with progress_callback("fixed point") as report:
-        ctrl = synthesize(occ_map, robot, box, intersample=intersample, progress=report)
+        ctrl = synthesize(occ_map, robot, box, grid=grid, intersample=intersample, progress=report)
     stats = dict(ctrl.stats)
     log(f"symexp synth: {stats['cells']} cells, {stats['inputs']} inputs "
         f"({stats['inputs_after_pruning']} kept over all headings), {stats['winning_cells']} winning; "
@@ -120,7 +129,14 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
         inside = bool(ctrl.grid.contains(idx)[0])
         start_value = int(ctrl.value[tuple(idx[0])]) if inside else -1
         if start_value < 0:
-            raise SymexpFailure(f"start {start_state} is outside the winning domain for target {box}")
+            from ..windows import narrowest_passage
+
+            width = narrowest_passage(occ_map, state, box)
+            eta_xy = ",".join(f"{e / 2:g}" for e in robot.eta[:2])
+            why = ("no free route connects the start and the target" if width is None else
+                   f"the narrowest passage on the way is {width:.2f} m (the robot is {2 * robot.radius:.3f} m "
+                   f"across, cells {robot.eta[0]:g} m); try --eta {eta_xy}")
+            raise SymexpFailure(f"start {start_state} is outside the winning domain for target {box}: {why}")
     write_npz(output, **controller_arrays(ctrl))
     stats["start_value"] = start_value
     stats["output"] = str(output)
@@ -149,13 +165,27 @@ def verify(controller_path, map_path, team_path, as_json):
       $ symexp verify R1.npz --map maps/arena_blocks/arena_blocks.yaml && echo sound
       $ symexp verify joint.npz --map map.npz --team configs/teams/paper3.yaml
     """
-    from ..controller import FORMAT, Controller
+    from ..controller import FORMATS, Controller
     from ..fileio import read_npz
     from ..joint import FORMAT as JOINT_FORMAT
     from ..maps import load_map
     from ..verify import verify_controller
 
     data = read_npz(controller_path)
+    from ..plans import FORMAT as PLANS_FORMAT
+
+    if str(data.get("format", "")) == PLANS_FORMAT:
+        from ..plans import JointPlans
+        from ..team import load_team
+        from ..verify_plans import verify_plans
+
+        try:
+            jp = JointPlans(data)
+        except (KeyError, ValueError, IndexError) as exc:
+            raise InputError(f"joint controller file is missing or has a bad field: {exc}", controller_path) from None
+        verdict = verify_plans(jp, load_map(map_path), load_team(team_path) if team_path else None)
+        _report_verdict(controller_path, verdict, as_json)
+        return
     if str(data.get("format", "")) == JOINT_FORMAT:
         from ..joint import JointController
         from ..team import load_team
@@ -168,7 +198,7 @@ def verify(controller_path, map_path, team_path, as_json):
         verdict = verify_joint(joint, load_map(map_path), load_team(team_path) if team_path else None)
         _report_verdict(controller_path, verdict, as_json)
         return
-    if str(data.get("format", "")) != FORMAT:
+    if str(data.get("format", "")) not in FORMATS:
         raise InputError(f"not a symexp reach controller (format {str(data.get('format'))!r})", controller_path)
     try:
         ctrl = Controller(data)

@@ -1,0 +1,204 @@
+"""Coordination of a team by prioritized planning against time-indexed reservations (``reservations``):
+the default of ``symexp compose`` and of the symbolic planner (``--coordination reservations``); the paper's
+distance-function composition stays available as ``--coordination paper`` (``composition``).
+
+``plan_robot`` plans one robot against the plans of others; ``plan_team`` plans a set of robots in turn,
+trying priority orders (robots with headings first, then longer trips first, then every other order for up
+to four robots) within a wall-time budget. Both only ever add a robot whose plan keeps ``d_ij`` from every
+plan made before it, so any set of plans they return is pairwise separated (module docstring of
+``reservations``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import numpy as np
+
+from .abstraction import obstacle_mask, target_mask
+from .errors import InputError, SymexpFailure
+from .grid import Grid
+from .reservations import (PARK, GameSetup, Plan, _forward, _make_plan, _slots, first_step_inputs,
+                           forbidden_cells, solve, stencils_for)
+from .synthesis import ReachController, synthesize
+
+MODES = ("delay", "full")
+
+
+def controller_from_file(path) -> ReachController:
+    """A ``symexp synth`` controller file as a ``synthesis.ReachController`` (errors name the file)."""
+    from .controller import FORMATS, Controller
+    from .fileio import read_npz
+    from .models import robot_config_from_dict
+
+    data = read_npz(path)
+    if str(data.get("format", "")) not in FORMATS:
+        raise InputError(f"not a symexp reach controller (format {str(data.get('format'))!r})", path)
+    try:
+        c = Controller(data)
+        robot = robot_config_from_dict(c.model, path)
+        grid = Grid(lower=c.lower, eta=c.eta, shape=c.shape, periodic=c.periodic)
+        value = c.values.reshape(grid.shape)
+        best = c.best_input.reshape(grid.shape)
+    except (KeyError, ValueError) as exc:
+        raise InputError(f"controller file is missing or has a bad field: {exc}", path) from None
+    return ReachController(robot=robot, grid=grid, target=c.target, value=value, best_input=best, inputs=c.inputs,
+                           intersample=c.intersample, method=c.reach, map_digest=c.map_digest,
+                           stats={"source": str(path)})
+
+
+def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_speed: float | None = None,
+               deadline: float | None = None, modes=MODES):
+    """Plan robot ``pid`` from ``state`` to its controller's target against ``reserved`` (a list of
+    ``(plan, d_ij)``, every plan re-based to step 0). Returns ``(plan or None, info)``.
+
+    ``base`` is the robot's reach controller on its grid (a window); where other robots park for ever its
+    static game is re-solved with their cells as extra obstacles. ``first_speed`` restricts the first step's
+    speed components (the safety window of the target the robot stands in was computed for those inputs).
+    """
+    t0 = time.perf_counter()
+    robot, grid = base.robot, base.grid
+    nx, ny, nk = grid.shape3
+    inputs = np.asarray(base.inputs, dtype=float)
+    first_ok = first_step_inputs(robot, inputs, first_speed)
+    forb, forb_inf, K = forbidden_cells(grid, reserved)
+    if K == 0 and first_ok is not None:
+        forb, K = forb_inf[None].copy(), 1
+    obstacles = obstacle_mask(occ_map, grid, robot.radius)
+    stencils = stencils_for(robot, grid, inputs, base.intersample, base.method)
+    slots = _slots(stencils, nk)
+    setup = GameSetup(grid=grid, obstacles=obstacles, stencils=stencils, slots=slots,
+                      first_slots=_slots(stencils, nk, first_ok) if first_ok is not None else slots,
+                      target_cells=target_mask(grid, base.target, obstacles).reshape(-1))
+    static = base
+    if forb_inf.any():
+        static = synthesize(occ_map, robot, base.target, grid=grid, intersample=base.intersample,
+                            method=base.method, inputs=inputs, extra_obstacles=forb_inf)
+    vinf = static.value.reshape(-1).astype(np.int64)
+    best = static.best_input.reshape(-1).astype(np.int64)
+    info = {"robot": pid, "reserved": len(reserved), "horizon_others": int(K), "resynthesized": bool(forb_inf.any())}
+    probe = Plan(pid, robot, grid, base.target, inputs, base.intersample, base.method, base.map_digest,
+                 np.asarray(state, float), *(np.zeros(0, t) for t in (np.int32, np.int64, np.int32, np.int32)),
+                 np.zeros((0, 4)))
+    start_cell = probe.flat_cell(state)
+    if start_cell < 0:
+        info.update(result="start outside the controller's grid")
+        return None, info
+    rows, mode = None, None
+    if K == 0:
+        if vinf[start_cell] >= 0:
+            def policy(k, cur):
+                v = vinf[cur]
+                return v, np.where(v > 0, best[cur], PARK)
+            rows, mode = _forward(grid, stencils, start_cell, policy), "static"
+    else:
+        for m in modes:
+            rows = solve(setup, (vinf, best), start_cell, forb, forb_inf, K, m, deadline=deadline)
+            if rows is not None:
+                mode = m
+                break
+            if deadline is not None and time.monotonic() > deadline:
+                info["timed_out"] = True
+                break
+    info["plan_s"] = round(time.perf_counter() - t0, 4)
+    if rows is None:
+        info.update(result="no plan", static_start_value=int(vinf[start_cell]))
+        return None, info
+    plan = _make_plan(pid, robot, grid, base.target, inputs, base.intersample, base.method, base.map_digest, state,
+                      stencils, rows, mode, first_speed, {})
+    info.update(result="ok", mode=mode, horizon=plan.horizon, rows=int(len(plan.k)),
+                start_value=int(plan.value[0]))
+    plan.stats = dict(info)
+    return plan, info
+
+
+def candidate_orders(bases: dict, poses: dict, ids: list[str], limit: int = 24) -> list[list[str]]:
+    """Priority orders to try: robots with a heading first (their full game is the costly one), longer trips
+    first; then every other permutation (up to four robots) or every rotation."""
+    def start_value(rid):
+        b = base_value(bases[rid], poses[rid])
+        return b if b >= 0 else 10 ** 9
+
+    first = sorted(ids, key=lambda r: (-(bases[r].grid.ndim > 2), -start_value(r), ids.index(r)))
+    out = [first]
+    others = itertools.permutations(first) if len(ids) <= 4 else ([first[i:] + first[:i] for i in range(len(ids))])
+    for seq in others:
+        seq = list(seq)
+        if seq not in out:
+            out.append(seq)
+        if len(out) >= limit:
+            break
+    return out
+
+
+def base_value(ctrl: ReachController, state) -> int:
+    """Value of a reach controller at a concrete state (-1 outside the grid or the domain)."""
+    idx = ctrl.grid.cell_of(np.asarray(state, dtype=float)[: ctrl.grid.ndim])
+    if not ctrl.grid.contains(idx)[0]:
+        return -1
+    return int(ctrl.value[tuple(idx[0])])
+
+
+def plan_team(bases: dict, team, poses: dict, occ_map, reserved: dict | None = None, order=None,
+              max_wall: float | None = None, first_speed: dict | None = None, log=None):
+    """Plan the robots of ``bases`` (``{id: ReachController}``) against the plans ``reserved``
+    (``{id: Plan}``, re-based to step 0) and each other. Returns ``(plans, stats)`` with ``plans`` in the
+    planning order; raises ``SymexpFailure`` when no order gives every robot a plan within ``max_wall``.
+    """
+    say = log or (lambda message: None)
+    reserved = dict(reserved or {})
+    first_speed = first_speed or {}
+    ids = [rid for rid in team.ids if rid in bases]
+    deadline = None if max_wall is None else time.monotonic() + float(max_wall)
+    orders = [list(order)] if order else candidate_orders(bases, poses, ids)
+    attempts = []
+    for seq in orders:
+        made: dict = {}
+        failed = None
+        for rid in seq:
+            against = [(p, team.d_ij(rid, other)) for other, p in {**reserved, **made}.items()]
+            say(f"compose: planning {rid} against {len(against)} reservation(s) (order {'>'.join(seq)})")
+            plan, info = plan_robot(rid, bases[rid], poses[rid], occ_map, against, first_speed.get(rid),
+                                    deadline=deadline)
+            if plan is None:
+                failed = (rid, info)
+                break
+            made[rid] = plan
+        attempts.append({"order": seq, "result": "ok" if failed is None else f"{failed[0]}: {failed[1]['result']}"})
+        if failed is None:
+            stats = {"order": seq, "attempts": attempts,
+                     "robots": {rid: made[rid].stats for rid in seq}}
+            return made, stats
+        if deadline is not None and time.monotonic() > deadline:
+            raise SymexpFailure(f"no joint strategy within the wall-time budget of {max_wall:g} s "
+                                f"(tried {len(attempts)} order(s): {attempts[-1]['result']})")
+    raise SymexpFailure("no joint strategy in any priority order: "
+                        + "; ".join(f"{'>'.join(a['order'])}: {a['result']}" for a in attempts[:6]))
+
+
+def plan_from_table(table, rid: str, map_digest: str) -> Plan:
+    """A ``plans.PlanTable`` (a robot's rows of a joint file) as a ``reservations.Plan``."""
+    from .models import robot_config_from_dict
+
+    robot = robot_config_from_dict(table.model)
+    grid = Grid(lower=table.lower, eta=table.eta, shape=table.shape, periodic=table.periodic)
+    return Plan(id=rid, robot=robot, grid=grid, target=table.target, inputs=table.inputs,
+                intersample=table.intersample, method=table.reach, map_digest=map_digest, start=table.start,
+                k=table.k, cell=table.cell, value=table.value, action=table.action, hull=table.hull,
+                mode=table.mode, first_speed=table.first_speed)
+
+
+def reserved_from_file(path) -> dict:
+    """``{id: Plan}`` of a ``symexp-joint/2`` file (the reservations a decision was planned against)."""
+    from .fileio import read_npz
+    from .plans import FORMAT, JointPlans
+
+    data = read_npz(path)
+    if str(data.get("format", "")) != FORMAT:
+        raise InputError(f"not a reservation joint controller (format {str(data.get('format'))!r})", path)
+    try:
+        jp = JointPlans(data)
+    except (KeyError, ValueError) as exc:
+        raise InputError(f"joint controller file is missing or has a bad field: {exc}", path) from None
+    return {rid: plan_from_table(t, rid, jp.map_digest) for rid, t in zip(jp.ids, jp.tables)}
