@@ -8,8 +8,9 @@ Nothing here stores the transition relation. It is described by three small piec
   cell ``(i, j, k)`` under input ``u`` are ``(i, j, k)`` plus an offset box that depends only on ``(k, u)``.
   One stencil per (heading cell, input) replaces one reach computation per (cell, input).
 * ``prune_stencils``: duplicate and dominated stencils are dropped per heading cell. An input whose successor
-  box contains another input's box can never help: wherever it is valid the smaller one is valid too, and its
-  successors are a subset, so the winning domain and the values are exactly the same without it.
+  box and checked cells contain another input's can never help: wherever it is valid the smaller one is valid
+  too, and its successors are a subset, so the winning domain and the values are exactly the same without it.
+  (Both boxes are compared: the arc's sweep box is not monotone in its successor box.)
 
 A transition ``(cell, u)`` exists iff its successor box lies in the grid (else overflow) and meets no obstacle
 cell; with inter-sample safety (default, beyond the paper) the model's sweep box (``models.Model.sweep_box``:
@@ -151,7 +152,7 @@ def successor_stencils(robot, grid: Grid, inputs: np.ndarray, intersample: bool 
 
 
 @nb.njit(cache=True)
-def _dominated(succ, nk_full):
+def _dominated(succ, check, nk_full):
     nk, nu, _ = succ.shape
     drop = np.zeros((nk, nu), dtype=np.bool_)
     for k in range(nk):
@@ -165,10 +166,14 @@ def _dominated(succ, nk_full):
                 inside = b[0] >= a[0] and b[1] <= a[1] and b[2] >= a[2] and b[3] <= a[3]
                 if inside:
                     inside = a_full or (b[4] >= a[4] and b[5] <= a[5])
+                if inside:  # the checked cells too: a sweep box is not monotone in the successor box
+                    ca = check[k, u]
+                    cb = check[k, w]
+                    inside = cb[0] >= ca[0] and cb[1] <= ca[1] and cb[2] >= ca[2] and cb[3] <= ca[3]
                 if not inside:
                     continue
                 same = (b[0] == a[0] and b[1] == a[1] and b[2] == a[2] and b[3] == a[3]
-                        and b[4] == a[4] and b[5] == a[5])
+                        and b[4] == a[4] and b[5] == a[5] and np.all(check[k, u] == check[k, w]))
                 if not same or w < u:
                     drop[k, u] = True
                     break
@@ -181,7 +186,7 @@ def prune_stencils(stencils: Stencils, nk: int) -> tuple[np.ndarray, np.ndarray]
     Returns CSR arrays ``(ptr, inputs)``: the kept input indices of heading cell ``k`` are
     ``inputs[ptr[k]:ptr[k+1]]``. Of two identical stencils the lower input index is kept.
     """
-    drop = _dominated(stencils.succ, nk)
+    drop = _dominated(stencils.succ, stencils.check, nk)
     keep = ~drop
     ptr = np.zeros(keep.shape[0] + 1, dtype=np.int64)
     ptr[1:] = np.cumsum(keep.sum(axis=1))

@@ -162,6 +162,15 @@ def chord_length(v, omega, s):
 SWEEP_PIECES = 8
 
 
+def _away(extent, sign):
+    """A piece's motion bound ``max(0, extent)`` (``sign`` 1) or ``min(0, extent)`` (``sign`` -1), rounded
+    outward, and exactly 0 when ``extent`` points clearly the other way (beyond 1e-12: floating-point error
+    cannot flip it), so a face the robot moves away from stays where it is."""
+    extent = np.asarray(extent, dtype=float)
+    away = sign * extent < -1e-12
+    return np.where(away, 0.0, sign * np.maximum(sign * extent, 0.0) + sign * OUTWARD_ROUNDING)
+
+
 class Unicycle(Model):
     """Differential drive (the paper's R1), sampled exactly: the input ``(v, omega)`` is held for ``tau`` and
     the robot drives the arc ``x(s) = x + c(s) cos(th + omega s / 2)``, ``y(s) = y + c(s) sin(th + omega s / 2)``,
@@ -223,50 +232,57 @@ class Unicycle(Model):
         Proof of the bound used. Split ``[0, tau]`` into pieces ``[s_j, s_j+1]`` of length ``h``. For ``s`` in a
         piece and a state ``x`` of the cell with heading ``th`` in ``[th_lo, th_hi]``, the position is
 
-            p(s) = p + D(s_j) + (D(s) - D(s_j)) + (s / tau) w_p,   D(s) = integral_0^s v (cos, sin)(th + omega t) dt.
+            p(s) = p + [D(s_j) + (s_j / tau) w_p] + integral_{s_j}^{s} (v (cos, sin)(th + omega t) + w_p / tau) dt
 
-        (1) ``p`` lies in the cell. (2) ``D(s_j) = c(s_j) (cos, sin)(th + omega s_j / 2)``, whose range over the
-        heading interval is computed exactly as in ``reach_interval`` (chord constant, heading interval
-        shifted). (3) ``D(s) - D(s_j)`` is the integral over ``[s_j, s]`` of ``v cos(phi)`` with ``phi`` in the
-        interval ``Phi_j = th_lo + omega [s_j, s_j+1] .. th_hi + omega [s_j, s_j+1]``, so by the mean value
-        theorem it equals ``(s - s_j) q`` with ``q`` in ``[a, b]``, the exact range of ``v cos`` over ``Phi_j``,
-        hence lies in ``[min(0, h a), max(0, h b)]`` (the same for ``sin``). (4) ``(s / tau) w_p`` lies in
-        ``(s_j+1 / tau) [-W, W]``. The sum of the four boxes contains ``p(s)``; the union over pieces is
-        their hull. The heading ``th + omega s + (s / tau) w_th`` is bounded the same way. Upper bounds are
-        suprema that are not attained (the cell is half-open), so the half-open cell rule applies, and the
-        box is rounded outward like every reach box. Piece 0 contains the cell and the last piece contains
-        the reach box, so the sweep box also contains their hull.
+        with ``D(s) = c(s) (cos, sin)(th + omega s / 2)`` the nominal displacement. (1) ``p`` lies in the cell.
+        (2) The range of ``D(s_j)`` over the heading interval is computed exactly as in ``reach_interval``
+        (chord constant, heading interval shifted), and ``(s_j / tau) w_p`` lies in ``(s_j / tau) [-W, W]``.
+        (3) The integrand lies in ``[a - W / tau, b + W / tau]`` where ``[a, b]`` is the exact range of
+        ``v cos`` (``v sin``) over the headings ``Phi_j = th_lo + omega [s_j, s_j+1] .. th_hi + omega [s_j,
+        s_j+1]`` of the piece, so the integral (over a length ``s - s_j`` in ``[0, h]``) lies in
+        ``[min(0, h (a - W / tau)), max(0, h (b + W / tau))]``. The sum contains ``p(s)``; the union over
+        pieces is their hull. Keeping the disturbance inside the integral matters: the robot moves away from a
+        face when it drives away faster than the disturbance can push, and then the box does not reach over
+        that face into the neighbouring cell. The heading ``th + omega s + (s / tau) w_th`` is bounded the
+        same way. Upper bounds are suprema that are not attained (the cell is half-open), so the half-open
+        cell rule applies; every computed displacement is rounded outward, the cell's own faces are not (a
+        displacement that is clearly negative, below ``-1e-12``, counts as 0, so the face stays exact).
+        Piece 0 contains the cell; the reach box is not necessarily inside, so take the union with it.
         """
         lo, hi, u = _batch(lo, hi, u)
         W = np.broadcast_to(np.asarray(disturbance, dtype=float), (self.n,))
         v, om = u[:, 0], u[:, 1]
         h = tau / SWEEP_PIECES
-        slo = np.full(lo.shape, np.inf)
-        shi = np.full(hi.shape, -np.inf)
+        d_lo = np.zeros((len(lo), 2))     # displacement bounds of the positions, relative to the cell
+        d_hi = np.zeros((len(lo), 2))
+        th_lo = np.full(len(lo), np.inf)
+        th_hi = np.full(len(lo), -np.inf)
         for j in range(SWEEP_PIECES):
             s0, s1 = j * h, (j + 1) * h
             c = chord_length(v, om, s0)
             shift = 0.5 * s0 * om
-            cmin, cmax = cos_range(lo[:, 2] + shift, hi[:, 2] + shift)
-            smin, smax = sin_range(lo[:, 2] + shift, hi[:, 2] + shift)
-            dx0 = scaled_range(c, cmin, cmax)
-            dy0 = scaled_range(c, smin, smax)
+            base = [scaled_range(c, *cos_range(lo[:, 2] + shift, hi[:, 2] + shift)),
+                    scaled_range(c, *sin_range(lo[:, 2] + shift, hi[:, 2] + shift))]
             turn_lo = np.minimum(om * s0, om * s1)
             turn_hi = np.maximum(om * s0, om * s1)
-            cmin, cmax = cos_range(lo[:, 2] + turn_lo, hi[:, 2] + turn_hi)
-            smin, smax = sin_range(lo[:, 2] + turn_lo, hi[:, 2] + turn_hi)
-            ax, bx = scaled_range(v, cmin, cmax)
-            ay, by = scaled_range(v, smin, smax)
-            grow = (s1 / tau) * W
-            plo = np.stack([lo[:, 0] + dx0[0] + np.minimum(0.0, h * ax) - grow[0],
-                            lo[:, 1] + dy0[0] + np.minimum(0.0, h * ay) - grow[1],
-                            lo[:, 2] + turn_lo - grow[2]], axis=1)
-            phi = np.stack([hi[:, 0] + dx0[1] + np.maximum(0.0, h * bx) + grow[0],
-                            hi[:, 1] + dy0[1] + np.maximum(0.0, h * by) + grow[1],
-                            hi[:, 2] + turn_hi + grow[2]], axis=1)
-            slo = np.minimum(slo, plo)
-            shi = np.maximum(shi, phi)
-        return slo - OUTWARD_ROUNDING, shi + OUTWARD_ROUNDING
+            rate = [scaled_range(v, *cos_range(lo[:, 2] + turn_lo, hi[:, 2] + turn_hi)),
+                    scaled_range(v, *sin_range(lo[:, 2] + turn_lo, hi[:, 2] + turn_hi))]
+            for q in range(2):
+                grow = (s0 / tau) * W[q]
+                down = _away(h * (rate[q][0] - W[q] / tau), -1.0)
+                up = _away(h * (rate[q][1] + W[q] / tau), 1.0)
+                if j == 0:
+                    piece_lo, piece_hi = down, up
+                else:
+                    piece_lo = base[q][0] - grow + down - OUTWARD_ROUNDING
+                    piece_hi = base[q][1] + grow + up + OUTWARD_ROUNDING
+                d_lo[:, q] = np.minimum(d_lo[:, q], piece_lo)
+                d_hi[:, q] = np.maximum(d_hi[:, q], piece_hi)
+            th_lo = np.minimum(th_lo, lo[:, 2] + turn_lo - (s1 / tau) * W[2])
+            th_hi = np.maximum(th_hi, hi[:, 2] + turn_hi + (s1 / tau) * W[2])
+        slo = np.stack([lo[:, 0] + d_lo[:, 0], lo[:, 1] + d_lo[:, 1], th_lo - OUTWARD_ROUNDING], axis=1)
+        shi = np.stack([hi[:, 0] + d_hi[:, 0], hi[:, 1] + d_hi[:, 1], th_hi + OUTWARD_ROUNDING], axis=1)
+        return slo, shi
 
 
 class UnicycleEuler(Unicycle):

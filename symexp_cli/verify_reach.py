@@ -119,14 +119,17 @@ def sweep_box(model_name: str, lo, hi, u, tau: float, disturbance) -> tuple[np.n
 
     Straight motions (``omni``, ``unicycle_euler``): ``x(s) + (s / tau) w`` is the convex combination
     ``(1 - s / tau) x + (s / tau) (x(tau) + w)``, inside the hull of the box and the reach box.
-    The arc: on a piece ``[s0, s1]`` of length ``h``, ``x(s) = x + D(s0) + (D(s) - D(s0))`` where ``D(s0)``
-    ranges exactly as in ``reach_box`` and ``D(s) - D(s0) = (s - s0) * mean of v (cos, sin)(th + omega t)``
-    over ``t`` in ``[s0, s]``, a value in the range of ``v cos`` (``v sin``) over the headings of the piece;
-    the disturbance term lies in ``(s1 / tau) [-W, W]``. The hull of the pieces' boxes is returned.
+    The arc: on a piece ``[s0, s1]`` of length ``h``, ``x(s) + (s / tau) w = x + [D(s0) + (s0 / tau) w] +
+    integral_{s0}^{s} (v (cos, sin)(th + omega t) + w / tau) dt``. ``D(s0)`` ranges exactly as in
+    ``reach_box``; the integrand lies between the smallest and largest ``v cos`` (``v sin``) over the headings
+    of the piece, minus and plus ``W / tau``, and the integral runs over a length in ``[0, h]``. The hull of
+    the pieces' boxes is returned; computed displacements are rounded outward, the box's own faces are kept
+    exact where the motion clearly points away from them (so a face is not pushed into the neighbour cell).
 
-    The box contains ``[lo, hi]`` itself, not rounded outward: when converting it to cells, a face on a cell
-    boundary must not count the neighbour, so pass the cell moved to the origin (positions enter additively)
-    or take the cell's own index, as ``verify.sweep_cells`` does.
+    The box contains ``[lo, hi]`` itself and its faces may be exactly those of ``[lo, hi]``: when converting
+    it to cells, a face on a cell boundary must not count the neighbour, so pass the cell moved to the origin
+    (positions enter additively) or take the cell's own index, as ``verify.sweep_cells`` does. It need not
+    contain ``reach_box``'s box: take their union for everything a step touches.
     """
     lo, hi, u, w = _arrays(model_name, lo, hi, u, disturbance)
     tau = float(tau)
@@ -135,19 +138,30 @@ def sweep_box(model_name: str, lo, hi, u, tau: float, disturbance) -> tuple[np.n
         return np.minimum(lo, rlo), np.maximum(hi, rhi)
     v, om = u[:, 0], u[:, 1]
     h = tau / PIECES
-    out_lo, out_hi = None, None
+    n = len(lo)
+    grow_lo = np.zeros((n, 2))
+    grow_hi = np.zeros((n, 2))
+    head_min = lo[:, 2].copy()
+    head_max = hi[:, 2].copy()
     for j in range(PIECES):
         s0, s1 = j * h, (j + 1) * h
         dlo, dhi = _nominal(model_name, lo, hi, u, s0)
         head_lo = lo[:, 2] + np.where(om < 0, om * s1, om * s0)
         head_hi = hi[:, 2] + np.where(om < 0, om * s0, om * s1)
-        mx = _times(v, *_cos_bounds(head_lo, head_hi))
-        my = _times(v, *_sin_bounds(head_lo, head_hi))
-        grow = w * (s1 / tau)
-        piece_lo = np.stack([lo[:, 0] + dlo[:, 0] + np.minimum(h * mx[0], 0.0),
-                             lo[:, 1] + dlo[:, 1] + np.minimum(h * my[0], 0.0), head_lo], axis=1) - grow
-        piece_hi = np.stack([hi[:, 0] + dhi[:, 0] + np.maximum(h * mx[1], 0.0),
-                             hi[:, 1] + dhi[:, 1] + np.maximum(h * my[1], 0.0), head_hi], axis=1) + grow
-        out_lo = piece_lo if out_lo is None else np.minimum(out_lo, piece_lo)
-        out_hi = piece_hi if out_hi is None else np.maximum(out_hi, piece_hi)
-    return out_lo - ROUND_OUT, out_hi + ROUND_OUT
+        for q, bounds in enumerate((_cos_bounds, _sin_bounds)):
+            slow, fast = _times(v, *bounds(head_lo, head_hi))
+            back = h * (slow - w[q] / tau)
+            ahead = h * (fast + w[q] / tau)
+            # the motion within the piece: 0 when it clearly points away from the face, else rounded out
+            back = np.where(back > 1e-12, 0.0, np.minimum(back, 0.0) - ROUND_OUT)
+            ahead = np.where(ahead < -1e-12, 0.0, np.maximum(ahead, 0.0) + ROUND_OUT)
+            if j > 0:
+                back = back + dlo[:, q] - (s0 / tau) * w[q] - ROUND_OUT
+                ahead = ahead + dhi[:, q] + (s0 / tau) * w[q] + ROUND_OUT
+            grow_lo[:, q] = np.minimum(grow_lo[:, q], back)
+            grow_hi[:, q] = np.maximum(grow_hi[:, q], ahead)
+        head_min = np.minimum(head_min, head_lo - (s1 / tau) * w[2] - ROUND_OUT)
+        head_max = np.maximum(head_max, head_hi + (s1 / tau) * w[2] + ROUND_OUT)
+    out_lo = np.stack([lo[:, 0] + grow_lo[:, 0], lo[:, 1] + grow_lo[:, 1], head_min], axis=1)
+    out_hi = np.stack([hi[:, 0] + grow_hi[:, 0], hi[:, 1] + grow_hi[:, 1], head_max], axis=1)
+    return out_lo, out_hi

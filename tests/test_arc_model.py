@@ -257,3 +257,21 @@ def test_simulator_checks_contact_along_the_arc_not_the_chord(tmp_path):
     assert out.blocked_obstacle[0] and out.obstacle_events == [0]
     assert distance_to_obstacles(obstacle, world.resolution, world.origin, sim.poses[:, :2])[0] >= r - 1e-9
     assert out.min_clearance[0] > -1e-6
+
+
+def test_the_sweep_box_keeps_faces_the_robot_moves_away_from():
+    """Tightness (soundness is sampled above): the disturbance is bounded inside the motion, so a robot
+    driving away from a face faster than the disturbance pushes does not reach over it; only about 2% of
+    R1's stencils check cells beyond the hull of the cell and the successor box (the arc's real bulges)."""
+    robot = load_robot(R1)
+    grid = Grid(lower=np.array([0.0, 0.0, -math.pi]), eta=robot.eta, shape=(40, 40, 63), periodic=robot.periodic)
+    st = successor_stencils(robot, grid, robot.inputs, intersample=True)
+    s, c = st.succ, st.check
+    hull = np.stack([np.minimum(s[..., 0], 0), np.maximum(s[..., 1], 0),
+                     np.minimum(s[..., 2], 0), np.maximum(s[..., 3], 0)], axis=-1)
+    assert np.all(c[..., [0, 2]] <= hull[..., [0, 2]]) and np.all(c[..., [1, 3]] >= hull[..., [1, 3]])
+    assert (c != hull).any(axis=-1).mean() < 0.05
+    # reversing at full speed, heading cell around 0: nothing ahead of the cell is checked
+    k = int(np.floor((0.0 + math.pi) / grid.eta[2]))
+    u = int(np.argmin(np.abs(robot.inputs[:, 0] + 0.22) + np.abs(robot.inputs[:, 1])))
+    assert c[k, u, 1] == 0 and c[k, u, 0] < 0
