@@ -100,7 +100,9 @@ def _pair_successors(rb: _Robot, loc: np.ndarray, inp: np.ndarray):
     if park.any():
         zero = np.all(np.abs(part.inputs[part.park_input]) < 1e-12)
         centre = rb.grid.cell_center(idx[park])
-        still_lo, still_hi = verify_reach.sweep_box(name, centre, centre, np.zeros((len(centre), 2)), tau, 0.0)
+        # the nominal end point of the zero input, without disturbance: all three models' flows are constant
+        # under it, so "stays put" at the sample means at every time of the step
+        still_lo, still_hi = verify_reach.reach_box(name, centre, centre, np.zeros((len(centre), 2)), tau, 0.0)
         moved = np.maximum(np.abs(still_lo - centre), np.abs(still_hi - centre))[:, :2] - verify_reach.ROUND_OUT
         if not zero or np.abs(moved).max(initial=0.0) > 1e-12:
             ok[park] = False
