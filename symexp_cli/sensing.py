@@ -83,7 +83,8 @@ def _cast(obstacle, gx, gy, angles, max_cells):
 @nb.njit(cache=True)
 def _update(occ, gx, gy, angles, ranges, hits, bound):
     """Mark each ray's cells in ``occ`` (in place), all distances in cells along the ray. ``bound`` is the
-    noise bound: the true range lies in ``[ranges[k] - bound, ranges[k] + bound]``.
+    noise bound: the true range lies in ``[ranges[k] - bound, ranges[k] + bound]``. With ``bound`` 0 the
+    ranges are the DDA's own: cells left before the range are free, the cell holding the end point is hit.
 
     A ray is reflected where it *enters* the first non-free cell, so every cell it entered before the true
     range is free: cells entered before ``ranges[k] - bound`` become free (unknown -> free). On a hit the
@@ -106,7 +107,21 @@ def _update(occ, gx, gy, angles, ranges, hits, bound):
         while True:
             if r < 0 or r >= rows or c < 0 or c >= cols:
                 break
-            if t_enter < certain:
+            if bound == 0.0:
+                # exact ranges: the measured end point is where the beam enters the hit cell (same DDA), so
+                # the cells left before it are free and the cell it lies in is the hit
+                t_exit = tx if tx < ty else ty
+                if hits[k] and t_exit > band_end:
+                    if occ[r, c] != 1:
+                        occ[r, c] = 1
+                        changed += 1
+                    break
+                if occ[r, c] == -1:
+                    occ[r, c] = 0
+                    changed += 1
+                if not hits[k] and t_exit >= ranges[k]:
+                    break
+            elif t_enter < certain:
                 if occ[r, c] == -1:
                     occ[r, c] = 0
                     changed += 1
