@@ -20,7 +20,7 @@ from .abstraction import obstacle_mask, target_mask
 from .errors import InputError, SymexpFailure
 from .grid import Grid
 from .reservations import (PARK, GameSetup, Plan, _forward, _make_plan, _slots, first_step_inputs,
-                           forbidden_cells, solve, stencils_for)
+                           forbidden_cells, funnel, funnel_clear, solve, stencils_for)
 from .synthesis import ReachController, synthesize
 
 MODES = ("delay", "full")
@@ -71,13 +71,9 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
     setup = GameSetup(grid=grid, obstacles=obstacles, stencils=stencils, slots=slots,
                       first_slots=_slots(stencils, nk, first_ok) if first_ok is not None else slots,
                       target_cells=target_mask(grid, base.target, obstacles).reshape(-1))
-    static = base
-    if forb_inf.any():
-        static = synthesize(occ_map, robot, base.target, grid=grid, intersample=base.intersample,
-                            method=base.method, inputs=inputs, extra_obstacles=forb_inf)
-    vinf = static.value.reshape(-1).astype(np.int64)
-    best = static.best_input.reshape(-1).astype(np.int64)
-    info = {"robot": pid, "reserved": len(reserved), "horizon_others": int(K), "resynthesized": bool(forb_inf.any())}
+    vinf = base.value.reshape(-1).astype(np.int64)
+    best = base.best_input.reshape(-1).astype(np.int64)
+    info = {"robot": pid, "reserved": len(reserved), "horizon_others": int(K), "resynthesized": False}
     probe = Plan(pid, robot, grid, base.target, inputs, base.intersample, base.method, base.map_digest,
                  np.asarray(state, float), *(np.zeros(0, t) for t in (np.int32, np.int64, np.int32, np.int32)),
                  np.zeros((0, 4)))
@@ -86,6 +82,14 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
         info.update(result="start outside the controller's grid")
         return None, info
     rows, mode = None, None
+    if K == 0 and forb_inf.any() and not (vinf[start_cell] >= 0 and funnel_clear(
+            setup, funnel(setup, vinf, best, start_cell), vinf, best, forb_inf)):
+        # robots parked for ever are obstacles: the reach controller must be re-solved around them
+        ctrl = synthesize(occ_map, robot, base.target, grid=grid, intersample=base.intersample, method=base.method,
+                          inputs=inputs, extra_obstacles=forb_inf)
+        vinf = ctrl.value.reshape(-1).astype(np.int64)
+        best = ctrl.best_input.reshape(-1).astype(np.int64)
+        info["resynthesized"] = True
     if K == 0:
         if vinf[start_cell] >= 0:
             def policy(k, cur):
@@ -93,8 +97,25 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
                 return v, np.where(v > 0, best[cur], PARK)
             rows, mode = _forward(grid, stencils, start_cell, policy), "static"
     else:
+        tries = []
+        if forb_inf.any() and vinf[start_cell] >= 0 and funnel_clear(setup, funnel(setup, vinf, best, start_cell),
+                                                                     vinf, best, forb_inf):
+            tries.append(("delay", (vinf, best)))  # the reach controller already avoids the parked robots
+        static = None
         for m in modes:
-            rows = solve(setup, (vinf, best), start_cell, forb, forb_inf, K, m, deadline=deadline)
+            tries.append((m, None))
+        for m, pair in tries:
+            if pair is None:
+                if static is None:
+                    if forb_inf.any():
+                        ctrl = synthesize(occ_map, robot, base.target, grid=grid, intersample=base.intersample,
+                                          method=base.method, inputs=inputs, extra_obstacles=forb_inf)
+                        static = (ctrl.value.reshape(-1).astype(np.int64), ctrl.best_input.reshape(-1).astype(np.int64))
+                        info["resynthesized"] = True
+                    else:
+                        static = (vinf, best)
+                pair = static
+            rows = solve(setup, pair, start_cell, forb, forb_inf, K, m, deadline=deadline)
             if rows is not None:
                 mode = m
                 break

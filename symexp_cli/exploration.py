@@ -54,6 +54,7 @@ class ReservationPlanner:
                        "first_speed": first_speed, "retry_s": float(retry_s), "stuck_s": float(stuck_s),
                        "candidates": int(candidates), "refine": bool(refine)}
         self.deadline = None  # an episode's wall budget (time.monotonic()), set by the simulator
+        self.trace = None     # a callable for debugging messages
 
     # -------------------------------------------------------------------------------------------- set-up
     def reset(self, team, world, rng, episode_dir) -> None:
@@ -85,12 +86,13 @@ class ReservationPlanner:
             rid = e.id
             if not self._finished(rid, step):
                 continue
-            key = (known, self.version)
+            key = (known, self.version, int(self.exhausted.sum()))
             last = self.last_try.get(rid)
             arrived = bool(self.chosen.get(rid))
-            if not arrived and last is not None and (
-                    last[1] == key or step - last[0] < self.params["retry_s"] / self.tau):
-                continue
+            if not arrived and last is not None:
+                waited = (step - last[0]) * self.tau
+                if waited < self.params["retry_s"] or (last[1] == key and waited < 3 * self.params["retry_s"]):
+                    continue
             if self.deadline is not None and time.monotonic() > self.deadline:
                 break
             self._arrived(rid, merged_map)
@@ -189,6 +191,9 @@ class ReservationPlanner:
             if plan is None:
                 plan, replanned = self._with_yield(rid, base, step, known, states, others, first_speed, deadline)
             if plan is None:
+                plan, replanned = self._make_way(rid, base, cand["box"], step, known, states, others, first_speed,
+                                                 deadline, info)
+            if plan is None:
                 attempts[-1]["result"] = pinfo.get("result")
                 continue
             self._commit(rid, plan, base, cand, step, known, states, document, others, replanned, info,
@@ -216,6 +221,72 @@ class ReservationPlanner:
                 return mine, {other: theirs}
         return None, {}
 
+    def _make_way(self, rid, base, box, step, known, states, others, first_speed, deadline, info):
+        """When robots that stand idle block the way, send each in turn to a free spot off the robot's footprint
+        path (1 to 2.5 m away along its own geodesic), then plan the robot against that."""
+        from .coordination import plan_robot
+        from .windows import footprint_cells, geodesic_from, path_to
+
+        me = self.team.entry(rid)
+        dist = geodesic_from(known, me.radius, np.asarray(states[rid])[None, :2])
+        goal = known.cell_of(0.5 * (box[0] + box[1]), 0.5 * (box[2] + box[3]))
+        path = path_to(dist, (int(goal[0]), int(goal[1])))
+        if not len(path):
+            return None, {}
+        px, py = known.cell_center(path[:, 0], path[:, 1])
+        path_xy = np.stack([px, py], axis=1)
+        for other in sorted(others, key=lambda o: np.abs(path_xy - states[o][:2]).max(axis=1).min()):
+            if others[other].horizon != 0 or self.chosen.get(other):
+                self._trace(f"make_way: {other} is busy (horizon {others[other].horizon})")
+                continue
+            entry = self.team.entry(other)
+            gap = self.team.d_ij(rid, other) + 2 * float(np.max(entry.robot.eta[:2])) + 0.1
+            if np.abs(path_xy - states[other][:2]).max(axis=1).min() > gap + 1.0:
+                self._trace(f"make_way: {other} is not near the path")
+                continue
+            slack = float(np.max(entry.robot.eta[:2]))
+            dj = geodesic_from(known, entry.radius + slack, np.asarray(states[other])[None, :2])
+            X, Y = known.cell_centers()
+            ok = np.isfinite(dj) & (dj >= 0.8) & (dj <= 2.5)
+            if not ok.any():
+                self._trace(f"make_way: {other} cannot move 0.8 m")
+                continue
+            rr, cc = np.nonzero(ok)
+            pts = np.stack([X[rr, cc], Y[rr, cc]], axis=1)
+            far = np.array([np.abs(path_xy - p).max(axis=1).min() > gap for p in pts])
+            if not far.any():
+                self._trace(f"make_way: no spot for {other} off the path ({len(pts)} spots)")
+                continue
+            order = np.argsort(dj[rr, cc][far])[:3]
+            for q in order:
+                x, y = pts[far][q]
+                w = 1.5 * slack
+                spot = (float(x) - w, float(x) + w, float(y) - w, float(y) + w)
+                spot_base, _ = self._base(entry.robot, known, states[other], spot)
+                if spot_base is None:
+                    self._trace(f"make_way: {other} cannot reach {spot}")
+                    continue
+                rest = {o: p for o, p in others.items() if o != other}
+                moved, _ = plan_robot(other, spot_base, states[other], known,
+                                      [(p, self.team.d_ij(other, o)) for o, p in rest.items()], None,
+                                      deadline=deadline)
+                if moved is None:
+                    self._trace(f"make_way: no plan for {other} to {spot}")
+                    continue
+                against = [(p, self.team.d_ij(rid, o)) for o, p in rest.items()] + [(moved, self.team.d_ij(rid, other))]
+                mine, _ = plan_robot(rid, base, states[rid], known, against, first_speed, deadline=deadline)
+                self._trace(f"make_way: {rid} after {other} moved to {spot}: {mine is not None}")
+                if mine is not None:
+                    self.bases[other] = spot_base
+                    self.chosen[other] = {"rank": None, "target": list(spot), "T": None, "S": None, "F": None}
+                    info["events"].append({"type": "make_way", "robot": other, "for": rid, "target": list(spot)})
+                    return mine, {other: moved}
+        return None, {}
+
+    def _trace(self, message: str) -> None:
+        if self.trace is not None:
+            self.trace(message)
+
     def _base(self, robot, known, state, box):
         """A reach controller for ``box`` on a local window holding ``state``: the window, once widened, then
         at half the position quantization. Returns ``(controller or None, eta used)``."""
@@ -240,7 +311,7 @@ class ReservationPlanner:
                 eta[:2] = eta[:2] / 2.0
                 finer = robot.with_overrides(eta=eta)
                 w2 = window_for(known, finer, state, box, margin=window.margin)
-                if w2.grid.size <= 3_000_000:
+                if w2.grid.size <= 800_000:
                     robot, window = finer, w2
                     continue
             break

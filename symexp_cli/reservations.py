@@ -450,6 +450,53 @@ def first_step_inputs(robot, inputs: np.ndarray, speed: float | None) -> np.ndar
     return ok
 
 
+def funnel(setup: GameSetup, vinf, best, start_cell: int) -> np.ndarray:
+    """The static funnel (sorted flat cells): what the robot can reach from the start's first-step moves and
+    then under the static controller ``(vinf, best)``; the cells of the delay game."""
+    grid = setup.grid
+    nk = grid.shape3[2]
+    periodic_k = bool(grid.ndim > 2 and grid.periodic[2])
+    succ_full = setup.stencils.succ.astype(np.int64)
+    seeds = [start_cell]
+    ptr0, inp0, _, _ = setup.first_slots
+    h0 = start_cell % nk
+    for s in range(ptr0[h0], ptr0[h0 + 1]):
+        _, out = _expand(np.array([start_cell]), np.array([inp0[s]]), succ_full, grid.shape3, periodic_k)
+        seeds.extend(int(o) for o in out if o >= 0)
+    seen = set(seeds)
+    frontier = np.unique(np.array(seeds, dtype=np.int64))
+    while len(frontier):
+        acts = np.where(vinf[frontier] > 0, best[frontier], PARK).astype(np.int64)
+        _, out = _expand(frontier, acts, succ_full, grid.shape3, periodic_k)
+        new = [int(o) for o in np.unique(out) if o >= 0 and int(o) not in seen]
+        seen.update(new)
+        frontier = np.array(new, dtype=np.int64)
+    return np.array(sorted(c for c in seen if not setup.obstacles.reshape(-1)[c // nk]), dtype=np.int64)
+
+
+def funnel_clear(setup: GameSetup, cells: np.ndarray, vinf, best, forb_inf) -> bool:
+    """Whether the static controller's moves (or parking) in ``cells`` never touch ``forb_inf``: then the
+    controller needs no re-synthesis on these cells for the reservations that hold for ever."""
+    grid = setup.grid
+    nx, ny, nk = grid.shape3
+    if not forb_inf.any():
+        return True
+    acts = np.where(vinf[cells] > 0, best[cells], PARK).astype(np.int64)
+    hoff = hull_offsets(setup.stencils)
+    h = cells % nk
+    j = (cells // nk) % ny
+    i = cells // (nk * ny)
+    off = np.zeros((len(cells), 4), dtype=np.int64)
+    moving = acts >= 0
+    off[moving] = hoff[h[moving], acts[moving]]
+    sat = np.zeros((nx + 1, ny + 1), dtype=np.int64)
+    np.cumsum(np.cumsum(forb_inf, axis=0, dtype=np.int64), axis=1, out=sat[1:, 1:])
+    x0, x1 = np.clip(i + off[:, 0], 0, nx - 1), np.clip(i + off[:, 1], 0, nx - 1)
+    y0, y1 = np.clip(j + off[:, 2], 0, ny - 1), np.clip(j + off[:, 3], 0, ny - 1)
+    hits = sat[x1 + 1, y1 + 1] - sat[x0, y1 + 1] - sat[x1 + 1, y0] + sat[x0, y0]
+    return bool(np.all(hits == 0) and np.all(vinf[cells] >= 0))
+
+
 def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mode: str, deadline=None,
           max_states: int = MAX_FULL_STATES):
     """The time-indexed reach game of one robot; returns the rows of its plan, or None when the start loses.
@@ -467,23 +514,7 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
     succ_full = setup.stencils.succ.astype(np.int64)
     check_full = setup.stencils.check.astype(np.int64)
     if mode == "delay":
-        # the static funnel: cells reachable from the start's step-0 moves under the static controller
-        seeds = [start_cell]
-        ptr0, inp0, succ0, _ = setup.first_slots
-        h0 = start_cell % nk
-        for s in range(ptr0[h0], ptr0[h0 + 1]):
-            p, out = _expand(np.array([start_cell]), np.array([inp0[s]]), succ_full, grid.shape3, periodic_k)
-            seeds.extend(int(o) for o in out if o >= 0)
-        seen = set(seeds)
-        frontier = np.unique(np.array(seeds, dtype=np.int64))
-        while len(frontier):
-            acts = np.where(vinf[frontier] > 0, best[frontier], PARK).astype(np.int64)
-            acts[vinf[frontier] < 0] = PARK
-            p, out = _expand(frontier, acts, succ_full, grid.shape3, periodic_k)
-            new = [int(o) for o in np.unique(out) if o >= 0 and int(o) not in seen]
-            seen.update(new)
-            frontier = np.array(new, dtype=np.int64)
-        cells = np.array(sorted(c for c in seen if not setup.obstacles.reshape(-1)[c // nk]), dtype=np.int64)
+        cells = funnel(setup, vinf, best, start_cell)
     else:
         free = ~setup.obstacles
         cells = np.nonzero(np.repeat(free.reshape(-1), nk))[0].astype(np.int64)

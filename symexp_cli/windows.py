@@ -51,12 +51,17 @@ def footprint_cells(occ: np.ndarray, resolution: float, radius: float) -> np.nda
 
 def geodesic_from(occ_map, radius: float, sources) -> np.ndarray:
     """Footprint geodesic distance (metres, ``inf`` where unreachable) from the world points ``sources``
-    ``(N, 2)`` to every map cell, through footprint cells."""
+    ``(N, 2)`` to every map cell, through footprint cells (a source's own free cell always counts)."""
     from .targets import geodesic_submaps
 
     free = footprint_cells(occ_map.occ, occ_map.resolution, radius)
     pts = np.atleast_2d(np.asarray(sources, dtype=float))
     rows, cols = occ_map.cell_of(pts[:, 0], pts[:, 1])
+    inside = occ_map.in_bounds(rows, cols)
+    occ = np.asarray(occ_map.occ)
+    for r, c in zip(rows[inside], cols[inside]):  # a robot stands where it stands, even where it barely fits
+        if occ[r, c] == 0:
+            free[r, c] = True
     _, dist = geodesic_submaps(free, np.stack([rows, cols], axis=1))
     return dist * occ_map.resolution
 
