@@ -47,11 +47,11 @@ class ReservationPlanner:
     name = "symbolic"
 
     def __init__(self, intersample: bool = True, decision_wall: float = 20.0, max_target_m: float = 5.0,
-                 first_speed: float | None = 0.06, retry_s: float = 5.0, stuck_s: float = 30.0,
+                 retry_s: float = 5.0, stuck_s: float = 30.0,
                  candidates: int = 4, refine: bool = True):
         self.params = {"coordination": "reservations", "intersample": bool(intersample),
                        "decision_wall_s": float(decision_wall), "max_target_m": float(max_target_m),
-                       "first_speed": first_speed, "retry_s": float(retry_s), "stuck_s": float(stuck_s),
+                       "retry_s": float(retry_s), "stuck_s": float(stuck_s),
                        "candidates": int(candidates), "refine": bool(refine)}
         self.deadline = None  # an episode's wall budget (time.monotonic()), set by the simulator
         self.trace = None     # a callable for debugging messages
@@ -165,8 +165,7 @@ class ReservationPlanner:
             deadline = min(deadline, self.deadline)
         known = self._known_map(merged_map)
         entry = self.team.entry(rid)
-        found = detect_targets(known, self.team, {k: np.r_[v, [0.0] * (3 - len(v))] for k, v in states.items()},
-                               first_speed=self.params["first_speed"])
+        found = detect_targets(known, self.team, {k: np.r_[v, [0.0] * (3 - len(v))] for k, v in states.items()})
         document = found.to_json()
         candidates = self._candidates(rid, known, states[rid], document)
         reason = "no_safe_target" if not candidates else "no_winning_controller"
@@ -174,7 +173,7 @@ class ReservationPlanner:
         d = {o: self.team.d_ij(rid, o) for o in others}
         attempts = []
         previous = self.chosen.get(rid)
-        first_speed = self.params["first_speed"] if previous and previous.get("S") is not None else None
+        first_speed = self.team.first_step_speed if previous and previous.get("S") is not None else None
         for cand in candidates:
             if time.monotonic() > deadline:
                 info["events"].append({"type": "decision_budget", "robot": rid, "reason": "wall budget spent"})
@@ -310,8 +309,8 @@ class ReservationPlanner:
                 eta = np.asarray(robot.eta, dtype=float).copy()
                 eta[:2] = eta[:2] / 2.0
                 finer = robot.with_overrides(eta=eta)
-                w2 = window_for(known, finer, state, box, margin=window.margin)
-                if w2.grid.size <= 800_000:
+                w2 = window_for(known, finer, state, box, margin=0.4)  # finer cells: a tighter window
+                if w2.grid.size <= 1_500_000:
                     robot, window = finer, w2
                     continue
             break

@@ -390,20 +390,25 @@ def target_windows(robot, tau_win: float) -> list[float]:
     return out
 
 
+_TEAM = object()
+
+
 def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = None,
-                   first_speed: float | None = None) -> SFTDResult:
+                   first_speed=_TEAM) -> SFTDResult:
     """The SFTD (paper section III-A): ranked safe frontier targets for every robot of ``team``.
 
     ``occ_map``: a ``maps.OccupancyMap``; ``team``: a ``team.Team``; ``poses``: id -> ``(3,)`` pose (metres,
     radians), already checked with ``check_poses``. ``targets_per_robot`` defaults to the team's.
-    ``first_speed``: the speed bound of a plan's first step (``first_step_inputs_of``); ``S`` is computed
-    for those inputs. Where no target of half-width ``tau_win`` fits, smaller ones are tried
+    ``first_speed``: the speed bound of a plan's first step (``first_step_inputs_of``; default: the team's
+    ``first_step_speed``, None: every input); ``S`` is computed for those inputs. Where no target of half-width ``tau_win`` fits, smaller ones are tried
     (``target_windows``). Submaps and geodesic distances are taken through footprint cells
     (``windows.footprint_cells``: centres whose box footprint is on free cells), so every target is
     reachable by the robot's footprint on the known map.
     """
     from .windows import footprint_cells, footprint_halfwidth
 
+    if first_speed is _TEAM:
+        first_speed = getattr(team, "first_step_speed", None)
     t0 = time.perf_counter()
     occ = np.asarray(occ_map.occ)
     rows, cols = occ.shape

@@ -15,6 +15,8 @@ poses, and the parameters the multi-robot stages share:
     tau_win: 0.15              # m, half-side of the target window T (paper eq. 4); >= every robot radius
     phi_win: 0.3               # m, frontier window margin (paper eq. 3); > every robot radius
     targets_per_robot: 5       # at most this many ranked targets per robot (SFTD)
+    first_step_speed: 0.04     # m/s: speed bound of a plan's first step from a target window; S is computed
+                               # for these inputs only, so targets fit narrow places (null: no bound)
 
 Defaults: ``d_margin`` 0.1 m, ``gamma`` 0.5, ``tau_win`` ``max(0.15, largest radius)`` (the paper requires
 ``tau_win >= r_i``; 0.15 m makes ``T`` 0.3 m wide, which holds at least two whole 0.1 m synthesis cells per
@@ -43,6 +45,7 @@ DEFAULT_GAMMA = 0.5
 DEFAULT_TAU_WIN = 0.15
 DEFAULT_PHI_WIN = 0.3
 DEFAULT_TARGETS_PER_ROBOT = 5
+DEFAULT_FIRST_STEP_SPEED = 0.04
 _ID = re.compile(r"^[A-Za-z0-9_]+$")
 
 
@@ -75,6 +78,7 @@ class Team:
     tau_win: float
     phi_win: float
     targets_per_robot: int
+    first_step_speed: float | None = DEFAULT_FIRST_STEP_SPEED
     path: str | None = None
     source: dict = field(default_factory=dict, compare=False)
 
@@ -136,7 +140,8 @@ def team_from_dict(data: dict, path=None) -> Team:
     robots_spec = data.get("robots")
     if not isinstance(robots_spec, list) or not robots_spec:
         raise InputError("expected a non-empty list of {id, robot, start}", path, "robots")
-    unknown = set(data) - {"robots", "distance", "gamma", "tau_win", "phi_win", "targets_per_robot"}
+    unknown = set(data) - {"robots", "distance", "gamma", "tau_win", "phi_win", "targets_per_robot",
+                           "first_step_speed"}
     if unknown:
         raise InputError(f"unknown key(s) {sorted(unknown)}", path, sorted(unknown)[0])
     entries: list[RobotEntry] = []
@@ -208,8 +213,12 @@ def team_from_dict(data: dict, path=None) -> Team:
         raise InputError(f"must exceed every robot radius (largest {largest:g}), else no frontier can lie in F; "
                          f"got {phi_win}", path, "phi_win")
     targets_per_robot = _positive(data, "targets_per_robot", DEFAULT_TARGETS_PER_ROBOT, path, integer=True)
+    first_step_speed = data.get("first_step_speed", DEFAULT_FIRST_STEP_SPEED)
+    if first_step_speed is not None:
+        first_step_speed = _positive(data, "first_step_speed", DEFAULT_FIRST_STEP_SPEED, path)
     return Team(robots=entries, d=d, gamma=gamma, tau_win=tau_win, phi_win=phi_win,
-                targets_per_robot=targets_per_robot, path=None if path is None else str(path), source=data)
+                targets_per_robot=targets_per_robot, first_step_speed=first_step_speed,
+                path=None if path is None else str(path), source=data)
 
 
 def load_team(path) -> Team:

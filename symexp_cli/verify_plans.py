@@ -124,8 +124,13 @@ def _check_robot(jp, q, occ_map, team):
         recomputed[moving] = np.stack([hlo[:, 0], hhi[:, 0], hlo[:, 1], hhi[:, 1]], axis=1)
         first_c = np.floor((rlo - grid.lower) / grid.eta).astype(np.int64)
         last_c = np.maximum(np.ceil((rhi - grid.lower) / grid.eta).astype(np.int64) - 1, first_c)
-        hf = np.floor((hlo[:, :2] - grid.lower[:2]) / grid.eta[:2]).astype(np.int64)
-        hl = np.maximum(np.ceil((hhi[:, :2] - grid.lower[:2]) / grid.eta[:2]).astype(np.int64) - 1, hf)
+        # the cells the hull meets: the source cell (known exactly) and the cells of the reach and sweep
+        # boxes under the half-open rule (their upper bounds are suprema, rounded outward by the reach code)
+        src = np.stack([i[moving], j[moving]], axis=1)
+        blo = np.minimum(rlo, slo)[:, :2]
+        bhi = np.maximum(rhi, shi)[:, :2]
+        hf = np.minimum(np.floor((blo - grid.lower[:2]) / grid.eta[:2]).astype(np.int64), src)
+        hl = np.maximum(np.ceil((bhi - grid.lower[:2]) / grid.eta[:2] - 1e-9).astype(np.int64) - 1, src)
         for r in range(len(moving)):
             row = moving[r]
             if hf[r, 0] < 0 or hf[r, 1] < 0 or hl[r, 0] >= nx or hl[r, 1] >= ny:

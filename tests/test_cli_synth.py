@@ -36,7 +36,7 @@ def test_synth_json_summary_and_verify(tmp_path):
     assert summary["inputs"] == 529 and summary["inputs_after_pruning"] < 529 * 63
     assert summary["start_value"] > 0
     with np.load(out) as data:
-        assert str(data["format"]) == "symexp-controller/1"
+        assert str(data["format"]) == "symexp-controller/2" and len(data["window"]) == 4
         assert json.loads(str(data["model"]))["model"] == "unicycle"
     verified = run("verify", out, "--map", BLOCKS, "--json")
     assert verified.exit_code == 0 and json.loads(verified.stdout)["ok"] is True

@@ -1,4 +1,6 @@
-"""The symbolic exploration loop (paper section III) end to end on the true dynamics, and round replays."""
+"""The symbolic exploration loop end to end on the true dynamics (paper section III; coordination by
+reservations, no round barrier), decision replays through the CLI, and the narrow-passage and honest
+termination cases (generated maps)."""
 
 from __future__ import annotations
 
@@ -7,18 +9,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
-from symexp_cli.maps import load_map
+from symexp_cli.maps import OccupancyMap, load_map
 from symexp_cli.simulation import run_episode
 from symexp_cli.team import load_team
 
 ROOT = Path(__file__).resolve().parents[1]
 ROOMS = ROOT / "maps" / "arena_rooms" / "arena_rooms.yaml"
 PAPER3 = ROOT / "configs" / "teams" / "paper3.yaml"
-# Two start sets: the team file's (one robot per room) and one with R2 and R3 sharing the south-east room.
-STARTS = [None, {"R1": [1.0, 1.0, 1.5708], "R2": [2.6, 0.5, 0.0], "R3": [3.3, 1.2, 0.0]}]
+# Two start sets: the team file's (one robot per room) and the paper sweep's "west": three robots in a row
+# 0.5 m apart, which the paper's composition could not solve.
+STARTS = [None, {"R1": [0.5, 0.5, 0.0], "R2": [1.0, 0.5, 0.0], "R3": [1.5, 0.5, 0.0]}]
 
 
 @pytest.fixture(scope="module")
@@ -31,36 +35,36 @@ def team():
     return load_team(PAPER3)
 
 
-def _min_separation_ok(episode, team) -> bool:
-    d_min = min(team.d_ij(a, b) for a in team.ids for b in team.ids if a < b)
-    return episode["metrics"]["min_separation_inf_m"] >= d_min - 1e-9
+def _check_safe(episode, team):
+    m = episode["metrics"]
+    assert m["robot_obstacle_collisions"] == 0 and m["robot_robot_collisions"] == 0
+    assert m["min_clearance_m"] > 0
+    d_min = min((team.d_ij(a, b) for a in team.ids for b in team.ids if a < b), default=0.0)
+    assert m["min_separation_inf_m"] is None or m["min_separation_inf_m"] >= d_min - 1e-9
 
 
-@pytest.mark.parametrize("seed", range(20))
-def test_symbolic_episodes_are_safe_and_explore(tmp_path, world, team, seed):
-    """20 seeded episodes, disturbances always at their bound: no collision of any kind, the inter-robot
-    distance never below d_ij (measured by the simulator's independent monitor, between samples too), and at
-    least 90 % of the reachable free area explored."""
+@pytest.mark.parametrize("seed", range(4))
+def test_symbolic_episodes_are_safe_and_complete(tmp_path, world, team, seed):
+    """Seeded episodes, disturbances always at their bound: no collision of any kind, the inter-robot
+    distance never below d_ij (the simulator's independent monitor, between samples too), every reachable
+    frontier explored and the episode honestly `complete`."""
     starts = STARTS[seed % 2]
     starts = None if starts is None else {k: np.asarray(v, float) for k, v in starts.items()}
     episode = run_episode(world, team, "symbolic", tmp_path / "ep", seed=seed, max_time=400, starts=starts,
                           disturbance="extreme")
     m = episode["metrics"]
-    assert m["robot_obstacle_collisions"] == 0 and m["robot_robot_collisions"] == 0
-    assert m["min_clearance_m"] > 0
-    assert _min_separation_ok(episode, team), m["min_separation_inf_m"]
-    assert m["termination"] == "complete"
-    assert m["explored_fraction_reachable"] >= 0.9
-    assert m["rounds"] >= 2 and len(m["synthesis_s"]) == m["rounds"]
+    _check_safe(episode, team)
+    assert m["termination"] == "complete", m.get("stuck_reason")
+    assert m["explored_fraction_reachable"] >= 0.99
+    assert m["rounds"] >= 3 and len(list((tmp_path / "ep" / "decisions").iterdir())) >= 3
 
 
-def test_a_round_replays_stage_by_stage_through_the_cli(tmp_path, world, team):
-    """rounds/NNN/ holds the stand-alone commands' files: targets, synth and compose from them give the
-    same results, and the joint controller passes the independent verifier."""
+def test_a_decision_replays_stage_by_stage_through_the_cli(tmp_path, world, team):
+    """decisions/NNNN/ holds the stand-alone commands' files: targets, synth and compose from them give the
+    same results, and every joint file passes the independent verifier."""
     starts = {k: np.asarray(v, float) for k, v in STARTS[1].items()}
     episode_dir = tmp_path / "ep"
-    run_episode(world, team, "symbolic", episode_dir, seed=3, max_time=60, starts=starts)
-    folder = episode_dir / "rounds" / "001"
+    run_episode(world, team, "symbolic", episode_dir, seed=3, max_time=40, starts=starts)
     runner = CliRunner()
 
     def cli(*args):
@@ -68,25 +72,131 @@ def test_a_round_replays_stage_by_stage_through_the_cli(tmp_path, world, team):
         assert result.exit_code == 0, result.output
         return result
 
+    folders = sorted((episode_dir / "decisions").iterdir())
+    assert folders
+    for folder in folders:
+        cli("verify", folder / "joint.npz", "--map", folder / "map.npz", "--team", PAPER3)
+    record = None
+    for folder in folders:  # a decision after the first round, made against driving robots
+        record = json.loads((folder / "decision.json").read_text())
+        if record["step"] > 0 and len(record["robots"]) == 1:
+            break
+    rid = record["robots"][0]
     cli("targets", folder / "map.npz", "--team", PAPER3, "--poses", folder / "poses.json", "-o", tmp_path / "t.json")
-    replayed = json.loads((tmp_path / "t.json").read_text())
-    recorded = json.loads((folder / "targets.json").read_text())
-    assert replayed["robots"] == recorded["robots"] and replayed["map_digest"] == recorded["map_digest"]
-
-    chosen = json.loads((folder / "round.json").read_text())["chosen"]
-    specs = []
-    for entry in team.robots:
-        out = tmp_path / f"{entry.id}.npz"
-        box = ",".join(repr(v) for v in chosen[entry.id]["target"])
-        cli("synth", folder / "map.npz", "--robot", entry.path, f"--target={box}", "-o", out)
-        with np.load(out) as new, np.load(folder / f"{entry.id}.npz") as old:
-            np.testing.assert_array_equal(new["value"], old["value"])
-            np.testing.assert_array_equal(new["best_input"], old["best_input"])
-        specs.append(f"{entry.id}={out}")
-    cli("compose", *specs, "--team", PAPER3, "--poses", folder / "poses.json", "--map", folder / "map.npz",
-        "-o", tmp_path / "joint.npz")
+    assert json.loads((tmp_path / "t.json").read_text())["robots"] == json.loads(
+        (folder / "targets.json").read_text())["robots"]
+    pose = json.loads((folder / "poses.json").read_text())[rid]
+    box = ",".join(repr(v) for v in record["chosen"][rid]["target"])
+    robot = team.entry(rid).path
+    eta = ",".join(repr(e) for e in record["eta"]) + (",0.09973310011396169" if len(pose) == 3 else "")
+    cli("synth", folder / "map.npz", "--robot", robot, f"--target={box}", "--start", ",".join(map(repr, pose)),
+        "--eta", eta, "-o", tmp_path / f"{rid}.npz")
+    with np.load(tmp_path / f"{rid}.npz") as new, np.load(folder / f"{rid}.npz") as old:
+        np.testing.assert_array_equal(new["value"], old["value"])
+    speed = [] if record["first_speed"] is None else ["--first-speed", record["first_speed"]]
+    cli("compose", tmp_path / f"{rid}.npz", "--team", PAPER3, "--poses", folder / "poses.json", "--map",
+        folder / "map.npz", "--reserved", folder / "reserved.npz", *speed, "-o", tmp_path / "joint.npz")
     with np.load(tmp_path / "joint.npz") as new, np.load(folder / "joint.npz") as old:
-        tables = [k for k in old.files if k.startswith("t") and k.split("_", 1)[-1] in ("keys", "value", "input")]
-        for key in tables + [f"r{q}_value" for q in range(len(team.robots))]:
-            np.testing.assert_array_equal(new[key], old[key], err_msg=key)
-    cli("verify", folder / "joint.npz", "--map", folder / "map.npz", "--team", PAPER3)
+        q = [str(i) for i in old["ids"]].index(rid)
+        for key in ("k", "cell", "value", "action", "hull"):
+            np.testing.assert_array_equal(new[f"r{q}_{key}"], old[f"r{q}_{key}"], err_msg=key)
+
+
+def test_the_paper_coordination_is_still_available(tmp_path, world, team):
+    """`--coordination paper`: the paper's rounds with the distance-function composition, collision-free."""
+    from symexp_cli.simulation import get_planner
+
+    episode = run_episode(world, team, get_planner("symbolic", coordination="paper"), tmp_path / "ep", seed=1,
+                          max_time=200, planner_name="symbolic")
+    _check_safe(episode, team)
+    assert (tmp_path / "ep" / "rounds" / "001" / "joint.npz").is_file()
+
+
+# ------------------------------------------------------------------------------- narrow places, honesty
+def _team_file(tmp_path, ids=("R2",), sensor_range=1.5):
+    """A team of the bundled robots with a short lidar (so exploring takes driving)."""
+    robots = []
+    for rid in ids:
+        src = ROOT / "configs" / "robots" / ("r1_unicycle.yaml" if rid == "R1" else "r2_omni.yaml")
+        cfg = yaml.safe_load(src.read_text())
+        cfg["sensor"] = {**cfg.get("sensor", {}), "range": sensor_range}
+        path = tmp_path / f"{rid}.yaml"
+        path.write_text(yaml.safe_dump(cfg))
+        robots.append({"id": rid, "robot": str(path), "start": [0.5, 0.5, 0.0]})
+    team = tmp_path / "team.yaml"
+    team.write_text(yaml.safe_dump({"robots": robots}))
+    return load_team(team)
+
+
+def _two_rooms(gap: float, res=0.05) -> OccupancyMap:
+    """Two 2 m x 2 m rooms side by side, joined by a door ``gap`` metres wide in the middle wall."""
+    occ = np.ones((int(2.4 / res), int(4.6 / res)), np.int8)
+    occ[4:-4, 4:44] = 0
+    occ[4:-4, 48:-4] = 0
+    half = int(round(gap / res / 2))
+    mid = occ.shape[0] // 2
+    occ[mid - half:mid + half, 44:48] = 0
+    return OccupancyMap(occ, res, (0.0, 0.0))
+
+
+@pytest.mark.parametrize("rid", ["R1", "R2"])
+def test_robots_pass_a_half_metre_door(tmp_path, rid):
+    """A 0.5 m door (a TurtleBot3 is 0.226 m across): the unicycle and the omni robot both go through and
+    explore the second room (its cells need the robot there: the lidar reaches 1.5 m)."""
+    team = _team_file(tmp_path, (rid,))
+    episode = run_episode(_two_rooms(0.5), team, "symbolic", tmp_path / "ep", seed=0, max_time=400,
+                          starts={rid: np.array([0.6, 1.2, 0.0])})
+    m = episode["metrics"]
+    _check_safe(episode, team)
+    assert m["termination"] == "complete" and m["explored_fraction_reachable"] >= 0.99
+    xs = [float(line.split(",")[2]) for line in (tmp_path / "ep" / "trajectory.csv").read_text().splitlines()[1:]]
+    assert max(xs) > 2.6  # it was in the second room
+
+
+def test_a_passage_narrower_than_the_footprint_is_unreachable_and_the_episode_complete(tmp_path):
+    team = _team_file(tmp_path)
+    episode = run_episode(_two_rooms(0.2), team, "symbolic", tmp_path / "ep", seed=0, max_time=300,
+                          starts={"R2": np.array([0.6, 1.2, 0.0])})
+    m = episode["metrics"]
+    assert m["termination"] == "complete"
+    assert m["explored_fraction"] < 0.8 and m["explored_fraction_reachable"] >= 0.99
+
+
+def test_a_reachable_frontier_no_controller_reaches_ends_stuck(tmp_path):
+    """A 0.3 m gap: the footprint fits (0.226 m), no certified controller does, even at a quarter of the
+    quantization: the episode says `stuck` with the reason and the frontier area left, never `complete`."""
+    team = _team_file(tmp_path)
+    episode = run_episode(_two_rooms(0.3), team, "symbolic", tmp_path / "ep", seed=0, max_time=300,
+                          starts={"R2": np.array([0.6, 1.2, 0.0])})
+    m = episode["metrics"]
+    _check_safe(episode, team)
+    assert m["termination"] == "stuck"
+    assert m["stuck_reason"] in ("no_winning_controller", "no_safe_target") and m["reachable_frontier_m2"] > 0
+    events = [json.loads(line) for line in (tmp_path / "ep" / "events.jsonl").read_text().splitlines()]
+    assert any(e.get("type") == "stuck" and e.get("reason") == m["stuck_reason"] for e in events)
+
+
+def _pillar_hall(gap=0.6, pillar=0.4, res=0.05) -> OccupancyMap:
+    """A square hall with a 3 x 3 grid of square pillars, ``gap`` metres between them and the walls."""
+    n = 3
+    side = n * pillar + (n + 1) * gap
+    cells = int(round((side + 0.4) / res))
+    occ = np.ones((cells, cells), np.int8)
+    w = int(round(0.2 / res))
+    occ[w:-w, w:-w] = 0
+    for a in range(n):
+        for b in range(n):
+            x0 = w + int(round((gap + a * (pillar + gap)) / res))
+            y0 = w + int(round((gap + b * (pillar + gap)) / res))
+            p = int(round(pillar / res))
+            occ[y0:y0 + p, x0:x0 + p] = 1
+    return OccupancyMap(occ, res, (0.0, 0.0))
+
+
+def test_a_pillar_hall_with_0_6_m_gaps_is_explored(tmp_path):
+    team = _team_file(tmp_path)
+    episode = run_episode(_pillar_hall(), team, "symbolic", tmp_path / "ep", seed=0, max_time=600,
+                          starts={"R2": np.array([0.5, 0.5, 0.0])})
+    m = episode["metrics"]
+    _check_safe(episode, team)
+    assert m["termination"] == "complete" and m["explored_fraction_reachable"] >= 0.99

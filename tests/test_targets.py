@@ -22,7 +22,7 @@ from symexp_cli.errors import InputError
 from symexp_cli.fileio import write_npz
 from symexp_cli.maps import OccupancyMap, load_map
 from symexp_cli.targets import (box_is_clear, cells_in_box, check_poses, detect_targets, frontier_cells,
-                                geodesic_submaps, safety_window)
+                                geodesic_submaps, safety_window, target_windows)
 from symexp_cli.team import load_team
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -115,14 +115,20 @@ def count_cells(occ_map, box, value):
     return int((occ[np.ix_(rows, cols)] == value).sum())
 
 
-def check_theorem_3_1(occ_map, team, result, rng, states=16):
-    """Every reported target, sampled: from states in T (corners included, random heading) under EVERY input
-    and disturbances within the bound (random and extreme), the footprint stays on known free cells at
-    the sample instants and at the midpoint; F holds unknown cells; T and S overlap no unknown cell."""
+def check_theorem_3_1(occ_map, team, result, rng, states=16, first_speed=None):
+    """Every reported target, sampled: from states in T (corners included, random heading) under EVERY input a
+    plan may use at its first step (all of them, or those within ``first_speed``) and disturbances within the
+    bound (random and extreme), the footprint stays on known free cells at the sample instants and at the
+    midpoint; F holds unknown cells; T and S overlap no unknown cell."""
+    from symexp_cli.reservations import first_step_inputs
+
     checked = 0
     for entry in team.robots:
         robot = entry.robot
         inputs = robot.inputs
+        allowed = first_step_inputs(robot, inputs, first_speed)
+        if allowed is not None:
+            inputs = inputs[allowed]
         tau = robot.sampling_time
         for t in result.targets[entry.id]:
             T = np.asarray(t.T)
@@ -162,18 +168,22 @@ def check_layout(doc, occ_map, team):
             assert list(e) == ["rank", "center", "T", "S", "F", "unknown_cells", "geodesic_m"]
             assert e["rank"] == q
             (tx0, ty0), (tx1, ty1) = e["T"]
-            assert tx1 - tx0 == pytest.approx(2 * team.tau_win) and ty1 - ty0 == pytest.approx(2 * team.tau_win)
+            widths = [2 * t for t in target_windows(team.entry(rid).robot, team.tau_win)]
+            assert any(tx1 - tx0 == pytest.approx(w) and ty1 - ty0 == pytest.approx(w) for w in widths)
             assert [(tx0 + tx1) / 2, (ty0 + ty1) / 2] == pytest.approx(e["center"])
             (fx0, fy0), (fx1, fy1) = e["F"]
             assert fx0 < tx0 < tx1 < fx1 and fy0 < ty0 < ty1 < fy1
             assert e["unknown_cells"] > 0 and e["geodesic_m"] >= 0
-        keys = [(e["unknown_cells"], e["geodesic_m"]) for e in entries]
-        assert keys == sorted(keys), "ranked by unknown cells in F, then geodesic distance"
+        def width(e):
+            return round(e["T"][1][0] - e["T"][0][0], 9)
+
+        keys = [(-width(e), e["unknown_cells"], e["geodesic_m"]) for e in entries]
+        assert keys == sorted(keys), "ranked by window size, then unknown cells in F, then geodesic distance"
         for a in entries:
             for b in entries:
                 if a is not b:
                     gap = max(abs(a["center"][0] - b["center"][0]), abs(a["center"][1] - b["center"][1]))
-                    assert gap >= 2 * team.tau_win - 1e-9, "near-duplicate targets"
+                    assert gap >= min(width(a), width(b)) - 1e-9, "near-duplicate targets"
 
 
 # ------------------------------------------------------------------------------------------------ pieces
@@ -274,12 +284,37 @@ def test_theorem_3_1_by_sampling(team, name, path, mode):
     result = detect_targets(occ_map, team, poses)
     check_layout(result.to_json(), occ_map, team)
     assert not result.complete
-    checked = check_theorem_3_1(occ_map, team, result, np.random.default_rng(abs(hash(name)) % 2**32))
+    checked = check_theorem_3_1(occ_map, team, result, np.random.default_rng(abs(hash(name)) % 2**32),
+                                first_speed=team.first_step_speed)
     assert checked >= 3
     for k, rid in enumerate(result.ids):  # every target's centre lies in its own robot's submap
         for t in result.targets[rid]:
             r, c = occ_map.cell_of(t.center[0], t.center[1])
             assert result.owner[r, c] == k
+
+
+@pytest.mark.parametrize("first_speed", [None, 0.04])
+def test_theorem_3_1_in_a_pillar_hall(team, first_speed):
+    """Between pillars 0.6 m apart the team's 0.3 m target window does not fit: smaller windows do, and
+    Theorem 3.1 holds for them by sampling, for the inputs the next plan may use at its first step (all of
+    them, or the slow ones the planner restricts itself to)."""
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_exploration import _pillar_hall
+
+    hall = _pillar_hall()
+    occ = np.asarray(hall.occ).copy()
+    occ[:, 40:] = np.where(occ[:, 40:] == 0, -1, occ[:, 40:])  # the east part not yet seen
+    occ_map = OccupancyMap(occ, hall.resolution, hall.origin)
+    poses = {"R1": np.array([0.5, 0.5, 0.0]), "R2": np.array([1.5, 0.5, 0.0]), "R3": np.array([0.5, 1.5, 0.0])}
+    result = detect_targets(occ_map, team, poses, first_speed=first_speed)
+    widths = {round(float(t.T[1, 0] - t.T[0, 0]), 6) for ts in result.targets.values() for t in ts}
+    if first_speed is None:  # a full-speed first step needs a 0.9 m clear square: nothing fits
+        assert not widths
+        return
+    assert widths and min(widths) < 2 * team.tau_win - 1e-9
+    assert check_theorem_3_1(occ_map, team, result, np.random.default_rng(5), first_speed=first_speed) >= 3
 
 
 def test_no_target_without_room_for_the_safety_window(team):
