@@ -9,7 +9,7 @@ SYMEXP ?= $(PYTHON) -m symexp_cli
 .PHONY: install test bench demo clean
 
 .install.stamp: pyproject.toml
-	$(PIP) install -q -e '.[test,plot,cluster]'
+	$(PIP) install -q -e '.[test,plot,cluster,ros]'
 	@touch $@
 
 install: .install.stamp

@@ -73,18 +73,48 @@ def _summary_lines(path: str, s: dict) -> list[str]:
 )
 @_threshold_rule_option
 @_ignore_yaw_option
+@click.option("--topic", default="/map", show_default=True, help="Bags: the nav_msgs/OccupancyGrid topic.")
+@click.option("--time", "time_s", type=float, metavar="T",
+              help="Bags: the last message at or before T seconds after the bag's first message.")
+@click.option("--last", is_flag=True, help="Bags: the last message of the topic.")
+@click.option("--list", "list_topics", is_flag=True, help="Bags: print the OccupancyGrid topics and counts.")
+@click.option("--free", "free_value", type=click.IntRange(0, 100), default=25, show_default=True,
+              help="Bags: values 0..FREE are free (map_saver's --free).")
+@click.option("--occ", "occ_value", type=click.IntRange(0, 100), default=65, show_default=True,
+              help="Bags: values OCC..100 are occupied (map_saver's --occ).")
 @json_option
-def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, as_json):
-    """Read a ROS map (YAML + PGM/PNG) or a map.npz and write the normalized map.
+def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, topic, time_s, last, list_topics,
+           free_value, occ_value, as_json):
+    """Read a ROS map (YAML + PGM/PNG), a map.npz or a bag's OccupancyGrid and write the normalized map.
 
     The grid is exactly what ROS map_server publishes for the YAML (see maps/FORMAT.md); --ros writes a ROS
-    map back that loads to the identical grid. Give -o, --ros or both.
+    map back that loads to the identical grid. Give -o, --ros or both. A bag (ROS1 .bag, rosbag2 folder,
+    .mcap or .db3; needs the 'ros' extra) gives the map that map_saver would save from the message.
 
     \b
       $ symexp ingest /opt/ros/maps/office.yaml -o map.npz --json | jq .digest
       $ symexp ingest map.npz --ros for_nav2.yaml && ros2 run nav2_map_server map_server \\
             --ros-args -p yaml_filename:=for_nav2.yaml
+      $ symexp ingest slam_run/ --list
+      $ symexp ingest slam_run/ --topic /map --last -o map.npz
     """
+    from ..rosbag_io import is_bag
+
+    bag = is_bag(map_path)
+    if list_topics:
+        if not bag:
+            raise InputError("--list needs a bag (.bag, .mcap, .db3 or a rosbag2 folder)", map_path)
+        from ..rosbag_io import list_grid_topics
+
+        topics = list_grid_topics(map_path)
+        if as_json:
+            emit_json({"bag": map_path, "topics": topics})
+        else:
+            for t in topics:
+                click.echo(f"{t['topic']}\t{t['count']}")
+        return
+    if not bag and (time_s is not None or last):
+        raise InputError("--time and --last apply to bags only", map_path)
     if not output and not ros_output:
         raise click.UsageError("nothing to write: give -o MAP.npz and/or --ros OUT.yaml")
     if output == "-":
@@ -93,7 +123,13 @@ def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, as_json):
         raise InputError("--ros needs a file name ending in .yaml or .yml", ros_output)
     from ..maps import map_summary, save_npz, save_ros_map
 
-    m = _load(map_path, threshold_rule, ignore_yaw)
+    if bag:
+        from ..rosbag_io import read_grid_map
+
+        m = read_grid_map(map_path, topic, time_s=time_s, last=last, free=free_value, occupied=occ_value,
+                          ignore_yaw=ignore_yaw)
+    else:
+        m = _load(map_path, threshold_rule, ignore_yaw)
     if output:
         _write("map", output, lambda: save_npz(m, output))
         log(f"wrote {output}", 1)
