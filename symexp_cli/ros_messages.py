@@ -41,7 +41,14 @@ def _import():
 def typestore(ros1: bool = False):
     """The message definitions used for writing: ROS2 humble, or ROS1 noetic for ``.bag`` files."""
     Stores, get_typestore = _import()
-    return get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    if not ros1:
+        return get_typestore(Stores.ROS2_HUMBLE)
+    from rosbags.typesys import get_types_from_msg
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    # rosbags' noetic store lacks tf2_msgs; its definition is one line (tf2_msgs/msg/TFMessage.msg).
+    ts.register(get_types_from_msg("geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"))
+    return ts
 
 
 def _default(ts, node):

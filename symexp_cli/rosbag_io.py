@@ -168,13 +168,19 @@ def _grid_message(msg, log_time_ns: int, path) -> GridMessage:
     stamp = msg.header.stamp
     return GridMessage(
         data=data.reshape(height, width),
-        resolution=float(np.format_float_positional(np.float32(info.resolution), unique=True, trim="-")),
+        resolution=message_resolution(info.resolution),
         origin=(float(info.origin.position.x), float(info.origin.position.y)),
         yaw=yaw,
         frame_id=str(msg.header.frame_id),
         stamp_s=int(stamp.sec) + int(stamp.nanosec) * 1e-9,
         log_time_s=log_time_ns * 1e-9,
     )
+
+
+def message_resolution(value) -> float:
+    """The resolution a float32 ``info.resolution`` means: its shortest float32 round-trip decimal
+    (``message_resolution(np.float32(0.05)) == 0.05``)."""
+    return float(np.format_float_positional(np.float32(value), unique=True, trim="-"))
 
 
 def classify_grid(data: np.ndarray, free: int = SAVER_FREE_VALUE, occupied: int = SAVER_OCCUPIED_VALUE) -> np.ndarray:
