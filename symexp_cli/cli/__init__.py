@@ -52,7 +52,7 @@ def main(verbose: int, quiet: bool) -> None:
 
 
 _COMMAND_MODULES = ("maps_cmd", "synth_cmd", "targets_cmd", "compose_cmd", "simulate_cmd", "sweep_cmd")
-_COMMAND_MODULES += ("export_cmd",)  # ROS interop (issue 17)
+_COMMAND_MODULES += ("export_cmd", "run_cmd")  # ROS interop (issue 17)
 
 
 def _register() -> None:
