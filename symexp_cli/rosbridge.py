@@ -19,7 +19,10 @@ computed from has arrived since it was sent (``stale_odometry``); the map's fram
 changes, which voids every controller (``map_frame_changed``); the websocket closes
 (``connection_lost``: the zero Twist is queued and sent when roslibpy reconnects, within ``reconnect_s``;
 a robot must still time out its own cmd_vel, as nothing can reach it over a dead link). ``max_time`` and
-``complete`` end it normally.
+``complete`` end it normally. A command is meant for one sampling period: the next goes out one ``period``
+after it (never sooner), and when planning (a new round's synthesis) outlasts that, every robot gets the
+zero Twist ``hold_slack_s`` after the period ends, until the next input (event ``hold_expired``); a robot
+at rest stays put, the model's own assumption for parking.
 
 The episode folder is ``simulate``'s (``episode.json`` written last, ``trajectory.csv``, ``events.jsonl``,
 ``final_map.yaml``), with the rosbridge URL in ``inputs.world.source``; time is ``step * tau``.
@@ -113,6 +116,9 @@ class Link:
         self.map_error = None
         self.odom: dict = {}
         self.lost = False
+        self.generation = 0      # commands sent so far
+        self.expired = 0         # holds that ran out before the next command (zero Twists sent)
+        self.stopped = False
         self.ros = roslibpy.Ros(host=host, port=port, is_secure=secure)
         factory = self.ros.factory
         if hasattr(factory, "initialDelay"):  # twisted's ReconnectingClientFactory: retry fast to deliver stops
@@ -161,9 +167,33 @@ class Link:
     def publish(self, rid: str, twist: dict) -> None:
         self.cmd_topics[rid].publish(self._message(twist))
 
+    def command(self, twists: dict, hold_s: float) -> None:
+        """Publish one input per robot, and the zero Twist ``hold_s`` seconds later unless newer commands
+        went out by then (a command is meant for one sampling period, not for as long as planning takes)."""
+        with self.lock:
+            self.generation += 1
+            gen = self.generation
+        for rid, twist in twists.items():
+            self.publish(rid, twist)
+
+        def expire():
+            with self.lock:
+                if self.generation != gen or self.stopped:
+                    return
+                self.expired += 1
+            for rid in twists:
+                self.publish(rid, ZERO_TWIST)
+
+        timer = threading.Timer(hold_s, expire)
+        timer.daemon = True
+        timer.start()
+
     def stop_all(self, reconnect_s: float) -> bool:
         """Publish the zero Twist to every robot; after a drop, wait up to ``reconnect_s`` for roslibpy to
         reconnect so the queued messages go out. Returns whether the link was up to send them."""
+        with self.lock:
+            self.stopped = True
+            self.generation += 1
         up = self.ros.is_connected or self.wait_connected(reconnect_s)
         for rid in self.ids:
             self.publish(rid, ZERO_TWIST)
@@ -189,7 +219,7 @@ class Link:
 
 def run_live(url: str, team, planner_name: str, episode_dir, *, team_path=None, period: float | None = None,
              max_time: float = 1800.0, stale_s: float = 2.0, connect_timeout: float = 10.0,
-             reconnect_s: float = 5.0, seed: int = 0, map_topic: str = "/map", log=None) -> dict:
+             reconnect_s: float = 5.0, hold_slack_s: float = 0.02, seed: int = 0, map_topic: str = "/map", log=None) -> dict:
     """Run the planner live against rosbridge at ``url`` and write the episode folder; returns
     ``episode.json``'s content. ``period``: wall seconds per sampling instant (default: the team's sampling
     time; shorter only against a simulator that steps on each command). A stop other than ``complete`` or
@@ -206,8 +236,8 @@ def run_live(url: str, team, planner_name: str, episode_dir, *, team_path=None, 
         raise InputError(f"all robots must share one sampling time, got {sorted(taus)}", team.path, "robots")
     tau = float(taus.pop())
     period = tau if period is None else float(period)
-    if not (period > 0 and stale_s > 0 and max_time > 0):
-        raise InputError("--period, --stale and --max-time must be positive")
+    if not (period > 0 and stale_s > 0 and max_time > 0 and hold_slack_s >= 0):
+        raise InputError("--period, --stale and --max-time must be positive, --hold-slack not negative")
     lower = [np.array([ax.min() for ax in r.input_axes]) for r in robots]
     upper = [np.array([ax.max() for ax in r.input_axes]) for r in robots]
 
@@ -245,7 +275,7 @@ def run_live(url: str, team, planner_name: str, episode_dir, *, team_path=None, 
     path_length = {r: 0.0 for r in ids}
     last_poses = None
     while termination is None:
-        tick = t0 + step * period
+        tick = t0 if step == 0 else sent_at + period   # never sooner than one period after the last command
         time.sleep(max(0.0, tick - time.monotonic()))
         if step > 0:  # every robot must report a newer pose after the last command, by stale_s after the tick
             def fresh_odom():
@@ -315,9 +345,15 @@ def run_live(url: str, team, planner_name: str, episode_dir, *, team_path=None, 
         sat = [ids[i] for i, (u, c) in enumerate(zip(inputs, clipped)) if np.any(np.abs(u - c) > 1e-9)]
         if sat:
             event(step, {"type": "saturated", "robots": sat})
+        with link.lock:
+            expired, link.expired = link.expired, 0
+        if expired:
+            event(step, {"type": "hold_expired", "detail": "planning outlasted the sampling period: the robots "
+                         "got the zero Twist until this input"})
         sent_at = time.monotonic()
+        link.command({r: twist_json(robots[i].model.name, clipped[i], poses[i][2]) for i, r in enumerate(ids)},
+                     period + hold_slack_s)
         for i, r in enumerate(ids):
-            link.publish(r, twist_json(robots[i].model.name, clipped[i], poses[i][2]))
             v, om = (clipped[i][0], clipped[i][1]) if robots[i].model.name == "unicycle" else \
                 (float(np.hypot(*clipped[i][:2])), 0.0)
             rows.append((step * tau, r, *poses[i], v, om))
@@ -347,7 +383,7 @@ def run_live(url: str, team, planner_name: str, episode_dir, *, team_path=None, 
             "starts": {r: [float(v) for v in p] for r, p in starts.items()},
             "planner": planner_name, "planner_params": _jsonable(getattr(planner, "params", {})),
             "seed": int(seed), "max_time_s": float(max_time), "sampling_time_s": tau, "period_s": period,
-            "stale_s": stale_s, "runtime": "rosbridge",
+            "stale_s": stale_s, "hold_slack_s": hold_slack_s, "runtime": "rosbridge",
         },
         "versions": _versions(),
         "metrics": {

@@ -17,7 +17,9 @@ from rosbridge_server import RosbridgeServer, SimulatedRobots, check_message  # 
 
 from symexp_cli.cli import main  # noqa: E402
 from symexp_cli.maps import load_map  # noqa: E402
-from symexp_cli.rosbridge import twist_json  # noqa: E402
+from symexp_cli.errors import SymexpFailure  # noqa: E402
+from symexp_cli.rosbridge import run_live, twist_json  # noqa: E402
+from symexp_cli.simulation import get_planner, register_planner  # noqa: E402
 from symexp_cli.team import load_team  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -53,7 +55,7 @@ def test_live_loop_over_rosbridge_no_collisions(tmp_path):
     with RosbridgeServer() as server, SimulatedRobots(server, world, team) as robots:
         out = tmp_path / "live"
         result = run("run", "--rosbridge", server.url, "--team", DUO, "--planner", "frontier", "-o", out,
-                     "--max-time", "12", "--period", "0.05", "--json")
+                     "--max-time", "12", "--period", "0.05", "--hold-slack", "1", "--json")
         assert result.exit_code == 0, result.output
         assert server.errors == []
     metrics = json.loads(result.stdout)
@@ -110,3 +112,48 @@ def test_no_server_is_a_one_line_failure(tmp_path):
     assert "cannot connect" in result.output
     bad = run("run", "--rosbridge", "http://x", "--team", DUO, "-o", tmp_path / "y")
     assert bad.exit_code == 2 and "ws://HOST:PORT" in bad.output
+
+
+class SlowOrFailing:
+    """The frontier planner, slow (``sleep_s``) or raising at step ``at``."""
+
+    def __init__(self, at=3, sleep_s=0.0, fail=False):
+        self.inner, self.at, self.sleep_s, self.fail = get_planner("frontier"), at, sleep_s, fail
+
+    def reset(self, *args):
+        self.inner.reset(*args)
+
+    def act(self, step, merged_map, poses):
+        if step == self.at:
+            if self.fail:
+                raise RuntimeError("robot R1 left the controller's domain")
+            import time
+
+            time.sleep(self.sleep_s)
+        return self.inner.act(step, merged_map, poses)
+
+
+register_planner("test_slow", lambda: SlowOrFailing(sleep_s=0.5))
+register_planner("test_failing", lambda: SlowOrFailing(fail=True))
+
+
+def test_planner_failure_stops_the_robots(tmp_path):
+    world, team = load_map(ROOMS), load_team(DUO)
+    with RosbridgeServer() as server, SimulatedRobots(server, world, team) as robots:
+        with pytest.raises(SymexpFailure, match="planner_error"):
+            run_live(server.url, team, "test_failing", tmp_path / "ep", period=0.05, hold_slack_s=1.0)
+    assert robots.steps == 4 and robots.collisions == 0   # 3 commands, then the stop
+    assert all(len(v) == 4 and is_zero(v[-1][1]) for v in robots.twists.values())
+    last = json.loads((tmp_path / "ep" / "events.jsonl").read_text().splitlines()[-1])
+    assert last["termination"] == "planner_error" and "left the controller's domain" in last["detail"]
+
+
+def test_command_is_held_one_period_then_zero_while_planning(tmp_path):
+    world, team = load_map(ROOMS), load_team(DUO)
+    with RosbridgeServer() as server, SimulatedRobots(server, world, team) as robots:
+        run_live(server.url, team, "test_slow", tmp_path / "ep", period=0.1, hold_slack_s=0.1, max_time=5)
+    for rid in team.ids:
+        seq = [tw for _, tw in robots.twists[rid]]
+        assert is_zero(seq[3]) and not all(is_zero(tw) for tw in seq[:3])  # the watchdog's zero during planning
+    events = [json.loads(x) for x in (tmp_path / "ep" / "events.jsonl").read_text().splitlines()]
+    assert [e["step"] for e in events if e["type"] == "hold_expired"] == [3]

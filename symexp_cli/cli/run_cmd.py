@@ -23,10 +23,12 @@ from .simulate_cmd import PLANNER_CHOICES
               help="Seconds to wait for the server, the first map and every robot's odometry.")
 @click.option("--reconnect", "reconnect_s", default=5.0, show_default=True, type=float,
               help="After a dropped connection, seconds to wait for a reconnect to deliver the zero Twist.")
+@click.option("--hold-slack", "hold_slack_s", default=0.02, show_default=True, type=float,
+              help="Send the zero Twist this many seconds after a command's period ends if no new command is out.")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of the planner's random draws.")
 @json_option
-def run(url, team_path, planner, output, map_topic, max_time, period, stale_s, connect_timeout, reconnect_s, seed,
-        as_json):
+def run(url, team_path, planner, output, map_topic, max_time, period, stale_s, connect_timeout, reconnect_s,
+        hold_slack_s, seed, as_json):
     """Drive robots through rosbridge: subscribe MAP_TOPIC and /<id>/odom, publish /<id>/cmd_vel (Twist)
     every sampling period from the planner; stop every robot (zero Twist) on a planner failure, stale
     odometry, a changed map frame or a dropped connection (exit 1). Writes an episode folder like simulate.
@@ -41,7 +43,8 @@ def run(url, team_path, planner, output, map_topic, max_time, period, stale_s, c
 
     team = load_team(team_path)
     episode = run_live(url, team, planner, output, team_path=team_path, period=period, max_time=max_time,
-                       stale_s=stale_s, connect_timeout=connect_timeout, reconnect_s=reconnect_s, seed=seed,
+                       stale_s=stale_s, connect_timeout=connect_timeout, reconnect_s=reconnect_s,
+                       hold_slack_s=hold_slack_s, seed=seed,
                        map_topic=map_topic, log=log)
     m = episode["metrics"]
     log(f"{planner}: {m['termination']} after {m['exploration_time_s']:g} s; wrote {output}")
