@@ -16,7 +16,8 @@ sign that the guarantee no longer holds: the planner raises (the symbolic planne
 its controller's domain) or returns a malformed input (``planner_error``); a robot's odometry is older than
 ``stale_s`` seconds when an input is due, i.e. no pose newer (header stamp) than the one the last input was
 computed from has arrived since it was sent (``stale_odometry``); the map's frame (shape, resolution, origin)
-changes, which voids every controller (``map_frame_changed``); the websocket closes
+changes, which voids every controller (``map_frame_changed``); a robot's odometry lies outside the map,
+beyond every controller's domain (``outside_map``); the websocket closes
 (``connection_lost``: the zero Twist is queued and sent when roslibpy reconnects, within ``reconnect_s``;
 a robot must still time out its own cmd_vel, as nothing can reach it over a dead link). ``max_time`` and
 ``complete`` end it normally. A command is meant for one sampling period: the next goes out one ``period``
@@ -304,6 +305,11 @@ def run_live(url: str, team, planner_name: str, episode_dir, *, team_path=None, 
                                                         f"{world.resolution} from {world.origin}")
             break
         pts = np.array([p[:2] for p in poses])
+        xmin, xmax, ymin, ymax = world.extent
+        outside = [r for r, (x, y) in zip(ids, pts) if not (xmin <= x < xmax and ymin <= y < ymax)]
+        if outside:  # no controller's domain reaches beyond the map
+            termination, detail = "outside_map", f"{', '.join(outside)} outside the map {world.extent}"
+            break
         for a in range(len(ids)):
             for b in range(a + 1, len(ids)):
                 d = pts[a] - pts[b]

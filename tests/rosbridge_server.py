@@ -224,6 +224,7 @@ class SimulatedRobots:
         self.collisions = 0
         self.drop_after = drop_after
         self.freeze_after = None   # stop stepping (and so the odometry stamps) after this many steps
+        self.teleport_after = None  # from this step on, the first robot's odometry reads 100 m further east
         self.dropped_at = None
         self.lock = threading.Lock()
         self._stop = threading.Event()
@@ -280,6 +281,8 @@ class SimulatedRobots:
                      "width": cols, "height": rows, "origin": origin}, "data": data})
         for i, rid in enumerate(self.ids):
             x, y, th = (float(v) for v in self.sim.poses[i])
+            if i == 0 and self.teleport_after is not None and self.steps >= self.teleport_after:
+                x += 100.0
             self.server.publish(f"/{rid}/odom", "nav_msgs/Odometry", {
                 "header": {"stamp": _stamp(t), "frame_id": "map"}, "child_frame_id": f"{rid}/base_link",
                 "pose": {"pose": {"position": {"x": x, "y": y, "z": 0.0},

@@ -157,3 +157,12 @@ def test_command_is_held_one_period_then_zero_while_planning(tmp_path):
         assert is_zero(seq[3]) and not all(is_zero(tw) for tw in seq[:3])  # the watchdog's zero during planning
     events = [json.loads(x) for x in (tmp_path / "ep" / "events.jsonl").read_text().splitlines()]
     assert [e["step"] for e in events if e["type"] == "hold_expired"] == [3]
+
+
+def test_odometry_outside_the_map_stops_the_robots(tmp_path):
+    world, team = load_map(ROOMS), load_team(DUO)
+    with RosbridgeServer() as server, SimulatedRobots(server, world, team) as robots:
+        robots.teleport_after = 2
+        with pytest.raises(SymexpFailure, match="outside_map"):
+            run_live(server.url, team, "frontier", tmp_path / "ep", period=0.05, hold_slack_s=1.0)
+    assert robots.steps == 3 and all(is_zero(v[-1][1]) for v in robots.twists.values())

@@ -112,6 +112,8 @@ def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, topic, time
         else:
             for t in topics:
                 click.echo(f"{t['topic']}\t{t['count']}")
+            if not topics:
+                log(f"{map_path}: no nav_msgs/OccupancyGrid topic")
         return
     if not bag and (time_s is not None or last):
         raise InputError("--time and --last apply to bags only", map_path)
