@@ -13,8 +13,9 @@ topic                type                            contents
 ``/tf``              tf2_msgs/TFMessage              ``map`` -> ``<id>/base_link`` for every robot, every sample
 ``/<id>/odom``       nav_msgs/Odometry               the pose, and the body-frame velocity applied from it on
 ``/<id>/cmd_vel``    geometry_msgs/Twist             the input applied from that sample on (see below)
-``/targets``         visualization_msgs/MarkerArray  at every decision, per robot its chosen T, S and F boxes
-                                                     (line strips, ``ns`` = robot id; a DELETEALL first)
+``/targets``         visualization_msgs/MarkerArray  at every decision, every robot's latest chosen T, S and F
+                                                     boxes (line strips, ``ns`` = ``<id>/T`` ...; a
+                                                     DELETEALL first; a decision may choose for some robots)
 ``/<id>/scan``       sensor_msgs/LaserScan           the robot's lidar re-cast on the true map at every sample
                                                      (``sensing.cast_rays``, noise-free, ``inf`` = no return)
 ===================  ==============================  ===========================================================
@@ -233,11 +234,14 @@ def export_episode(episode_dir, out, *, storage: str = "mcap", world_path=None, 
             counts[topic] = counts.get(topic, 0) + 1
 
         events = []  # (t, order, fn) so messages go in time order
+        current: dict = {}  # robot -> its latest choice: a decision may choose for some robots only
         for dec in ep.decisions:
             if dec.map is not None:
                 events.append((dec.t, 0, lambda d=dec: put("/map", GRID, d.t, occupancy_grid(ts, d.map, d.t))))
+            current.update(dec.chosen)
             markers = [message(ts, "visualization_msgs/msg/Marker", header=header(ts, dec.t), action=3)]
-            for k, (rid, kind, box) in enumerate(_target_boxes(dec.chosen)):
+            for rid, kind, box in _target_boxes(current):
+                k = 3 * ep.ids.index(rid) + "TSF".index(kind) if rid in ep.ids else len(markers)
                 markers.append(_box_marker(ts, rid, kind, k, box, dec.t))
             events.append((dec.t, 1, lambda d=dec, mk=markers: put("/targets", MARKERS, d.t,
                                                                    message(ts, MARKERS, markers=mk))))

@@ -121,9 +121,9 @@ def test_decisions_layout_maps_and_targets(episode, tmp_path):
         d.mkdir(parents=True)
         save_npz(m, d / "map.npz")
         chosen = {"R1": {"rank": 1, "target": [1.0, 1.2, 2.0, 2.2], "T": [[1.0, 2.0], [1.2, 2.2]],
-                         "S": [[0.8, 1.8], [1.4, 2.4]], "F": [[0.5, 1.5], [1.7, 2.7]]},
-                  "R2": {"rank": None, "target": [3.0, 3.2, 1.0, 1.2]}}
-        (d / "decision.json").write_text(json.dumps({"decision": k, "step": step, "t": t, "robots": ["R1", "R2"],
+                         "S": [[0.8, 1.8], [1.4, 2.4]], "F": [[0.5, 1.5], [1.7, 2.7]]}} if k == 0 else \
+            {"R2": {"rank": None, "target": [3.0, 3.2, 1.0, 1.2]}}   # the second decision is for R2 only
+        (d / "decision.json").write_text(json.dumps({"decision": k, "step": step, "t": t, "robots": list(chosen),
                                                      "chosen": chosen}))
         (d / "targets.json").write_text("{}")
     out = tmp_path / "d.mcap"
@@ -135,8 +135,9 @@ def test_decisions_layout_maps_and_targets(episode, tmp_path):
     assert read_grid_map(out, "/map", time_s=0.5) == maps[0]     # and ingest reads the exported bag back
     markers = bag["/targets"]
     assert [t for t, _ in markers] == [0, 4_000_000_000]
+    assert sorted(m.ns for m in markers[0][1].markers[1:]) == ["R1/F", "R1/S", "R1/T"]
     ms = markers[1][1].markers
-    assert ms[0].action == 3  # DELETEALL, then one line strip per box
+    assert ms[0].action == 3  # DELETEALL, then one line strip per box of every robot's latest choice
     assert sorted(m.ns for m in ms[1:]) == ["R1/F", "R1/S", "R1/T", "R2/T"]
     t_box = next(m for m in ms if m.ns == "R1/T")
     assert [(p.x, p.y) for p in t_box.points] == [(1.0, 2.0), (1.2, 2.0), (1.2, 2.2), (1.0, 2.2), (1.0, 2.0)]
