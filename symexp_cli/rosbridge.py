@@ -14,8 +14,9 @@ is a world-frame velocity, published rotated into the body frame by the odometry
 Safety: the robots are stopped (a zero Twist to every robot) whenever the loop ends, and it ends on any
 sign that the guarantee no longer holds: the planner raises (the symbolic planner raises when a robot left
 its controller's domain) or returns a malformed input (``planner_error``); a robot's odometry is older than
-``stale_s`` seconds when an input is due, i.e. no pose newer (header stamp) than the one the last input was
-computed from has arrived since it was sent (``stale_odometry``); the map's frame (shape, resolution, origin)
+``stale_s`` seconds when an input is due, i.e. no pose stamped one sampling period after the robot's latest
+stamp when the last input went out has arrived (``stale_odometry``; odometry stamps must follow the
+robots' clock, simulated or real); the map's frame (shape, resolution, origin)
 changes, which voids every controller (``map_frame_changed``); a robot's odometry lies outside the map,
 beyond every controller's domain (``outside_map``); the websocket closes
 (``connection_lost``: the zero Twist is queued and sent when roslibpy reconnects, within ``reconnect_s``;
@@ -120,6 +121,7 @@ class Link:
         self.generation = 0      # commands sent so far
         self.expired = 0         # holds that ran out before the next command (zero Twists sent)
         self.stopped = False
+        self.send_lock = threading.Lock()
         self.ros = roslibpy.Ros(host=host, port=port, is_secure=secure)
         factory = self.ros.factory
         if hasattr(factory, "initialDelay"):  # twisted's ReconnectingClientFactory: retry fast to deliver stops
@@ -170,29 +172,38 @@ class Link:
 
     def command(self, twists: dict, hold_s: float) -> None:
         """Publish one input per robot, and the zero Twist ``hold_s`` seconds later unless newer commands
-        went out by then (a command is meant for one sampling period, not for as long as planning takes)."""
-        with self.lock:
-            self.generation += 1
-            gen = self.generation
-        for rid, twist in twists.items():
-            self.publish(rid, twist)
+        went out by then (a command is meant for one sampling period, not for as long as planning takes).
+        Returns whether the previous command's hold had expired (zeros went out) and, per robot, its latest
+        odometry stamp, both taken atomically with the send."""
+        # One lock orders commands and the watchdog's zeros: a zero decided for an old command can never
+        # reach a robot after the command that replaced it.
+        with self.send_lock:
+            with self.lock:
+                self.generation += 1
+                gen = self.generation
+                expired, self.expired = self.expired > 0, 0
+                latest = {rid: self.odom[rid][2] for rid in twists}
+            for rid, twist in twists.items():
+                self.publish(rid, twist)
 
         def expire():
-            with self.lock:
-                if self.generation != gen or self.stopped:
-                    return
-                self.expired += 1
-            for rid in twists:
-                self.publish(rid, ZERO_TWIST)
+            with self.send_lock:
+                with self.lock:
+                    if self.generation != gen or self.stopped:
+                        return
+                    self.expired += 1
+                for rid in twists:
+                    self.publish(rid, ZERO_TWIST)
 
         timer = threading.Timer(hold_s, expire)
         timer.daemon = True
         timer.start()
+        return expired, latest
 
     def stop_all(self, reconnect_s: float) -> bool:
         """Publish the zero Twist to every robot; after a drop, wait up to ``reconnect_s`` for roslibpy to
         reconnect so the queued messages go out. Returns whether the link was up to send them."""
-        with self.lock:
+        with self.send_lock, self.lock:
             self.stopped = True
             self.generation += 1
         up = self.ros.is_connected or self.wait_connected(reconnect_s)
@@ -272,27 +283,28 @@ def run_live(url: str, team, planner_name: str, episode_dir, *, team_path=None, 
     max_steps = int(math.ceil(max_time / tau - 1e-9))
     t0 = time.monotonic()
     sent_at = t0
+    due = {r: -math.inf for r in ids}
     min_sep, min_sep_inf = math.inf, math.inf
     path_length = {r: 0.0 for r in ids}
     last_poses = None
     while termination is None:
         tick = t0 if step == 0 else sent_at + period   # never sooner than one period after the last command
         time.sleep(max(0.0, tick - time.monotonic()))
-        if step > 0:  # every robot must report a newer pose after the last command, by stale_s after the tick
+        if step > 0:  # every robot must report a pose one sampling period newer than its latest one when
+            # the last command went out (so the pose reflects that command), by stale_s after the tick
             def fresh_odom():
-                return all(link.odom[r][1] > sent_at and link.odom[r][2] > used[r] for r in ids)
+                return all(link.odom[r][2] >= due[r] - 1e-6 for r in ids)
 
             fresh = link.wait(lambda: link.lost or fresh_odom(), max(0.0, tick + stale_s - time.monotonic()))
             if link.lost:
                 termination, detail = "connection_lost", f"websocket to {url} closed"
                 break
             if not fresh:
-                old = [r for r in ids if link.odom[r][1] <= sent_at or link.odom[r][2] <= used[r]]
+                old = [r for r in ids if link.odom[r][2] < due[r] - 1e-6]
                 termination, detail = "stale_odometry", f"no odometry from {', '.join(old)} for {stale_s:g} s"
                 break
         with link.lock:
             poses = [link.odom[r][0].copy() for r in ids]
-            used = {r: link.odom[r][2] for r in ids}
             map_msg = link.map_msg[0]
         try:
             merged = grid_from_json(map_msg)
@@ -351,14 +363,15 @@ def run_live(url: str, team, planner_name: str, episode_dir, *, team_path=None, 
         sat = [ids[i] for i, (u, c) in enumerate(zip(inputs, clipped)) if np.any(np.abs(u - c) > 1e-9)]
         if sat:
             event(step, {"type": "saturated", "robots": sat})
-        with link.lock:
-            expired, link.expired = link.expired, 0
+        sent_at = time.monotonic()
+        expired, latest = link.command({r: twist_json(robots[i].model.name, clipped[i], poses[i][2])
+                                        for i, r in enumerate(ids)}, period + hold_slack_s)
         if expired:
             event(step, {"type": "hold_expired", "detail": "planning outlasted the sampling period: the robots "
                          "got the zero Twist until this input"})
-        sent_at = time.monotonic()
-        link.command({r: twist_json(robots[i].model.name, clipped[i], poses[i][2]) for i, r in enumerate(ids)},
-                     period + hold_slack_s)
+        # The pose that shows this command is stamped a period after the robot's latest one, or, after a zero
+        # hold (itself at least a period long), a period after that hold ended.
+        due = {r: max(latest[r], due[r] + tau if expired else -math.inf) + tau for r in ids}
         for i, r in enumerate(ids):
             v, om = (clipped[i][0], clipped[i][1]) if robots[i].model.name == "unicycle" else \
                 (float(np.hypot(*clipped[i][:2])), 0.0)

@@ -133,7 +133,7 @@ class SlowOrFailing:
         return self.inner.act(step, merged_map, poses)
 
 
-register_planner("test_slow", lambda: SlowOrFailing(sleep_s=0.5))
+register_planner("test_slow", lambda: SlowOrFailing(sleep_s=1.0))
 register_planner("test_failing", lambda: SlowOrFailing(fail=True))
 
 
@@ -151,7 +151,7 @@ def test_planner_failure_stops_the_robots(tmp_path):
 def test_command_is_held_one_period_then_zero_while_planning(tmp_path):
     world, team = load_map(ROOMS), load_team(DUO)
     with RosbridgeServer() as server, SimulatedRobots(server, world, team) as robots:
-        run_live(server.url, team, "test_slow", tmp_path / "ep", period=0.1, hold_slack_s=0.1, max_time=5)
+        run_live(server.url, team, "test_slow", tmp_path / "ep", period=0.1, hold_slack_s=0.25, max_time=5)
     for rid in team.ids:
         seq = [tw for _, tw in robots.twists[rid]]
         assert is_zero(seq[3]) and not all(is_zero(tw) for tw in seq[:3])  # the watchdog's zero during planning
@@ -166,3 +166,19 @@ def test_odometry_outside_the_map_stops_the_robots(tmp_path):
         with pytest.raises(SymexpFailure, match="outside_map"):
             run_live(server.url, team, "frontier", tmp_path / "ep", period=0.05, hold_slack_s=1.0)
     assert robots.steps == 3 and all(is_zero(v[-1][1]) for v in robots.twists.values())
+
+
+def test_symbolic_planner_live_with_zero_holds_while_it_plans(tmp_path):
+    """The certified planner over rosbridge, at 20 sampling periods per second: its synthesis outlasts the
+    period (on this machine), so the robots get zero holds (extra simulator steps at rest) and every pose the controller acts
+    on must still be the one that shows its last command (else the planner reports a tube violation)."""
+    world, team = load_map(ROOMS), load_team(DUO)
+    with RosbridgeServer() as server, SimulatedRobots(server, world, team) as robots:
+        episode = run_live(server.url, team, "symbolic", tmp_path / "ep", period=0.05, max_time=6)
+        assert server.errors == []
+    assert episode["metrics"]["termination"] == "max_time" and robots.collisions == 0
+    events = [json.loads(x) for x in (tmp_path / "ep" / "events.jsonl").read_text().splitlines()]
+    holds = sum(e["type"] == "hold_expired" for e in events)
+    # 6 commands, the stop, one zero hold per overrun, and perhaps one for the last command if the stop
+    # comes later than its period plus the slack
+    assert 6 + 1 + holds <= robots.steps <= 6 + 2 + holds
