@@ -174,3 +174,22 @@ def test_bad_episode_and_existing_output(episode, tmp_path):
     result = run("export", episode, "-o", tmp_path / "x.mcap")
     assert result.exit_code == 2 and "exists already" in result.output
     assert [p.name for p in tmp_path.iterdir()] == ["x.mcap"]
+
+
+def test_symbolic_episode_decisions_round_trip(tmp_path):
+    """The symbolic planner's own decisions/NNNN/ folders: one /map and one /targets per decision, at its t."""
+    ep = tmp_path / "sym"
+    result = run("simulate", ROOMS, "--team", DUO, "--planner", "symbolic", "--max-time", "6", "-o", ep)
+    assert result.exit_code == 0, result.output
+    folders = sorted((ep / "decisions").iterdir())
+    assert folders, "the symbolic planner wrote no decisions/"
+    decisions = [json.loads((d / "decision.json").read_text()) for d in folders]
+    out = tmp_path / "sym.mcap"
+    assert run("export", ep, "-o", out).exit_code == 0
+    bag, _ = read_bag(out)
+    assert [t for t, _ in bag["/targets"]] == [round(d["t"] * 1e9) for d in decisions]
+    grids = [grid_of(g) for _, g in bag["/map"]]
+    assert grids[:-1] == [load_map(d / "map.npz") for d in folders]
+    assert grids[-1] == load_map(ep / "final_map.yaml")
+    last = {m.ns for m in bag["/targets"][-1][1].markers[1:]}
+    assert {f"{rid}/T" for d in decisions for rid in d["chosen"]} <= last
