@@ -1,0 +1,133 @@
+"""Benchmark: three-robot symbolic exploration of real building maps (issue "real buildings").
+
+Maps from ../shared/maps: willow_full (58 x 47 m office), nav2_warehouse (30 x 50 m), aws_warehouse_002
+(31 x 30 m), aws_bookstore. Team: configs/teams/paper3.yaml (R1 unicycle, R2 and R3 omni, 8 m lidar).
+Starts: three footprint-free cells of the largest footprint-reachable region, the first nearest to the map's
+free-space centre, the others 1 m away along the free space (recorded in the JSON). Each episode runs in
+its own process (so peak RSS is that episode's), disturbances uniform within their bound.
+
+Per episode: real-time factor (simulated s / wall s, synthesis included; target >= 2), explored fraction of
+the footprint-reachable free area (target >= 0.95), collisions (target 0), peak RSS (target <= 1 GB) and the
+distribution of decision times. Writes bench/results/explore_large.json.
+
+    $ .venv/bin/python bench/bench_explore_large.py [--max-time 1800] [--maps willow_full,...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+SHARED = ROOT.parent / "shared" / "maps"
+MAPS = {"willow_full": "willow_full/willow-full-0.05.yaml", "nav2_warehouse": "nav2_warehouse/warehouse.yaml",
+        "aws_warehouse_002": "aws_warehouse_002/map.yaml", "aws_bookstore": "aws_bookstore/map.yaml"}
+TEAM = ROOT / "configs" / "teams" / "paper3.yaml"
+
+
+def pick_starts(world, team) -> dict:
+    """Deterministic, separated starts in the largest footprint-reachable region (see the module docstring)."""
+    from scipy import ndimage
+
+    from symexp_cli.windows import footprint_cells
+
+    margin = max(e.radius for e in team.robots) + 0.15
+    ok = footprint_cells(world.occ, world.resolution, margin)
+    labels, n = ndimage.label(ok, structure=np.ones((3, 3), int))
+    biggest = np.argmax(np.bincount(labels.ravel())[1:]) + 1
+    region = labels == biggest
+    rows, cols = np.nonzero(region)
+    xs, ys = world.cell_center(rows, cols)
+    centre = np.array([xs.mean(), ys.mean()])
+    order = np.argsort(np.hypot(xs - centre[0], ys - centre[1]))
+    chosen = []
+    for q in order:
+        p = np.array([xs[q], ys[q]])
+        if all(np.abs(p - c).max() >= 1.0 for c in chosen):
+            if not chosen or min(np.abs(p - c).max() for c in chosen) <= 2.0:
+                chosen.append(p)
+        if len(chosen) == len(team.ids):
+            break
+    return {rid: [round(float(p[0]), 3), round(float(p[1]), 3), 0.0] for rid, p in zip(team.ids, chosen)}
+
+
+def run_one(name: str, max_time: float, out: Path) -> dict:
+    """One episode in this process (called in a child process)."""
+    from symexp_cli.maps import load_map
+    from symexp_cli.simulation import run_episode
+    from symexp_cli.team import load_team
+
+    world = load_map(SHARED / MAPS[name])
+    team = load_team(TEAM)
+    starts = pick_starts(world, team)
+    t0 = time.perf_counter()
+    ep = run_episode(world, team, "symbolic", out, seed=0, max_time=max_time,
+                     starts={k: np.asarray(v, float) for k, v in starts.items()}, world_path=SHARED / MAPS[name])
+    wall = time.perf_counter() - t0
+    m = ep["metrics"]
+    decisions = []
+    for line in (out / "events.jsonl").read_text().splitlines():
+        e = json.loads(line)
+        if e.get("type") == "decision":
+            decisions.append(e["planning_s"])
+    d = np.asarray(decisions) if decisions else np.zeros(1)
+    return {"map": name, "starts": starts, "termination": m["termination"],
+            "stuck_reason": m.get("stuck_reason"), "simulated_s": m["exploration_time_s"], "wall_s": round(wall, 2),
+            "real_time_factor": round(m["exploration_time_s"] / wall, 3) if wall else None,
+            "explored_fraction": m["explored_fraction"], "explored_fraction_reachable": m["explored_fraction_reachable"],
+            "robot_obstacle_collisions": m["robot_obstacle_collisions"],
+            "robot_robot_collisions": m["robot_robot_collisions"], "min_separation_inf_m": m["min_separation_inf_m"],
+            "decisions": len(decisions),
+            "decision_s": {"median": round(float(np.median(d)), 4), "p90": round(float(np.percentile(d, 90)), 4),
+                           "max": round(float(d.max()), 4), "total": round(float(d.sum()), 3)},
+            "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)}
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--max-time", type=float, default=1800.0)
+    parser.add_argument("--maps", default=",".join(MAPS))
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    parser.add_argument("--out", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        print(json.dumps(run_one(args.child, args.max_time, Path(args.out))))
+        return
+    if not SHARED.is_dir():
+        raise SystemExit(f"shared maps not found at {SHARED}")
+    results = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.maps.split(","):
+            out = Path(tmp) / name
+            proc = subprocess.run([sys.executable, __file__, "--child", name, "--out", str(out), "--max-time",
+                                   str(args.max_time)], capture_output=True, text=True, env=os.environ)
+            if proc.returncode != 0:
+                results.append({"map": name, "error": proc.stderr.strip().splitlines()[-1:]})
+            else:
+                results.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+            r = results[-1]
+            print(json.dumps(r), file=sys.stderr)
+            if "error" not in r:
+                r["targets_met"] = {"real_time_factor>=2": r["real_time_factor"] >= 2,
+                                    "explored_reachable>=0.95": r["explored_fraction_reachable"] >= 0.95,
+                                    "no_collisions": r["robot_obstacle_collisions"] + r["robot_robot_collisions"] == 0,
+                                    "peak_rss<=1GB": r["peak_rss_mb"] <= 1024}
+    out = ROOT / "bench" / "results" / "explore_large.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"benchmark": "explore_large", "team": str(TEAM.relative_to(ROOT)),
+                               "machine_cores": os.cpu_count(), "episodes": results}, indent=2) + "\n")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
