@@ -20,7 +20,7 @@ from .abstraction import obstacle_mask, target_mask
 from .errors import InputError, SymexpFailure
 from .grid import Grid
 from .reservations import (PARK, GameSetup, Plan, _forward, _make_plan, _slots, first_step_inputs,
-                           forbidden_cells, funnel, funnel_clear, solve, stencils_for)
+                           _paint, forbidden_cells, funnel, funnel_clear, solve, stencils_for)
 from .synthesis import ReachController, synthesize
 
 MODES = ("delay", "full")
@@ -49,13 +49,15 @@ def controller_from_file(path) -> ReachController:
 
 
 def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_speed: float | None = None,
-               deadline: float | None = None, modes=MODES):
+               deadline: float | None = None, modes=MODES, step0=()):
     """Plan robot ``pid`` from ``state`` to its controller's target against ``reserved`` (a list of
     ``(plan, d_ij)``, every plan re-based to step 0). Returns ``(plan or None, info)``.
 
     ``base`` is the robot's reach controller on its grid (a window); where other robots park for ever its
     static game is re-solved with their cells as extra obstacles. ``first_speed`` restricts the first step's
     speed components (the safety window of the target the robot stands in was computed for those inputs).
+    ``step0``: ``(box, d)`` pairs the robot's first step must keep away from (robots still to be planned,
+    standing where they are: they may only wait during that step, so they must not be crowded then).
     """
     t0 = time.perf_counter()
     robot, grid = base.robot, base.grid
@@ -63,8 +65,10 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
     inputs = np.asarray(base.inputs, dtype=float)
     first_ok = first_step_inputs(robot, inputs, first_speed)
     forb, forb_inf, K = forbidden_cells(grid, reserved)
-    if K == 0 and first_ok is not None:
+    if K == 0 and (first_ok is not None or step0):
         forb, K = forb_inf[None].copy(), 1
+    for box, d in step0:
+        _paint(forb, 0, np.asarray(box, dtype=float).reshape(1, 4), grid, d)
     obstacles = obstacle_mask(occ_map, grid, robot.radius)
     stencils = stencils_for(robot, grid, inputs, base.intersample, base.method)
     slots = _slots(stencils, nk)
@@ -153,6 +157,13 @@ def candidate_orders(bases: dict, poses: dict, ids: list[str], limit: int = 24) 
     return out
 
 
+def cell_box(grid: Grid, state) -> tuple:
+    """``(xmin, xmax, ymin, ymax)`` of the grid cell holding a concrete state (where a robot may be)."""
+    idx = grid.cell_of(np.asarray(state, dtype=float)[: grid.ndim])
+    lo, hi = grid.cell_box(idx)
+    return (float(lo[0, 0]), float(hi[0, 0]), float(lo[0, 1]), float(hi[0, 1]))
+
+
 def base_value(ctrl: ReachController, state) -> int:
     """Value of a reach controller at a concrete state (-1 outside the grid or the domain)."""
     idx = ctrl.grid.cell_of(np.asarray(state, dtype=float)[: ctrl.grid.ndim])
@@ -177,11 +188,12 @@ def plan_team(bases: dict, team, poses: dict, occ_map, reserved: dict | None = N
     for seq in orders:
         made: dict = {}
         failed = None
-        for rid in seq:
+        for q, rid in enumerate(seq):
             against = [(p, team.d_ij(rid, other)) for other, p in {**reserved, **made}.items()]
+            later = [(cell_box(bases[o].grid, poses[o]), team.d_ij(rid, o)) for o in seq[q + 1:]]
             say(f"compose: planning {rid} against {len(against)} reservation(s) (order {'>'.join(seq)})")
             plan, info = plan_robot(rid, bases[rid], poses[rid], occ_map, against, first_speed.get(rid),
-                                    deadline=deadline)
+                                    deadline=deadline, step0=later)
             if plan is None:
                 failed = (rid, info)
                 break

@@ -204,14 +204,15 @@ class ReservationPlanner:
 
     def _with_yield(self, rid, base, step, known, states, others, first_speed, deadline):
         """Plan ``rid`` first and re-plan one robot that is still driving after it (same target)."""
-        from .coordination import plan_robot
+        from .coordination import cell_box, plan_robot
 
         for other in sorted(others, key=lambda o: -others[o].horizon):
             if others[other].horizon == 0 or other not in self.bases:
                 continue
             rest = {o: p for o, p in others.items() if o != other}
             mine, _ = plan_robot(rid, base, states[rid], known,
-                                 [(p, self.team.d_ij(rid, o)) for o, p in rest.items()], first_speed, deadline=deadline)
+                                 [(p, self.team.d_ij(rid, o)) for o, p in rest.items()], first_speed, deadline=deadline,
+                                 step0=[(cell_box(self.bases[other].grid, states[other]), self.team.d_ij(rid, other))])
             if mine is None:
                 continue
             against = [(p, self.team.d_ij(other, o)) for o, p in rest.items()] + [(mine, self.team.d_ij(other, rid))]
