@@ -58,7 +58,8 @@ THUMBNAIL_SIDE = 320
 # ------------------------------------------------------------------------------------------------ inputs
 @dataclass(frozen=True)
 class EpisodeRecord:
-    """A complete episode: its labels, its folder and the parsed ``episode.json``."""
+    """An episode with an ``episode.json``: its labels, its folder and the parsed file. ``partial``: the
+    episode was cut short from outside (``--max-wall``, a signal) and its metrics stop there."""
 
     name: str
     map: str
@@ -72,10 +73,16 @@ class EpisodeRecord:
     def metrics(self) -> dict:
         return self.episode.get("metrics") or {}
 
+    @property
+    def partial(self) -> bool:
+        return self.episode.get("partial") is True
+
 
 @dataclass(frozen=True)
 class MissingEpisode:
-    """An episode a sweep lists that has no complete folder (failed, or not run yet)."""
+    """An episode without a usable ``episode.json``: one a sweep lists that failed or did not run, or a
+    folder given (or listed) whose ``episode.json`` is absent (a killed run leaves only ``rounds/``) or
+    unreadable. ``sweep``: the sweep or folder it was found through."""
 
     name: str
     status: str
@@ -121,22 +128,27 @@ def _sweep_entry(folder: Path):
 
 def collect(paths) -> tuple[list[EpisodeRecord], list[MissingEpisode]]:
     """Episodes of the given episode and sweep folders (or their ``episode.json``/``sweep.json``), each once,
-    in the order given (a sweep in its spec's order), and the sweeps' episodes that are not complete.
-
-    A path that is neither is an ``InputError`` naming it.
+    in the order given (a sweep in its spec's order), and the episodes that have no usable ``episode.json``
+    (``MissingEpisode``): a sweep's episodes that failed or did not run, and folders without an episode.json
+    or with an unreadable one. Such a folder never fails the whole report; a path that does not exist is an
+    ``InputError`` naming it.
     """
-    from .sweep import is_complete, read_sweep
+    from .sweep import read_sweep
 
     records: list[EpisodeRecord] = []
     missing: list[MissingEpisode] = []
     seen = set()
 
-    def add(folder: Path, labels=None):
+    def add(folder: Path, labels=None, source=None):
         key = folder.resolve()
         if key in seen:
             return
         seen.add(key)
-        episode = _read_episode(folder)
+        try:
+            episode = _read_episode(folder)
+        except InputError as exc:
+            missing.append(MissingEpisode(folder.name, "unreadable", str(exc), source or folder))
+            return
         if labels is None:
             entry = _sweep_entry(folder)
             if entry is not None:
@@ -155,20 +167,25 @@ def collect(paths) -> tuple[list[EpisodeRecord], list[MissingEpisode]]:
             data = read_sweep(p)
             for entry in data["episodes"]:
                 folder = p / entry.get("folder", f"episodes/{entry['name']}")
-                if is_complete(folder):
-                    add(folder, (entry["map"], entry["start_set"], entry["planner"], int(entry["seed"])))
+                if (folder / "episode.json").is_file():  # complete or partial
+                    add(folder, (entry["map"], entry["start_set"], entry["planner"], int(entry["seed"])), p)
                 else:
                     missing.append(MissingEpisode(entry["name"], entry.get("status", "pending"),
                                                   entry.get("error"), p))
         elif (p / "episode.json").is_file():
             add(p)
+        elif p.is_dir():
+            what = ("an episode that did not finish (rounds/ but no episode.json)" if (p / "rounds").is_dir()
+                    else "neither an episode folder (no episode.json) nor a sweep folder (no sweep.json)")
+            missing.append(MissingEpisode(p.name, "missing", what, p))
         else:
-            raise InputError("neither an episode folder (no episode.json) nor a sweep folder (no sweep.json)", p)
+            raise InputError("neither an episode folder nor a sweep folder", p)
     return records, missing
 
 
 def load_episodes(paths, require: bool = True) -> list[EpisodeRecord]:
-    """The complete episodes of ``paths`` (``collect``); ``InputError`` when there are none and ``require``."""
+    """The episodes of ``paths`` with an ``episode.json`` (``collect``; partial ones included); ``InputError``
+    when there are none and ``require``."""
     records, _ = collect(paths)
     if require and not records:
         raise InputError("no complete episodes to report in " + ", ".join(str(p) for p in paths))
@@ -183,7 +200,8 @@ def _scalar(v) -> bool:
 def summary_row(rec: EpisodeRecord) -> dict:
     """One flat row: the labels, every scalar metric, totals of the per-robot and per-round lists
     (``path_length_m_total``, ``synthesis_s_total``/``_max``, ``planning_s_total``) and the wall times."""
-    row = {"name": rec.name, "map": rec.map, "start_set": rec.start_set, "planner": rec.planner, "seed": rec.seed}
+    row = {"name": rec.name, "map": rec.map, "start_set": rec.start_set, "planner": rec.planner, "seed": rec.seed,
+           "partial": rec.partial}
     m = rec.metrics
     for k, v in m.items():
         if _scalar(v) and k not in row:
@@ -592,20 +610,21 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
     blocks = []  # ("h1"|"h2"|"p", text) | ("img", rel, alt, png) | ("table", header, rows) | ("gallery", items)
     blocks.append(("h1", "symexp exploration report"))
     source_text = ", ".join(str(s) for s in sources) if sources else "the given folders"
-    blocks.append(("p", f"{len(records)} complete episode(s) on {len(maps)} arena(s) ({', '.join(maps)}) with "
+    blocks.append(("p", f"{len(records)} episode(s) on {len(maps)} arena(s) ({', '.join(maps)}) with "
                         f"{len(planners)} planner(s) ({', '.join(planners)}), from {source_text}. Exploration "
                         "time is simulated time; planning and synthesis wall time are not part of it, as in "
                         "the paper's comparison (section IV-B)."))
     blocks.append(("h2", "Comparison (the paper's Fig. 2)"))
     blocks.append(("img", "fig2_comparison.png", "Fig. 2 style comparison", figures["fig2_comparison.png"]))
-    header = ["arena", "planner", "n", "terminations"] + [f"{m} mean [min, max]" for m in HEADLINE_METRICS]
+    header = ["arena", "planner", "n", "partial", "terminations"] + [f"{m} mean [min, max]" for m in HEADLINE_METRICS]
     rows = []
     for (m, p), members in by.items():
         terms: dict = {}
         for r in members:
             t = str(r.metrics.get("termination"))
             terms[t] = terms.get(t, 0) + 1
-        row = [m, p, len(members), ", ".join(f"{k} {v}" for k, v in terms.items())]
+        row = [m, p, len(members), sum(1 for r in members if r.partial),
+               ", ".join(f"{k} {v}" for k, v in terms.items())]
         for metric in HEADLINE_METRICS:
             values = [float(r.metrics[metric]) for r in members if _numeric(r.metrics.get(metric))]
             row.append(f"{_fmt(sum(values) / len(values))} [{_fmt(min(values))}, {_fmt(max(values))}]"
@@ -630,9 +649,15 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
     blocks.append(("table", ["metric", "arena", "planner", "n", "mean", "min", "max"],
                    [[s["metric"], s["map"], s["planner"], s["n"], _fmt(s["mean"]), _fmt(s["min"]), _fmt(s["max"])]
                     for s in stats]))
+    n_partial = sum(1 for r in records if r.partial)
+    if n_partial:
+        blocks.append(("p", f"{n_partial} of these episode(s) are partial: cut short by a wall-clock budget or a "
+                            "signal (termination wall_budget or interrupted); their metrics stop at that moment."))
     if missing:
         blocks.append(("h2", "Episodes not complete"))
-        blocks.append(("table", ["episode", "status", "error", "sweep"],
+        blocks.append(("p", "Missing: no usable episode.json (failed, not run, killed before it was written, or "
+                            "unreadable). They are not part of any figure or table above."))
+        blocks.append(("table", ["episode", "status", "error", "found in"],
                        [[x.name, x.status, x.error or "", str(x.sweep)] for x in missing]))
     blocks.append(("h2", "Episodes"))
     for m in maps:
@@ -643,7 +668,8 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
             rel, png = thumbs[id(r)]
             mt = r.metrics
             explored = 100 * float(mt.get("explored_fraction") or 0)
-            caption = (f"{r.planner}, start {r.start_set}, seed {r.seed}: {mt.get('termination')} at "
+            caption = (f"{r.planner}, start {r.start_set}, seed {r.seed}: "
+                       f"{'PARTIAL, ' if r.partial else ''}{mt.get('termination')} at "
                        f"{_fmt(mt.get('exploration_time_s'))} s, explored {_fmt(explored)} %, "
                        f"collisions {mt.get('robot_robot_collisions')} robot-robot / "
                        f"{mt.get('robot_obstacle_collisions')} robot-obstacle")

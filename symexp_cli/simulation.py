@@ -91,6 +91,7 @@ so one seed gives the same trajectory, events and map; only wall-clock timing fi
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import importlib
 import io
@@ -98,7 +99,9 @@ import json
 import math
 import platform
 import shutil
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -124,6 +127,8 @@ STALL_MOVE_M = 0.25         # a robot "moved" when it got this far from where it
 CONTACT_RELEASE_M = 0.05    # a contact ends when the footprints are this far apart again (beyond the
                             # random walk a resting robot makes under its disturbance)
 COVERAGE_EVERY_S = 5.0
+# Terminations that cut an episode short from outside (its folder is valid, with "partial": true).
+PARTIAL_TERMINATIONS = ("wall_budget", "interrupted")
 _BISECT_STEPS = 14          # 2**-14 of a step: a stopped robot is within ~15 micrometres of the contact
 
 
@@ -543,10 +548,54 @@ def _versions() -> dict:
     return out
 
 
+class StopRequest:
+    """A cooperative stop flag for ``run_episode``: set by ``stop_on_signals`` (or by hand), read between
+    steps. ``signum`` is the signal that set it (None when set by hand); ``on_set`` callbacks run once."""
+
+    def __init__(self):
+        self.signum = None
+        self.is_set = False
+        self.on_set: list = []
+
+    def set(self, signum=None) -> None:
+        first = not self.is_set
+        self.is_set, self.signum = True, signum
+        if first:
+            for callback in self.on_set:
+                callback()
+
+    def __bool__(self) -> bool:
+        return self.is_set
+
+
+@contextlib.contextmanager
+def stop_on_signals(stop: StopRequest | None = None, signals=(signal.SIGINT, signal.SIGTERM)):
+    """Make SIGINT and SIGTERM set ``stop`` (yielded) instead of killing the process; a second signal raises
+    ``KeyboardInterrupt``. The previous handlers are restored on exit. Outside the main thread (where Python
+    cannot install handlers) nothing is installed and the flag is only set by hand."""
+    stop = stop if stop is not None else StopRequest()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+
+    def handler(signum, frame):
+        if stop.is_set:
+            raise KeyboardInterrupt
+        stop.set(signum)
+
+    previous = {s: signal.signal(s, handler) for s in signals}
+    try:
+        yield stop
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
 def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 0,
                 max_time: float = DEFAULT_MAX_TIME_S, starts: dict | None = None, world_path=None,
                 starts_path=None, stall_limit: float = DEFAULT_STALL_LIMIT_S, planner_name: str | None = None,
-                progress: Callable[[dict], None] | None = None, disturbance: str = "uniform") -> dict:
+                progress: Callable[[dict], None] | None = None, disturbance: str = "uniform",
+                max_wall: float | None = None, stop: StopRequest | None = None) -> dict:
     """Run one closed-loop exploration episode and write its folder; returns the ``episode.json`` content.
 
     ``world``: the true map (unknown cells count as obstacles); ``team``: a ``team.Team``; ``planner``: a
@@ -557,8 +606,14 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     got ``STALL_MOVE_M`` away from where it was and the merged map did not grow ("stalled").
     ``disturbance``: ``uniform`` (within the bound) or ``extreme`` (every component at its bound, random sign).
     ``progress(status)`` is called after every step with ``{"t", "step", "round", "explored_fraction"}``.
+    ``max_wall``: wall-clock seconds at most ("wall_budget"); ``stop``: a ``StopRequest`` (``stop_on_signals``)
+    that ends the episode at the next step ("interrupted"). Either way the folder is written as usual, with
+    ``"partial": true`` and the metrics up to that moment. A planner with a ``deadline`` attribute gets the
+    ``time.monotonic()`` by which it should return (None: no limit), set before each call and moved to now
+    when ``stop`` is set.
     """
     wall0 = time.perf_counter()
+    wall_deadline = None if max_wall is None else time.monotonic() + max_wall
     episode_dir = Path(episode_dir)
     if isinstance(planner, str):
         planner_name = planner_name or planner
@@ -566,6 +621,8 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     planner_name = planner_name or getattr(planner, "name", type(planner).__name__)
     if not (max_time > 0 and math.isfinite(max_time)):
         raise InputError(f"max_time must be a positive number of seconds, got {max_time!r}")
+    if max_wall is not None and not (max_wall > 0 and math.isfinite(max_wall)):
+        raise InputError(f"max_wall must be a positive number of seconds, got {max_wall!r}")
     poses0 = {i: np.asarray(p, dtype=float).copy() for i, p in (starts or team.start_poses()).items()}
     validate_starts(world, team, poses0, starts_path if starts_path is not None else team.path)
     (episode_dir / "rounds").mkdir(parents=True, exist_ok=True)
@@ -597,6 +654,15 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     world_info = WorldInfo(shape=tuple(world.shape), resolution=world.resolution, origin=tuple(world.origin),
                            sampling_time=tau, max_time_s=float(max_time), ids=tuple(sim.ids))
     planner.reset(team, world_info, planner_rng, episode_dir)
+    if stop is not None and hasattr(planner, "deadline"):
+        stop.on_set.append(lambda: setattr(planner, "deadline", time.monotonic()))
+
+    def out_of_time():
+        if stop:
+            return "interrupted"
+        if wall_deadline is not None and time.monotonic() >= wall_deadline:
+            return "wall_budget"
+        return None
 
     step = 0
     termination = None
@@ -622,7 +688,12 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         if step - last_progress >= stall_steps:
             termination = "stalled"
             break
+        termination = out_of_time()
+        if termination:
+            break
 
+        if hasattr(planner, "deadline"):
+            planner.deadline = time.monotonic() if stop else wall_deadline
         t_plan = time.perf_counter()
         inputs, done, info = planner.act(step, merged, [p.copy() for p in sim.poses])
         dt_plan = time.perf_counter() - t_plan
@@ -630,6 +701,9 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         rec.planner_info(step, t, info or {}, dt_plan)
         if done:
             termination = (info or {}).get("termination", "complete")
+            break
+        termination = out_of_time()  # a planner cut short by its deadline: do not apply what it returned
+        if termination:
             break
         inputs, clipped = sim.saturate(inputs)
         if clipped:
@@ -692,6 +766,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     }
     episode = {
         "format": EPISODE_FORMAT,
+        "partial": termination in PARTIAL_TERMINATIONS,
         "inputs": {
             "world": {"path": None if world_path is None else str(world_path), "digest": world.digest,
                       "shape": list(world.shape), "resolution": world.resolution, "origin": list(world.origin),
@@ -706,6 +781,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
             "seed": int(seed),
             "max_time_s": float(max_time),
             "stall_limit_s": float(stall_limit),
+            "max_wall_s": None if max_wall is None else float(max_wall),
             "disturbance": disturbance,
             "sampling_time_s": tau,
         },

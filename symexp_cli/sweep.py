@@ -482,8 +482,15 @@ def _init_local_worker() -> None:
 
 
 def is_complete(folder) -> bool:
-    """An episode folder is complete once its ``episode.json`` exists (the simulator writes it last)."""
-    return (Path(folder) / "episode.json").is_file()
+    """An episode folder is complete once its ``episode.json`` exists (the simulator writes it last) and does
+    not say ``"partial": true`` (an episode cut short by a wall budget or a signal is run again)."""
+    path = Path(folder) / "episode.json"
+    if not path.is_file():
+        return False
+    try:
+        return json.loads(path.read_text(encoding="utf-8")).get("partial") is not True
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def run_episode_task(task: dict, episodes_dir: str) -> dict:

@@ -6,9 +6,13 @@ from __future__ import annotations
 import base64
 import csv
 import json
+import os
 import re
 import shutil
+import signal
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -22,6 +26,7 @@ REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "sweeps" / "tiny.yaml"
 ROOMS = REPO / "maps" / "arena_rooms" / "arena_rooms.yaml"
 DUO = REPO / "configs" / "teams" / "duo.yaml"
+PAPER3 = REPO / "configs" / "teams" / "paper3.yaml"
 FIGURES = ("fig2_comparison.png", "coverage.png", "synthesis_per_round.png")
 
 
@@ -112,21 +117,109 @@ def test_bad_inputs_exit_2(tmp_path, episodes, monkeypatch):
     neither = tmp_path / "neither"
     neither.mkdir()
     (neither / "notes.txt").write_text("hello")
-    result = run("report", neither, "-o", tmp_path / "r1")
+    result = run("report", neither, "-o", tmp_path / "r1")  # listed as missing; nothing else to report
     assert result.exit_code == 2
-    assert f"{neither}: neither an episode folder" in result.stderr
+    assert "no episodes to report" in result.stderr and "1 without a usable episode.json" in result.stderr
+    assert not (tmp_path / "r1").exists()
 
     result = run("report", tmp_path / "missing", "-o", tmp_path / "r2")
     assert result.exit_code == 2 and "not found" in result.stderr
-
-    broken = tmp_path / "broken"
-    broken.mkdir()
-    (broken / "episode.json").write_text("{not json")
-    result = run("report", broken, "-o", tmp_path / "r3")
-    assert result.exit_code == 2 and "episode.json: invalid JSON" in result.stderr
 
     _, lone = episodes
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # as if it were not installed
     result = run("report", lone, "-o", tmp_path / "r4")
     assert result.exit_code == 2 and "pip install 'symexp[plot]'" in result.stderr
     assert not (tmp_path / "r4").exists()
+
+
+# ------------------------------------------------------------------- partial episodes (issue 11, items 3, 4)
+EPISODE_FILES = ("episode.json", "trajectory.csv", "events.jsonl", "final_map.yaml", "final_map.pgm", "episode.png")
+
+
+def assert_valid_partial(folder: Path, termination: str) -> dict:
+    for name in EPISODE_FILES:
+        assert (folder / name).is_file() and (folder / name).stat().st_size > 0, name
+    episode = json.loads((folder / "episode.json").read_text())
+    assert episode["partial"] is True
+    m = episode["metrics"]
+    assert m["termination"] == termination
+    assert m["robot_obstacle_collisions"] == 0 and m["robot_robot_collisions"] == 0
+    assert 0 < m["explored_fraction"] <= 1
+    events = [json.loads(line) for line in (folder / "events.jsonl").read_text().splitlines()]
+    assert events[-1]["type"] == "termination" and events[-1]["termination"] == termination
+    rows = read_rows(folder / "trajectory.csv")
+    assert rows and float(rows[-1]["t"]) == pytest.approx(m["exploration_time_s"])
+    assert not list(folder.glob(".*"))
+    return episode
+
+
+@pytest.fixture(scope="module")
+def wall_budget_episode(tmp_path_factory):
+    out = tmp_path_factory.mktemp("partial") / "wall"
+    result = run("simulate", ROOMS, "--team", PAPER3, "--planner", "symbolic", "--max-wall", "2", "-o", out,
+                 "--json")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["partial"] is True
+    return out
+
+
+def test_max_wall_ends_the_episode_cleanly_as_wall_budget(wall_budget_episode):
+    episode = assert_valid_partial(wall_budget_episode, "wall_budget")
+    assert episode["inputs"]["max_wall_s"] == 2.0
+    # a full symbolic episode here takes about 50 simulated seconds; 2 wall seconds stop it well before
+    assert episode["metrics"]["exploration_time_s"] < 45
+
+
+def test_max_wall_is_validated_before_anything_is_created(tmp_path):
+    for bad in ("0", "-1", "nan", "inf"):
+        result = run("simulate", ROOMS, "--team", DUO, "--planner", "frontier", "--max-wall", bad,
+                     "-o", tmp_path / "x")
+        assert result.exit_code == 2, (bad, result.output)
+        assert "--max-wall" in result.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_sigterm_ends_the_episode_with_a_valid_partial_folder(tmp_path):
+    out = tmp_path / "ep"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "symexp_cli", "simulate", str(ROOMS), "--team", str(PAPER3),
+                             "--planner", "symbolic", "-o", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env)
+    deadline = time.monotonic() + 120
+    while not ((out / "rounds").is_dir() and any((out / "rounds").iterdir())):  # the first round has begun
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=180)
+    assert proc.returncode == 128 + signal.SIGTERM, stderr
+    assert b"Traceback" not in stderr
+    assert b"interrupted" in stderr
+    assert_valid_partial(out, "interrupted")
+
+
+def test_report_over_complete_partial_and_missing_folders(tmp_path, episodes, wall_budget_episode):
+    _, lone = episodes
+    killed = tmp_path / "killed"  # what a kill -9 leaves: rounds/ only
+    (killed / "rounds" / "001").mkdir(parents=True)
+    (killed / "rounds" / "001" / "round.json").write_text("{}")
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "episode.json").write_text("{not json")
+    out = tmp_path / "report"
+    result = run("report", lone, wall_budget_episode, killed, broken, "-o", out, "--json")
+    assert result.exit_code == 0, result.output
+    summary = json.loads(result.stdout)
+    assert (summary["episodes"], summary["partial"], summary["missing"]) == (2, 1, 2)
+    rows = {r["name"]: r for r in read_rows(out / "summary.csv")}
+    assert rows[lone.name]["partial"] == "false"
+    assert rows[wall_budget_episode.name]["partial"] == "true"
+    assert rows[wall_budget_episode.name]["termination"] == "wall_budget"
+    md = (out / "report.md").read_text()
+    assert "Episodes not complete" in md and "1 of these episode(s) are partial" in md and "PARTIAL" in md
+    assert "| killed | missing | an episode that did not finish" in md
+    assert "| broken | unreadable |" in md and "invalid JSON" in md
+    assert not list(out.glob(".*"))
+
+    records, missing = collect([killed])
+    assert not records and [(m.name, m.status) for m in missing] == [("killed", "missing")]

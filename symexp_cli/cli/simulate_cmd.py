@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+
 import click
 
 from ..errors import InputError
@@ -18,6 +20,8 @@ PLANNER_CHOICES = ("symbolic", "frontier", "rrt")
 @click.option("--max-time", default=1800.0, show_default=True, type=float, help="Simulated seconds at most.")
 @click.option("--stall-limit", default=300.0, show_default=True, type=float,
               help="End as 'stalled' after this many simulated seconds without motion or map growth.")
+@click.option("--max-wall", type=float, default=None,
+              help="Wall-clock seconds at most; then the episode ends cleanly as 'wall_budget' (partial).")
 @click.option("--starts", "starts_path", type=click.Path(dir_okay=False),
               help="Poses file (YAML/JSON: id -> [x, y(, theta)]) overriding the team's starts.")
 @click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="Episode folder to write.")
@@ -25,21 +29,33 @@ PLANNER_CHOICES = ("symbolic", "frontier", "rrt")
               help="Draw the model error uniformly within its bound, or always at the bound (worst case).")
 @click.option("--overwrite", is_flag=True, help="Replace an earlier episode in the output folder.")
 @json_option
-def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts_path, disturbance, output, overwrite,
-             as_json):
+def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wall, starts_path, disturbance, output,
+             overwrite, as_json):
     """Explore WORLD (a ROS map or map.npz taken as ground truth; unknown cells are obstacles) with a team and
     write an episode folder: episode.json (inputs, versions, metrics), trajectory.csv, events.jsonl,
     rounds/NNN/, final_map.yaml/.pgm, episode.png. Same seed, same episode.
+
+    SIGINT (Ctrl-C) or SIGTERM ends the episode at the next step as 'interrupted' (exit 130 or 143), and
+    --max-wall as 'wall_budget' (exit 0); either way the folder is complete, with "partial": true in
+    episode.json. A second signal stops at once.
 
     \b
       $ symexp simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/paper3.yaml \\
             --planner frontier --seed 3 -o out/frontier_s3 --json | jq .robot_obstacle_collisions
       $ for p in frontier rrt; do symexp simulate world.yaml --team team.yaml --planner $p -o ep_$p; done
     """
+    from ..config import check_number
     from ..maps import load_map
-    from ..simulation import get_planner, prepare_episode_dir, run_episode, validate_starts
+    from ..simulation import get_planner, prepare_episode_dir, run_episode, stop_on_signals, validate_starts
     from ..team import load_poses, load_team
 
+    check_number(max_time, "--max-time", positive=True)
+    check_number(stall_limit, "--stall-limit", positive=True)
+    if max_wall is not None:
+        check_number(max_wall, "--max-wall", positive=True)
+
+    # from here on SIGINT/SIGTERM end the episode cleanly; the handlers are restored when the command ends
+    stop = click.get_current_context().with_resource(stop_on_signals())
     world = load_map(world_path)
     team = load_team(team_path)
     starts = load_poses(starts_path, team) if starts_path else team.start_poses()
@@ -62,7 +78,8 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts
     try:
         episode = run_episode(world, team, planner_obj, episode_dir, seed=seed, max_time=max_time, starts=starts,
                               world_path=world_path, starts_path=starts_path, stall_limit=stall_limit,
-                              planner_name=planner, progress=report, disturbance=disturbance)
+                              planner_name=planner, progress=report, disturbance=disturbance, max_wall=max_wall,
+                              stop=stop)
     except OSError as exc:
         raise InputError(f"cannot write the episode: {exc.strerror or exc}", output) from None
     m = episode["metrics"]
@@ -73,7 +90,11 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts
         keys = ("termination", "exploration_time_s", "explored_fraction", "explored_area_m2",
                 "robot_obstacle_collisions", "robot_robot_collisions", "min_clearance_m", "min_separation_m",
                 "min_separation_inf_m", "rounds")
-        emit_json({"episode": str(output), "planner": planner, "seed": seed, **{k: m[k] for k in keys}})
+        emit_json({"episode": str(output), "planner": planner, "seed": seed, "partial": episode["partial"],
+                   **{k: m[k] for k in keys}})
+    if m["termination"] == "interrupted":
+        log(f"symexp: interrupted; the episode in {output} is partial")
+        raise SystemExit(128 + int(stop.signum or signal.SIGINT))
 
 
 COMMANDS = [simulate]

@@ -115,14 +115,18 @@ def report(inputs, output, as_json):
     if not records:
         from ..errors import InputError
 
-        raise InputError("no complete episodes to report in " + ", ".join(inputs))
+        found = f" ({len(missing)} without a usable episode.json)" if missing else ""
+        raise InputError(f"no episodes to report in {', '.join(inputs)}{found}")
+    partial = sum(1 for r in records if r.partial)
+    if partial:
+        log(f"report: {partial} episode(s) are partial (wall budget or interrupted) and are marked as such")
     if missing:
-        log(f"report: {len(missing)} episode(s) of the sweep(s) are not complete and are listed as such")
+        log(f"report: {len(missing)} episode(s) have no usable episode.json and are listed as missing")
     written = write_report(records, output, missing=missing, sources=inputs)
     log(f"report: {written['episodes']} episode(s); wrote {output}/report.html, report.md, summary.csv")
     if as_json:
-        emit_json({"report": str(output), "episodes": written["episodes"], "missing": len(missing),
-                   "files": written["files"]})
+        emit_json({"report": str(output), "episodes": written["episodes"], "partial": partial,
+                   "missing": len(missing), "files": written["files"]})
 
 
 COMMANDS = [sweep, report]
