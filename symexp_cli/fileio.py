@@ -14,8 +14,6 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-import yaml
-
 from .errors import InputError
 
 
@@ -32,11 +30,27 @@ def atomic_path(path, suffix=None):
     os.chmod(tmp, 0o666 & ~umask)
     try:
         yield Path(tmp)
+        _fsync(tmp)
         os.replace(tmp, path)
+        _fsync(path.parent)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _fsync(path) -> None:
+    """Flush a file (or a folder, for the rename) to the disk, where the platform allows."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
 
 
 def write_bytes(path, data: bytes) -> None:
@@ -67,9 +81,16 @@ def write_npz(path, **arrays) -> None:
     write_bytes(path, buf.getvalue())
 
 
-def read_text(path) -> str:
-    """A UTF-8 text file; a missing or unreadable file is an ``InputError`` naming it."""
+MAX_TEXT_BYTES = 256 * 1024 * 1024  # JSON and YAML inputs larger than this are refused before reading
+
+
+def read_text(path, max_bytes: int = MAX_TEXT_BYTES) -> str:
+    """A UTF-8 text file of at most ``max_bytes``; a missing, unreadable or larger file is an ``InputError``
+    naming it."""
     try:
+        size = os.stat(path).st_size
+        if size > max_bytes:
+            raise InputError(f"file too large ({size} bytes; at most {max_bytes})", path)
         return Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise InputError("file not found", path) from None
@@ -79,14 +100,12 @@ def read_text(path) -> str:
 
 def read_yaml(path) -> dict:
     """Read a YAML mapping; any problem is an ``InputError`` naming the file."""
+    from .config import load_yaml_text
+
     path = Path(path)
-    text = read_text(path)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        line = getattr(getattr(exc, "problem_mark", None), "line", None)
-        where = f" (line {line + 1})" if line is not None else ""
-        raise InputError(f"invalid YAML{where}", path) from None
+    from .config import MAX_YAML_BYTES
+
+    data = load_yaml_text(read_text(path, MAX_YAML_BYTES), path)
     if not isinstance(data, dict):
         raise InputError("expected a YAML mapping at the top level", path)
     return data
