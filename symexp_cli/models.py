@@ -224,45 +224,51 @@ class RobotConfig:
         return dataclasses.replace(self, source=source, **changes)
 
 
-def _number(data, key, path, positive=False, nonnegative=False, prefix=""):
+# Sanity bounds of a robot file (config.check_number): beyond them a value is a typo, not a robot.
+ROBOT_KEYS = ("model", "radius", "eta", "states", "inputs", "disturbance", "sampling_time", "reach", "sensor")
+MAX_LENGTH_M = 1000.0       # radius, eta, disturbance, sensor range
+MAX_SAMPLING_TIME_S = 3600.0
+MAX_INPUT_MAGNITUDE = 100.0  # m/s or rad/s
+MAX_INPUTS = 100_000         # inputs in all (the product of the axes)
+MAX_BEAMS = 100_000
+
+
+def _number(data, key, path, positive=False, nonnegative=False, prefix="", maximum=None):
+    from .config import check_number
+
     value = data.get(key) if isinstance(data, dict) else None
     key = prefix + key
     if value is None:
         raise InputError("missing key", path, key)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"expected a number, got {value!r}", path, key)
-    if positive and value <= 0:
-        raise InputError(f"must be > 0, got {value}", path, key)
-    if nonnegative and value < 0:
-        raise InputError(f"must be >= 0, got {value}", path, key)
-    return float(value)
+    return check_number(value, key, path, positive=positive, nonnegative=nonnegative, maximum=maximum)
 
 
-def _vector(data, key, n, path, positive=False, nonnegative=False, default=None):
+def _vector(data, key, n, path, positive=False, nonnegative=False, default=None, maximum=None):
+    from .config import check_vector
+
     value = data.get(key, default)
     if value is None:
         raise InputError("missing key", path, key)
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        value = [value] * n
-    if not isinstance(value, list) or len(value) != n:
-        raise InputError(f"expected a list of {n} numbers", path, key)
-    out = []
-    for q, item in enumerate(value):
-        out.append(_number({key: item}, key, path, positive=positive, nonnegative=nonnegative))
-    return np.asarray(out, dtype=float)
+    return np.asarray(check_vector(value, n, key, path, positive=positive, nonnegative=nonnegative,
+                                   maximum=maximum), dtype=float)
 
 
 def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
-    """Validate a robot configuration mapping (the contents of a ``configs/robots/*.yaml``)."""
+    """Validate a robot configuration mapping (the contents of a ``configs/robots/*.yaml``); unknown keys
+    are refused (a model class may accept more through its ``config_keys``)."""
+    from .config import check_bool, check_keys, check_mapping
+
+    check_mapping(data, None, path, "a mapping of robot settings")
     name = data.get("model")
-    if name not in MODELS:
+    if not isinstance(name, str) or name not in MODELS:
         raise InputError(f"unknown model {name!r}; expected one of {sorted(MODELS)}", path, "model")
     model = MODELS[name]()
+    check_keys(data, ROBOT_KEYS + tuple(getattr(model, "config_keys", ())), path)
     n = model.n
-    radius = _number(data, "radius", path, positive=True)
-    tau = _number(data, "sampling_time", path, positive=True)
-    eta = _vector(data, "eta", n, path, positive=True)
-    disturbance = _vector(data, "disturbance", n, path, nonnegative=True, default=[0.0] * n)
+    radius = _number(data, "radius", path, positive=True, maximum=MAX_LENGTH_M)
+    tau = _number(data, "sampling_time", path, positive=True, maximum=MAX_SAMPLING_TIME_S)
+    eta = _vector(data, "eta", n, path, positive=True, maximum=MAX_LENGTH_M)
+    disturbance = _vector(data, "disturbance", n, path, nonnegative=True, default=[0.0] * n, maximum=MAX_LENGTH_M)
 
     lower = np.full(n, np.nan)
     upper = np.full(n, np.nan)
@@ -279,11 +285,12 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
                 raise InputError("missing bounds for a non-position state", path, f"states.{sname}")
         if not isinstance(spec, dict):
             raise InputError("expected {min, max, periodic}", path, f"states.{sname}")
+        check_keys(spec, ("min", "max", "periodic"), path, f"states.{sname}")
         lo = _number(spec, "min", path, prefix=f"states.{sname}.")
         hi = _number(spec, "max", path, prefix=f"states.{sname}.")
         if hi <= lo:
             raise InputError("max must be greater than min", path, f"states.{sname}")
-        periodic[q] = bool(spec.get("periodic", model.periodic[q]))
+        periodic[q] = check_bool(spec.get("periodic", model.periodic[q]), f"states.{sname}.periodic", path)
         lower[q], upper[q] = lo, hi
         if periodic[q]:
             cells = (hi - lo) / eta[q]
@@ -305,12 +312,19 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
         key = f"inputs.{iname}"
         if not isinstance(spec, dict):
             raise InputError("missing or not a mapping {min, max, step}", path, key)
-        lo = _number(spec, "min", path, prefix=key + ".")
-        hi = _number(spec, "max", path, prefix=key + ".")
+        check_keys(spec, ("min", "max", "step"), path, key)
+        lo = _number(spec, "min", path, prefix=key + ".", maximum=MAX_INPUT_MAGNITUDE)
+        hi = _number(spec, "max", path, prefix=key + ".", maximum=MAX_INPUT_MAGNITUDE)
+        if lo < -MAX_INPUT_MAGNITUDE:
+            raise InputError(f"must be >= {-MAX_INPUT_MAGNITUDE:g}, got {lo!r}", path, key + ".min")
         step = _number(spec, "step", path, positive=True, prefix=key + ".")
         if hi < lo:
             raise InputError("max must be >= min", path, key)
         count = (hi - lo) / step
+        total = math.prod(len(a) for a in axes) * (count + 1)
+        if total > MAX_INPUTS:
+            raise InputError(f"step {step} gives {count + 1:.3g} values, {total:.3g} inputs in all (at most "
+                             f"{MAX_INPUTS}); use a coarser step", path, key + ".step")
         if abs(count - round(count)) > 1e-6:
             raise InputError(f"step {step} does not divide [{lo}, {hi}] evenly", path, key)
         axis = lo + step * np.arange(round(count) + 1)
@@ -321,16 +335,20 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
         raise InputError(f"unknown input(s) {sorted(unknown_inputs)} for model {name}", path, "inputs")
 
     reach = data.get("reach", "interval")
-    if reach not in REACH_METHODS:
+    if not isinstance(reach, str) or reach not in REACH_METHODS:
         raise InputError(f"unknown reach method {reach!r}; expected one of {list(REACH_METHODS)}", path, "reach")
     sensor_spec = data.get("sensor") or {}
     if not isinstance(sensor_spec, dict):
         raise InputError("expected a mapping {range, beams, noise}", path, "sensor")
+    check_keys(sensor_spec, ("range", "beams", "noise"), path, "sensor")
     sensor_spec = {"range": 8.0, "beams": 360, "noise": 0.0, **sensor_spec}
+    beams = _number(sensor_spec, "beams", path, positive=True, prefix="sensor.", maximum=MAX_BEAMS)
+    if beams != int(beams):
+        raise InputError(f"expected a whole number, got {sensor_spec['beams']!r}", path, "sensor.beams")
     sensor = SensorConfig(
-        range=_number(sensor_spec, "range", path, positive=True, prefix="sensor."),
-        beams=int(_number(sensor_spec, "beams", path, positive=True, prefix="sensor.")),
-        noise=_number(sensor_spec, "noise", path, nonnegative=True, prefix="sensor."),
+        range=_number(sensor_spec, "range", path, positive=True, prefix="sensor.", maximum=MAX_LENGTH_M),
+        beams=int(beams),
+        noise=_number(sensor_spec, "noise", path, nonnegative=True, prefix="sensor.", maximum=MAX_LENGTH_M),
     )
     source = json.loads(json.dumps(data, default=str))
     return RobotConfig(model=model, radius=radius, eta=eta, lower=lower, upper=upper, periodic=tuple(periodic),

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import check_mapping, check_number
 from .errors import InputError
 from .models import RobotConfig, load_robot
 
@@ -101,27 +102,14 @@ class Team:
 
 # --------------------------------------------------------------------------------------------------- parsing
 def _positive(data: dict, key: str, default, path, *, upper=None, integer=False):
-    value = data.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"expected a number, got {value!r}", path, key)
-    if integer and value != int(value):
-        raise InputError(f"expected a whole number, got {value!r}", path, key)
-    if value <= 0:
-        raise InputError(f"must be > 0, got {value}", path, key)
-    if upper is not None and value > upper:
-        raise InputError(f"must be <= {upper}, got {value}", path, key)
-    return int(value) if integer else float(value)
+    return check_number(data.get(key, default), key, path, positive=True, maximum=upper, integer=integer)
 
 
 def parse_pose(value, path, key, default_theta: float = 0.0) -> np.ndarray:
     """``[x, y]`` or ``[x, y, theta]`` -> ``(3,)`` float array, theta wrapped to ``[-pi, pi)``."""
     if not isinstance(value, (list, tuple)) or len(value) not in (2, 3):
         raise InputError(f"expected [x, y] or [x, y, theta], got {value!r}", path, key)
-    out = []
-    for item in value:
-        if isinstance(item, bool) or not isinstance(item, (int, float)) or not math.isfinite(item):
-            raise InputError(f"expected finite numbers, got {value!r}", path, key)
-        out.append(float(item))
+    out = [check_number(item, key, path) for item in value]
     if len(out) == 2:
         out.append(float(default_theta))
     if not -math.pi <= out[2] < math.pi:  # leave in-range headings bit for bit as written
@@ -133,6 +121,7 @@ def team_from_dict(data: dict, path=None) -> Team:
     """Validate a team mapping (the contents of a ``configs/teams/*.yaml``); robot paths are relative to
     ``path``'s folder (or the working directory when ``path`` is None)."""
     base = Path(path).parent if path is not None else Path(".")
+    check_mapping(data, None, path, "a team mapping {robots, distance, ...}")
     robots_spec = data.get("robots")
     if not isinstance(robots_spec, list) or not robots_spec:
         raise InputError("expected a non-empty list of {id, robot, start}", path, "robots")
@@ -168,21 +157,21 @@ def team_from_dict(data: dict, path=None) -> Team:
         entries.append(RobotEntry(id=rid, robot=robot, start=start, path=str(robot_path)))
 
     radius = {e.id: e.radius for e in entries}
-    distance = data.get("distance") or {}
+    distance = data.get("distance")
+    distance = {} if distance is None else distance
     if not isinstance(distance, dict):
         raise InputError("expected a mapping {d_margin, overrides}", path, "distance")
     unknown = set(distance) - {"d_margin", "overrides"}
     if unknown:
         raise InputError(f"unknown key(s) {sorted(unknown)}", path, f"distance.{sorted(unknown)[0]}")
-    margin = distance.get("d_margin", DEFAULT_D_MARGIN)
-    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not math.isfinite(margin) or margin < 0:
-        raise InputError(f"expected a number >= 0, got {margin!r}", path, "distance.d_margin")
+    margin = check_number(distance.get("d_margin", DEFAULT_D_MARGIN), "distance.d_margin", path, nonnegative=True)
     d = {}
     for a in entries:
         for b in entries:
             if a.id != b.id:
                 d[(a.id, b.id)] = a.radius + b.radius + float(margin)
-    overrides = distance.get("overrides") or {}
+    overrides = distance.get("overrides")
+    overrides = {} if overrides is None else overrides
     if not isinstance(overrides, dict):
         raise InputError("expected a mapping {Ri-Rj: d_ij}", path, "distance.overrides")
     for pair, value in overrides.items():
@@ -190,8 +179,7 @@ def team_from_dict(data: dict, path=None) -> Team:
         ids = str(pair).split("-")
         if len(ids) != 2 or ids[0] == ids[1] or not all(i in radius for i in ids):
             raise InputError(f"expected a pair of two different team ids like R1-R2, got {pair!r}", path, key)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise InputError(f"expected a number, got {value!r}", path, key)
+        value = check_number(value, key, path)
         contact = radius[ids[0]] + radius[ids[1]]
         if value < contact:
             raise InputError(f"d_ij = {value} is below r_i + r_j = {contact:g}: separated robots could touch",
@@ -210,6 +198,20 @@ def team_from_dict(data: dict, path=None) -> Team:
     targets_per_robot = _positive(data, "targets_per_robot", DEFAULT_TARGETS_PER_ROBOT, path, integer=True)
     return Team(robots=entries, d=d, gamma=gamma, tau_win=tau_win, phi_win=phi_win,
                 targets_per_robot=targets_per_robot, path=None if path is None else str(path), source=data)
+
+
+def check_separation(team: Team, poses: dict, source=None) -> None:
+    """``InputError`` (naming ``source`` and the pair) when two robots' poses are closer than d_ij in the
+    infinity norm: the distance guarantees of section III-C only hold for runs that start separated."""
+    ids = team.ids
+    for a in range(len(ids)):
+        for b in range(a + 1, len(ids)):
+            pa, pb = poses[ids[a]], poses[ids[b]]
+            dist = float(np.max(np.abs(np.asarray(pa[:2], dtype=float) - np.asarray(pb[:2], dtype=float))))
+            need = team.d_ij(ids[a], ids[b])
+            if dist < need:
+                raise InputError(f"{ids[a]} and {ids[b]} are {dist:.3f} m apart (infinity norm), closer than "
+                                 f"d_ij = {need:g} m", source, f"{ids[a]}-{ids[b]}")
 
 
 def load_team(path) -> Team:
