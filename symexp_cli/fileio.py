@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -51,6 +52,89 @@ def _fsync(path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+class OutputSet:
+    """The outputs of one command, all or nothing: each is written to a temporary name in its destination
+    folder and fsynced; ``commit`` renames them all into place; on any failure (``all_or_nothing``) the
+    temporary files, the files already renamed and the folders this set created are removed."""
+
+    def __init__(self):
+        self._pending: list = []   # (tmp, final)
+        self._stdout: list = []
+        self._created: list = []   # finals renamed into place
+        self._dirs: list = []      # folders this set created, deepest last
+
+    def mkdir(self, folder) -> Path:
+        folder = Path(folder)
+        missing = []
+        for p in (folder, *folder.parents):
+            if p.exists():
+                break
+            missing.append(p)
+        folder.mkdir(parents=True, exist_ok=True)
+        self._dirs.extend(reversed(missing))
+        return folder
+
+    def write_bytes(self, path, data: bytes) -> None:
+        if str(path) == "-":
+            self._stdout.append(data)
+            return
+        path = Path(path)
+        self.mkdir(path.parent)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        self._pending.append((Path(tmp), path))
+        umask = os.umask(0)
+        os.umask(umask)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~umask)
+
+    def write_text(self, path, text: str) -> None:
+        self.write_bytes(path, text.encode("utf-8"))
+
+    def write_json(self, path, obj) -> None:
+        self.write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
+
+    def commit(self) -> None:
+        for tmp, final in self._pending:
+            os.replace(tmp, final)
+            self._created.append(final)
+        for folder in {final.parent for _, final in self._pending}:
+            _fsync(folder)
+        self._pending = []
+        if self._stdout:
+            import sys
+
+            for data in self._stdout:
+                sys.stdout.buffer.write(data)
+            sys.stdout.flush()
+
+    def discard(self) -> None:
+        for tmp, _ in self._pending:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        for final in self._created:
+            with contextlib.suppress(OSError):
+                os.unlink(final)
+        for folder in reversed(self._dirs):
+            with contextlib.suppress(OSError):
+                folder.rmdir()  # only if empty: never what someone else put there
+        self._pending, self._created, self._dirs = [], [], []
+
+
+@contextlib.contextmanager
+def all_or_nothing():
+    """Yield an ``OutputSet``; commit it when the block succeeds, discard it on any exception."""
+    outputs = OutputSet()
+    try:
+        yield outputs
+        outputs.commit()
+    except BaseException:
+        outputs.discard()
+        raise
 
 
 def write_bytes(path, data: bytes) -> None:
@@ -124,15 +208,47 @@ def read_json(path) -> dict:
 
 
 def read_npz(path) -> dict:
-    """Load every array of an ``.npz`` into memory; an unreadable file is an ``InputError``."""
+    """Load every array of an ``.npz`` into memory; an unreadable file is an ``InputError``. The arrays'
+    declared sizes are checked against the memory budget (``budget``) before any is loaded."""
+    from . import budget
+
     path = Path(path)
-    if not path.exists():
-        raise InputError("file not found", path)
+    headers = npz_headers(path)
+    declared = sum(math.prod(shape) * dtype.itemsize for shape, dtype in headers.values())
+    budget.check(declared, "loading its arrays", path)
     try:
         with np.load(path, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
     except Exception as exc:  # zipfile, pickle and format errors all mean the same thing to a user
         raise InputError(f"not a readable .npz file ({type(exc).__name__})", path) from None
+
+
+def npz_headers(path) -> dict:
+    """``{name: (shape, dtype)}`` of the arrays of an ``.npz``, read from their headers without loading any
+    (``InputError`` for a file that is not a readable ``.npz`` of plain arrays)."""
+    import zipfile
+
+    path = Path(path)
+    if not path.exists():
+        raise InputError("file not found", path)
+    out = {}
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for name in zf.namelist():
+                with zf.open(name) as fh:
+                    version = np.lib.format.read_magic(fh)
+                    read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                            else np.lib.format.read_array_header_2_0)
+                    shape, _, dtype = read(fh)
+                if dtype.hasobject:
+                    raise ValueError("object arrays are not allowed")
+                if any(int(n) < 0 for n in shape):
+                    raise ValueError("negative array shape")
+                key = name[:-4] if name.endswith(".npy") else name
+                out[key] = (tuple(int(n) for n in shape), dtype)
+    except Exception as exc:
+        raise InputError(f"not a readable .npz file ({type(exc).__name__})", path) from None
+    return out
 
 
 def bundled(relative: str) -> Path:

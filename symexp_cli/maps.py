@@ -58,6 +58,10 @@ UNKNOWN, FREE, OCCUPIED = -1, 0, 1
 
 THRESHOLD_RULES = ("ros1", "nav2")
 MODES = ("trinary", "scale", "raw")
+# Sanity bounds of a map YAML: beyond them a value is a typo (a 0.1 mm cell, an origin past the Moon).
+MIN_RESOLUTION_M = 1e-4
+MAX_RESOLUTION_M = 1e3
+MAX_ORIGIN_M = 1e7
 
 # map_saver's pixel values and thresholds (ROS1 map_saver.cpp; nav2 map_saver writes the same greys).
 SAVER_FREE, SAVER_OCCUPIED, SAVER_UNKNOWN = 254, 0, 205
@@ -340,16 +344,51 @@ def read_image(path) -> tuple[np.ndarray, int, bool]:
     BMP, ...) are decoded by OpenCV with ``IMREAD_UNCHANGED``: palette images arrive expanded to colour and
     grey+alpha as four channels, as SDL_image hands them to ROS1. ``maxval`` is 255 or 65535 for those.
     """
-    data = _read_bytes(path)
+    head = _read_bytes(path, _IMAGE_HEAD_BYTES)
+    declared = _declared_image(head)
+    limit = None
+    if declared is not None:
+        from . import budget
+
+        cols, rows, channels, sample_bytes = declared
+        budget.check(budget.estimate_image(rows, cols, channels, sample_bytes),
+                     f"decoding a {cols} x {rows} image", path)
+        if head[:2] in (b"P5", b"P6"):  # read the raster it declares, never what may trail it
+            limit = _IMAGE_HEAD_BYTES + rows * cols * channels * sample_bytes
+        elif head[:2] in (b"P2", b"P3"):  # a plain sample takes at most a few bytes (leading zeros aside)
+            limit = _IMAGE_HEAD_BYTES + rows * cols * channels * 32
+    data = _read_bytes(path, limit)
     if data[:2] in _PNM_KINDS:
         pixels, maxval = parse_pnm(data, path)
         return pixels, maxval, False
     return _decode_with_opencv(data, path)
 
 
-def _read_bytes(path) -> bytes:
+_IMAGE_HEAD_BYTES = 1 << 16
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}
+
+
+def _declared_image(head: bytes):
+    """``(width, height, channels, bytes per sample)`` an image header declares (PNM or PNG), else None."""
+    if head[:2] in _PNM_KINDS:
+        tokens = re.sub(rb"#[^\n\r]*", b" ", head[2:4096]).split()[:3]
+        if len(tokens) == 3 and all(t.isdigit() and len(t) <= 12 for t in tokens):
+            w, h, maxval = (int(t) for t in tokens)
+            return w, h, _PNM_KINDS[head[:2]][0], 1 if maxval < 256 else 2
+        return None
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR" and len(head) >= 26:
+        w, h = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+        return w, h, _PNG_CHANNELS.get(head[25], 4), 2 if head[24] == 16 else 1
+    return None
+
+
+def _read_bytes(path, limit: int | None = None) -> bytes:
+    """The file's bytes, at most ``limit`` of them."""
     path = Path(path)
     try:
+        if limit is not None:
+            with open(path, "rb") as fh:
+                return fh.read(limit)
         return path.read_bytes()
     except FileNotFoundError:
         raise InputError("image file not found", path) from None
@@ -587,11 +626,16 @@ def read_ros_map_yaml(yaml_path) -> RosMapMetadata:
     resolution = _number(require("resolution"), yaml_path, "resolution")
     if resolution <= 0:
         raise InputError(f"must be > 0, got {resolution!r}", yaml_path, "resolution")
+    if not MIN_RESOLUTION_M <= resolution <= MAX_RESOLUTION_M:
+        raise InputError(f"must lie in [{MIN_RESOLUTION_M:g}, {MAX_RESOLUTION_M:g}] m per cell, got {resolution!r}",
+                         yaml_path, "resolution")
 
     origin = require("origin")
     if not isinstance(origin, (list, tuple)) or len(origin) != 3:
         raise InputError(f"expected [x, y, yaw], got {_short(origin)}", yaml_path, "origin")
     origin = tuple(_number(v, yaml_path, "origin") for v in origin)
+    if max(abs(origin[0]), abs(origin[1])) > MAX_ORIGIN_M:
+        raise InputError(f"must lie within {MAX_ORIGIN_M:g} m of 0, got {_short(list(origin))}", yaml_path, "origin")
 
     negate = require("negate")
     if isinstance(negate, bool):
@@ -748,6 +792,13 @@ def save_npz(m: OccupancyMap, path) -> None:
 
 def load_npz(path) -> OccupancyMap:
     """Read a ``map.npz`` written by ``save_npz``; the stored digest must match the contents (else InputError)."""
+    from . import budget
+    from .fileio import npz_headers
+
+    occ_header = npz_headers(path).get("occ")
+    if occ_header is not None and len(occ_header[0]) == 2:
+        rows, cols = occ_header[0]
+        budget.check(budget.estimate_grid(rows, cols), f"a {rows} x {cols} grid", path, "occ")
     data = read_npz(path)
     for key in ("occ", "resolution", "origin", "digest"):
         if key not in data:
