@@ -13,7 +13,7 @@ import click
 
 from .. import __version__
 from ..errors import InputError, SymexpFailure
-from .common import set_verbosity
+from .common import set_verbosity, verbosity
 
 
 class _SymexpGroup(click.Group):
@@ -31,6 +31,24 @@ class _SymexpGroup(click.Group):
         except KeyboardInterrupt:
             click.echo("symexp: interrupted", err=True)
             sys.exit(130)
+        except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+            raise
+        except OSError as exc:  # an output that cannot be written: a bad destination (2) or the disk (1)
+            where = f"{exc.filename}: " if exc.filename else ""
+            click.echo(f"symexp: error: {where}{exc.strerror or exc}", err=True)
+            if verbosity() > 0:
+                raise
+            sys.exit(2 if isinstance(exc, (PermissionError, IsADirectoryError, NotADirectoryError,
+                                           FileNotFoundError, FileExistsError)) else 1)
+        except MemoryError:
+            click.echo("symexp: failed: out of memory (lower --max-memory to refuse such jobs up front)", err=True)
+            sys.exit(1)
+        except Exception as exc:  # a bug: one line unless -v, which shows the traceback
+            if verbosity() > 0:
+                raise
+            click.echo(f"symexp: internal error: {type(exc).__name__}: {exc} (rerun with -v for the traceback)",
+                       err=True)
+            sys.exit(1)
 
 
 @click.group(cls=_SymexpGroup, context_settings={"help_option_names": ["-h", "--help"]})

@@ -16,6 +16,10 @@ def set_verbosity(level: int) -> None:
     _VERBOSITY = level
 
 
+def verbosity() -> int:
+    return _VERBOSITY
+
+
 def log(message: str, level: int = 0) -> None:
     """Log to stderr unless ``-q`` (level 0 = normal, 1 = ``-v``)."""
     if _VERBOSITY >= level:
