@@ -23,12 +23,92 @@ import math
 import numpy as np
 
 FORMAT = "symexp-controller/1"
+FORMATS = ("symexp-controller/1", "symexp-controller/2")  # /2 adds ``window``: [xmin, xmax, ymin, ymax]
+_KEYS = ("format", "model", "lower", "eta", "shape", "periodic", "map_digest", "target", "value", "inputs",
+         "best_input", "intersample", "reach")
+
+
+def validate(arrays: dict, path=None) -> None:
+    """Check a controller file's arrays before use: format, keys, dtypes, shapes and their consistency.
+
+    Raises ``ValueError`` with one line naming ``path`` and the key. Checked: ``format`` is one of
+    ``FORMATS``; ``model`` is a JSON object; ``shape`` holds 2 or 3 positive integers and ``lower``, ``eta``,
+    ``periodic`` one entry each (finite, ``eta > 0``); ``target`` (and ``window`` in format 2) are 4 finite
+    numbers with ``min < max``; ``value`` and ``best_input`` are integer arrays of exactly ``shape``;
+    ``value >= -1``; ``inputs`` is a non-empty 2-D array of finite numbers; ``best_input`` indexes it (or is
+    -1) and is set wherever ``value > 0``.
+    """
+    where = f"{path}: " if path is not None else ""
+
+    def fail(key, message):
+        raise ValueError(f"{where}{key}: {message}")
+
+    def scalar(key, kinds):
+        a = np.asarray(arrays[key])
+        if a.ndim != 0 or a.dtype.kind not in kinds:
+            fail(key, f"expected a single {'string' if 'U' in kinds else 'value'}, got {a.dtype} {a.shape}")
+        return a.item()
+
+    missing = [k for k in _KEYS if k not in arrays]
+    if "format" in arrays and str(np.asarray(arrays["format"])) not in FORMATS:
+        fail("format", f"not a symexp reach controller (format {str(np.asarray(arrays['format']))!r})")
+    if missing:
+        fail(missing[0], "missing array")
+    fmt = scalar("format", "US")
+    for key in ("map_digest", "reach", "model"):
+        scalar(key, "US")
+    try:
+        model = json.loads(str(np.asarray(arrays["model"])))
+    except ValueError:
+        model = None
+    if not isinstance(model, dict):
+        fail("model", "expected the JSON object of a robot configuration")
+    if np.asarray(arrays["intersample"]).dtype.kind != "b" or np.asarray(arrays["intersample"]).ndim != 0:
+        fail("intersample", "expected one boolean")
+    shape = np.asarray(arrays["shape"])
+    if shape.ndim != 1 or shape.dtype.kind not in "iu" or len(shape) not in (2, 3) or (shape < 1).any():
+        fail("shape", f"expected 2 or 3 positive integers, got {shape.tolist()!r}")
+    n = len(shape)
+    for key in ("lower", "eta"):
+        a = np.asarray(arrays[key])
+        if a.shape != (n,) or a.dtype.kind not in "fiu" or not np.isfinite(a).all():
+            fail(key, f"expected {n} finite numbers, got {a.dtype} {a.shape}")
+    if not (np.asarray(arrays["eta"]) > 0).all():
+        fail("eta", f"must be > 0, got {np.asarray(arrays['eta']).tolist()!r}")
+    periodic = np.asarray(arrays["periodic"])
+    if periodic.shape != (n,) or periodic.dtype.kind not in "biu":
+        fail("periodic", f"expected {n} booleans, got {periodic.dtype} {periodic.shape}")
+    boxes = ("target", "window") if fmt.endswith("/2") else ("target",)
+    if "window" in boxes and "window" not in arrays:
+        fail("window", "missing array (format 2 records its synthesis window)")
+    for key in boxes:
+        box = np.asarray(arrays[key])
+        if box.shape != (4,) or box.dtype.kind not in "fiu" or not np.isfinite(box).all() \
+                or not (box[0] < box[1] and box[2] < box[3]):
+            fail(key, f"expected [xmin, xmax, ymin, ymax] with min < max, got {box.tolist()!r}")
+    inputs = np.asarray(arrays["inputs"])
+    if inputs.ndim != 2 or inputs.shape[0] < 1 or inputs.dtype.kind not in "fiu" or not np.isfinite(inputs).all():
+        fail("inputs", f"expected a non-empty 2-D array of finite numbers, got {inputs.dtype} {inputs.shape}")
+    dims = tuple(int(v) for v in shape)
+    for key in ("value", "best_input"):
+        a = np.asarray(arrays[key])
+        if a.dtype.kind not in "iu" or a.shape != dims:
+            fail(key, f"expected integers of shape {dims}, got {a.dtype} {a.shape}")
+    value = np.asarray(arrays["value"])
+    best = np.asarray(arrays["best_input"])
+    if value.size and value.min() < -1:
+        fail("value", f"values must be >= -1, got {int(value.min())}")
+    if best.size and (best.min() < -1 or best.max() >= inputs.shape[0]):
+        fail("best_input", f"indices must lie in -1 .. {inputs.shape[0] - 1}")
+    if ((value > 0) & (best < 0)).any():
+        fail("best_input", "no input stored for a cell of the winning domain outside the target")
 
 
 class Controller:
     """A loaded reach controller: lookups by concrete state."""
 
     def __init__(self, data: dict):
+        validate(data)
         self.format = str(data["format"])
         self.model = json.loads(str(data["model"]))
         self.lower = np.asarray(data["lower"], dtype=float)
@@ -77,8 +157,7 @@ def load(path) -> Controller:
     """Load a controller file written by ``symexp synth``."""
     with np.load(path, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files}
-    if str(arrays.get("format", "")) != FORMAT:
-        raise ValueError(f"{path}: not a symexp reach controller (format {arrays.get('format')!r})")
+    validate(arrays, path)
     return Controller(arrays)
 
 

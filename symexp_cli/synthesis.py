@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
+from . import budget
 from .abstraction import (Stencils, all_stencil_slots, obstacle_mask, prune_stencils, successor_stencils,
                           target_mask)
 from .grid import Grid, grid_for_robot
@@ -167,6 +168,8 @@ def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bo
     if grid is None:
         grid = grid_for_map(occ_map, robot)
     nx, ny, nk = grid.shape3
+    what = f"synthesis on a {nx} x {ny} x {nk} grid with {len(inputs)} inputs"
+    budget.check(budget.estimate_abstraction(nx, ny, nk, len(inputs)), what)
     periodic_k = bool(grid.ndim > 2 and grid.periodic[2])
     obstacles = obstacle_mask(occ_map, grid, robot.radius)
     from .abstraction import summed_area_table
@@ -178,6 +181,7 @@ def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bo
         ptr, kept = prune_stencils(stencils, nk)
     else:
         ptr, kept = all_stencil_slots(nk, len(inputs))
+    budget.check(budget.estimate_synthesis(nx, ny, nk, len(inputs), len(kept)), what)
     slot_k = np.repeat(np.arange(nk, dtype=np.int32), np.diff(ptr))
     succ = stencils.succ[slot_k, kept]
     check = stencils.check[slot_k, kept]

@@ -55,7 +55,10 @@ class _SymexpGroup(click.Group):
 @click.version_option(__version__, prog_name="symexp")
 @click.option("-v", "--verbose", count=True, help="More log output on stderr (repeatable).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress or log output; errors only.")
-def main(verbose: int, quiet: bool) -> None:
+@click.option("--max-memory", metavar="SIZE", envvar="SYMEXP_MAX_MEMORY",
+              help="Memory budget (e.g. 2G): jobs estimated to need more are refused up front (exit 2). "
+                   "Default: half of the physical memory, at most 80 % of ulimit -v.")
+def main(verbose: int, quiet: bool, max_memory) -> None:
     """Safe multi-robot exploration with symbolic control.
 
     Every stage reads and writes files, so stages compose in shell pipelines:
@@ -67,6 +70,9 @@ def main(verbose: int, quiet: bool) -> None:
       $ symexp verify R2.npz --map map.npz
     """
     set_verbosity(-1 if quiet else verbose)
+    from .. import budget
+
+    budget.set_limit(None if max_memory is None else budget.parse_size(max_memory))
 
 
 _COMMAND_MODULES = ("maps_cmd", "synth_cmd", "targets_cmd", "compose_cmd", "simulate_cmd", "sweep_cmd")

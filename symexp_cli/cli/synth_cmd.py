@@ -8,22 +8,40 @@ from ..errors import InputError, SymexpFailure
 from .common import emit_json, json_option, log, progress_callback
 
 
-def _floats(text: str, name: str, counts: tuple[int, ...]) -> list[float]:
+def _floats(text: str, name: str, counts: tuple[int, ...], **rules) -> list[float]:
+    from ..config import parse_numbers
+
+    return parse_numbers(text, name, counts, **rules)
+
+
+def read_targets_json(path) -> dict:
+    """targets.json from a file, or from stdin when ``path`` is '-' (read directly: no temporary file)."""
+    if str(path) != "-":
+        from ..fileio import read_json
+
+        return read_json(path)
+    import json
+    import sys
+
+    raw = sys.stdin.buffer.read()
     try:
-        values = [float(t) for t in text.split(",")]
-    except ValueError:
-        raise click.BadParameter(f"expected comma-separated numbers, got {text!r}", param_hint=name) from None
-    if len(values) not in counts:
-        raise click.BadParameter(f"expected {' or '.join(map(str, counts))} numbers, got {len(values)}",
-                                 param_hint=name)
-    return values
+        data = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise InputError("not UTF-8 text (expected targets.json)", "<stdin>") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"invalid JSON (line {exc.lineno})", "<stdin>") from None
+    if not isinstance(data, dict):
+        raise InputError("expected a JSON object at the top level", "<stdin>")
+    return data
 
 
-def target_from_targets_file(path, robot_id: str, rank: int, map_digest: str | None):
-    """The T box ``(xmin, xmax, ymin, ymax)`` of ``robot_id``'s target of the given rank in targets.json."""
-    from ..fileio import read_json
+def target_from_targets_file(path, robot_id: str, rank: int, map_digest: str | None, data: dict | None = None):
+    """The T box ``(xmin, xmax, ymin, ymax)`` of ``robot_id``'s target of the given rank in targets.json
+    (``data``: its parsed contents, when already read)."""
+    from ..config import check_box
 
-    data = read_json(path)
+    data = read_targets_json(path) if data is None else data
+    path = "<stdin>" if str(path) == "-" else path
     if map_digest is not None and data.get("map_digest") not in (None, map_digest):
         raise InputError("map digest does not match the map given (targets were made for another map)", path,
                          "map_digest")
@@ -31,14 +49,46 @@ def target_from_targets_file(path, robot_id: str, rank: int, map_digest: str | N
     if not isinstance(robots, dict) or robot_id not in robots:
         raise InputError(f"no targets for robot {robot_id!r}", path, "robots")
     entries = robots[robot_id]
-    for entry in entries:
-        if int(entry.get("rank", -1)) == rank:
-            try:
-                (x0, y0), (x1, y1) = entry["T"]
-                return float(x0), float(x1), float(y0), float(y1)
-            except (KeyError, TypeError, ValueError):
-                raise InputError(f"target rank {rank} of {robot_id} has no valid T box", path, "T") from None
+    if not isinstance(entries, list):
+        raise InputError("expected a list of targets", path, f"robots.{robot_id}")
+    for q, entry in enumerate(entries):
+        key = f"robots.{robot_id}[{q}]"
+        if not isinstance(entry, dict):
+            raise InputError("expected a target mapping {rank, T, ...}", path, key)
+        entry_rank = entry.get("rank")
+        if isinstance(entry_rank, bool) or not isinstance(entry_rank, int):
+            raise InputError(f"expected a whole number, got {entry_rank!r}", path, f"{key}.rank")
+        if entry_rank == rank:
+            box = entry.get("T")
+            if not (isinstance(box, list) and len(box) == 2 and all(isinstance(c, list) and len(c) == 2
+                                                                    for c in box)):
+                raise InputError(f"expected [[xmin, ymin], [xmax, ymax]], got {box!r}", path, f"{key}.T")
+            (x0, y0), (x1, y1) = box
+            return tuple(check_box([x0, x1, y0, y1], f"{key}.T", path))
     raise InputError(f"robot {robot_id!r} has no target of rank {rank} ({len(entries)} targets)", path, "rank")
+
+
+def robot_with_eta(robot, eta_values):
+    """``robot`` with ``--eta`` (validated like the robot file's ``eta``: a periodic state's eta must divide
+    its period)."""
+    from ..models import robot_config_from_dict
+
+    source = dict(robot.source)
+    source["eta"] = [float(e) for e in eta_values]
+    checked = robot_config_from_dict(source, "--eta")
+    return robot.with_overrides(eta=list(checked.eta))
+
+
+def _check_synthesis_budget(occ_map, robot, option, path) -> None:
+    """Refuse (exit 2, naming the robot file or --eta) a synthesis whose grid alone exceeds the budget."""
+    from .. import budget
+    from ..synthesis import grid_for_map
+
+    grid = grid_for_map(occ_map, robot)
+    nx, ny, nk = grid.shape3
+    budget.check(budget.estimate_abstraction(nx, ny, nk, len(robot.inputs)),
+                 f"synthesis on a {nx} x {ny} x {nk} grid with {len(robot.inputs)} inputs", path,
+                 option or "eta")
 
 
 @click.command()
@@ -79,30 +129,29 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
     from ..models import load_robot
     from ..synthesis import synthesize
 
+    from ..config import check_box
+
     if (target is None) == (targets_path is None):
         raise click.UsageError("give exactly one of --target or --targets")
     if targets_path is not None and not robot_id:
         raise click.UsageError("--targets needs --id")
+    if rank < 1:
+        raise InputError(f"must be >= 1, got {rank}", key="--rank")
+    box = tuple(check_box(_floats(target, "--target", (4,)), "--target")) if target is not None else None
+    start_state = _floats(start, "--start", (2, 3)) if start else None
+    eta_values = _floats(eta, "--eta", (2, 3), positive=True) if eta else None
+    targets_data = read_targets_json(targets_path) if targets_path == "-" else None
     occ_map = load_map(map_path)
     robot = load_robot(robot_path)
-    if eta:
-        robot = robot.with_overrides(eta=_floats(eta, "--eta", (robot.model.n,)))
+    if eta_values is not None:
+        if len(eta_values) != robot.model.n:
+            raise InputError(f"expected {robot.model.n} numbers for {robot.model.name}, got {eta}", key="--eta")
+        robot = robot_with_eta(robot, eta_values)
     if reach:
         robot = robot.with_overrides(reach=reach)
-    if target is not None:
-        box = tuple(_floats(target, "--target", (4,)))
-        if box[1] <= box[0] or box[3] <= box[2]:
-            raise click.BadParameter("need XMIN < XMAX and YMIN < YMAX", param_hint="--target")
-    else:
-        if targets_path == "-":
-            import sys
-            import tempfile
-
-            with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as tmp:
-                tmp.write(sys.stdin.read())
-            targets_path = tmp.name
-        box = target_from_targets_file(targets_path, robot_id, rank, occ_map.digest)
-    start_state = _floats(start, "--start", (2, 3)) if start else None
+    if box is None:
+        box = target_from_targets_file(targets_path, robot_id, rank, occ_map.digest, data=targets_data)
+    _check_synthesis_budget(occ_map, robot, "--eta" if eta else None, None if eta else robot_path)
 
     log(f"symexp synth: {robot.model.name} on {map_path}, target {box}", level=1)
     with progress_callback("fixed point") as report:
@@ -149,10 +198,11 @@ def verify(controller_path, map_path, team_path, as_json):
       $ symexp verify R1.npz --map maps/arena_blocks/arena_blocks.yaml && echo sound
       $ symexp verify joint.npz --map map.npz --team configs/teams/paper3.yaml
     """
-    from ..controller import FORMAT, Controller
+    from ..controller import Controller, validate
     from ..fileio import read_npz
     from ..joint import FORMAT as JOINT_FORMAT
     from ..maps import load_map
+    from ..models import robot_config_from_dict
     from ..verify import verify_controller
 
     data = read_npz(controller_path)
@@ -163,17 +213,19 @@ def verify(controller_path, map_path, team_path, as_json):
 
         try:
             joint = JointController(data)
-        except (KeyError, ValueError) as exc:
+        except (KeyError, ValueError, TypeError, IndexError) as exc:
             raise InputError(f"joint controller file is missing or has a bad field: {exc}", controller_path) from None
         verdict = verify_joint(joint, load_map(map_path), load_team(team_path) if team_path else None)
         _report_verdict(controller_path, verdict, as_json)
         return
-    if str(data.get("format", "")) != FORMAT:
-        raise InputError(f"not a symexp reach controller (format {str(data.get('format'))!r})", controller_path)
     try:
+        validate(data)
         ctrl = Controller(data)
-    except (KeyError, ValueError) as exc:
-        raise InputError(f"controller file is missing or has a bad field: {exc}", controller_path) from None
+        robot_config_from_dict(ctrl.model, controller_path)
+    except InputError:
+        raise
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"bad controller file: {exc}", controller_path) from None
     occ_map = load_map(map_path)
     _report_verdict(controller_path, verify_controller(ctrl, occ_map), as_json)
 
