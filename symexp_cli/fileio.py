@@ -70,6 +70,8 @@ class OutputSet:
         missing = []
         for p in (folder, *folder.parents):
             if p.exists():
+                if not p.is_dir():
+                    raise InputError("exists and is not a folder", p)
                 break
             missing.append(p)
         folder.mkdir(parents=True, exist_ok=True)

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import InputError
-from .fileio import read_json, write_bytes, write_text
+from .fileio import all_or_nothing, read_json, write_text
 
 IDENTITY_COLUMNS = ("name", "map", "start_set", "planner", "seed")
 # Columns that measure wall-clock time: they differ between two runs of the same episode.
@@ -244,15 +244,16 @@ def _cell(v) -> str:
     return str(v)
 
 
-def write_summary_csv(path, records) -> None:
-    """``summary.csv``: one row per episode (``summary_rows``); missing values are empty."""
+def write_summary_csv(path, records, outputs=None) -> None:
+    """``summary.csv``: one row per episode (``summary_rows``); missing values are empty. ``outputs``: an
+    ``fileio.OutputSet`` to add it to (default: written atomically at once)."""
     columns, rows = summary_rows(records)
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(columns)
     for row in rows:
         writer.writerow([_cell(row.get(c)) for c in columns])
-    write_text(path, buf.getvalue())
+    (outputs.write_text if outputs is not None else write_text)(path, buf.getvalue())
 
 
 def _numeric(v) -> bool:
@@ -561,18 +562,22 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError("exists and is not a folder", out)
-    try:
-        (out / "episodes").mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot create the report folder: {exc.strerror or exc}", out) from None
-    records = list(records)
+    with all_or_nothing() as outputs:  # every file or none (a full disk leaves nothing behind)
+        return _write_report(list(records), out, missing, sources, outputs)
+
+
+def _write_report(records, out: Path, missing, sources, outputs) -> dict:
     written = []
 
     def save(rel: str, data: bytes):
-        write_bytes(out / rel, data)
+        outputs.write_bytes(out / rel, data)
         written.append(rel)
 
-    write_summary_csv(out / "summary.csv", records)
+    try:
+        outputs.mkdir(out / "episodes")
+    except OSError as exc:
+        raise InputError(f"cannot create the report folder: {exc.strerror or exc}", out) from None
+    write_summary_csv(out / "summary.csv", records, outputs)
     written.append("summary.csv")
     stats = group_stats(records)
     buf = io.StringIO()
@@ -580,7 +585,7 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
     w.writerow(["metric", "map", "planner", "n", "mean", "min", "max"])
     for s in stats:
         w.writerow([s["metric"], s["map"], s["planner"], s["n"], repr(s["mean"]), repr(s["min"]), repr(s["max"])])
-    write_text(out / "stats.csv", buf.getvalue())
+    outputs.write_text(out / "stats.csv", buf.getvalue())
     written.append("stats.csv")
 
     figures = {}

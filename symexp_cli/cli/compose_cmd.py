@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import click
 
 from .common import emit_json, json_option, log
@@ -50,10 +53,22 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
     from ..maps import load_map
     from ..team import load_poses, load_team
 
+    from ..config import check_number, check_targets_document
+    from ..errors import InputError
+
+    check_number(max_combinations, "--max-combinations", integer=True, minimum=1)
+    check_number(max_states, "--max-states", integer=True, minimum=1)
     team = load_team(team_path)
+    for spec in controllers:  # ID=path with an id the team does not have: name the id, not a missing file
+        head, sep, tail = str(spec).partition("=")
+        if sep and head not in team.ids and re.fullmatch(r"[A-Za-z0-9_]+", head) and not Path(spec).exists():
+            raise InputError(f"robot id {head!r} is not in the team {team.ids}", team_path, spec)
     poses = load_poses(poses_path, team)
     occ_map = load_map(map_path) if map_path else None
-    targets = read_json(targets_path) if targets_path else None
+    targets = check_targets_document(read_json(targets_path), targets_path) if targets_path else None
+    if targets is not None and occ_map is not None and targets.get("map_digest") not in (None, occ_map.digest):
+        raise InputError("map digest does not match --map (targets were made for another map)", targets_path,
+                         "map_digest")
     ctrls = match_controllers(controllers, team, poses)
     for rid, ctrl in ctrls.items():
         log(f"symexp compose: {rid} <- {ctrl.source}", level=1)

@@ -32,10 +32,10 @@ def targets(map_path, team_path, poses_path, output, png_path, as_json):
       $ symexp targets map.npz --team configs/teams/paper3.yaml --poses poses.yaml --png targets.png -o - \\
           | symexp synth map.npz --robot configs/robots/r2_omni.yaml --targets - --id R2 -o R2.npz
     """
-    from ..fileio import write_bytes, write_json
+    from ..fileio import all_or_nothing
     from ..maps import load_map
     from ..targets import check_poses, detect_targets, encode_png, render_targets
-    from ..team import load_team, load_poses
+    from ..team import check_separation, load_poses, load_team
 
     if as_json and output == "-":
         raise click.UsageError("--json prints a summary on stdout; give -o FILE for targets.json")
@@ -46,12 +46,14 @@ def targets(map_path, team_path, poses_path, output, png_path, as_json):
     else:
         poses, source = team.start_poses(), team_path
     check_poses(occ_map, team, poses, source)
+    check_separation(team, poses, source)
 
     result = detect_targets(occ_map, team, poses)
-    write_json(output, result.to_json())
-    if png_path:
-        radii = {entry.id: entry.radius for entry in team.robots}
-        write_bytes(png_path, encode_png(render_targets(occ_map, result, poses, radii)))
+    with all_or_nothing() as outputs:  # targets.json and the picture, both or neither
+        outputs.write_json(output, result.to_json())
+        if png_path:
+            radii = {entry.id: entry.radius for entry in team.robots}
+            outputs.write_bytes(png_path, encode_png(render_targets(occ_map, result, poses, radii)))
 
     for rid in result.ids:
         found = result.targets[rid]
