@@ -95,6 +95,8 @@ from .team import parse_pose
 SWEEP_FORMAT = "symexp-sweep-1"
 DEFAULT_STALL_LIMIT_S = 300.0
 RANDOM_START_TRIES = 2000
+MAX_RANDOM_START_SETS = 1000   # per ``random:`` entry (each is drawn and checked when the spec is read)
+MAX_EPISODES = 100_000         # in one sweep
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _TMP_PREFIX = ".tmp-"
 _OWNER_FILE = ".sweep-task"  # in a temporary episode folder: the token of the task that made it
@@ -197,21 +199,21 @@ def _check_name(value, path, key) -> str:
 
 
 def _number(data: dict, key: str, path, *, default=None, positive=True):
+    from .config import check_number
+
     if key not in data:
         if default is None:
             raise InputError("missing key", path, key)
         return float(default)
-    value = data[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"expected a number, got {value!r}", path, key)
-    if positive and value <= 0:
-        raise InputError(f"must be > 0, got {value}", path, key)
-    return float(value)
+    return check_number(data[key], key, path, positive=positive)
 
 
-def _whole(value, path, key, minimum=0) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) or value < minimum:
+def _whole(value, path, key, minimum=0, maximum=None) -> int:
+    if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+            or value != int(value) or value < minimum):
         raise InputError(f"expected a whole number >= {minimum}, got {value!r}", path, key)
+    if maximum is not None and value > maximum:
+        raise InputError(f"at most {maximum}, got {value!r}", path, key)
     return int(value)
 
 
@@ -270,7 +272,7 @@ def load_sweep_spec(path) -> SweepSpec:
         if len(set(seeds)) != len(seeds):
             raise InputError(f"duplicate seeds in {seeds}", path, "seeds")
     else:
-        seeds = list(range(_whole(seeds, path, "seeds", minimum=1)))
+        seeds = list(range(_whole(seeds, path, "seeds", minimum=1, maximum=MAX_EPISODES)))
 
     maps_spec = data.get("maps")
     if not isinstance(maps_spec, list) or not maps_spec:
@@ -293,6 +295,9 @@ def load_sweep_spec(path) -> SweepSpec:
             raise InputError(f"cannot load the map: {exc}", path, f"{key}.path") from None
         start_sets = _start_sets(entry.get("starts"), world, team, path, key)
         maps.append(MapEntry(name=name, path=map_path, digest=world.digest, start_sets=tuple(start_sets)))
+    total = sum(len(m.start_sets) for m in maps) * len(planners) * len(seeds)
+    if total > MAX_EPISODES:
+        raise InputError(f"{total} episodes (maps x start sets x planners x seeds), at most {MAX_EPISODES}", path)
     return SweepSpec(path=path.resolve(), text=text, data=data, team_path=team_path, team=team, maps=tuple(maps),
                      planners=tuple(planners), seeds=tuple(seeds), max_time=max_time, stall_limit=stall_limit)
 
@@ -310,7 +315,7 @@ def _start_sets(spec, world, team, path, key) -> list[StartSet]:
         if "random" in entry:
             _unknown_keys(entry, {"name", "random", "seed"}, path, skey)
             prefix = _check_name(entry.get("name", "r"), path, f"{skey}.name")
-            n = _whole(entry["random"], path, f"{skey}.random", minimum=1)
+            n = _whole(entry["random"], path, f"{skey}.random", minimum=1, maximum=MAX_RANDOM_START_SETS)
             if "seed" not in entry:
                 raise InputError("missing key (random start sets need a seed, so the sweep is repeatable)",
                                  path, f"{skey}.seed")
@@ -475,10 +480,43 @@ def _limit_threads() -> None:
         os.environ["NUMBA_NUM_THREADS"] = "1"
 
 
-def _init_local_worker() -> None:
-    """Initializer of the local pool's processes: Ctrl-C is handled by the parent, which stops them."""
+def _init_local_worker(parent_pid: int | None = None) -> None:
+    """Initializer of the local pool's processes: Ctrl-C is handled by the parent, which stops them, and a
+    worker dies with its parent (Linux parent-death signal, plus a watchdog thread elsewhere), so a
+    ``kill -9`` of the sweep never leaves orphans running episodes."""
     _limit_threads()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent_pid is not None:
+        _die_with_parent(parent_pid)
+
+
+PR_SET_PDEATHSIG = 1
+WATCHDOG_PERIOD_S = 2.0
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Ask the kernel for SIGKILL when the parent dies (Linux); elsewhere (or if that fails) a daemon thread
+    polls the parent and exits the process once it is gone. Either way a parent that died before this ran
+    is noticed at once."""
+    armed = False
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            armed = libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    if os.getppid() != parent_pid:  # the parent died before the signal was armed
+        os._exit(1)
+    if not armed:
+        import threading
+
+        def watch():
+            while True:
+                time.sleep(WATCHDOG_PERIOD_S)
+                if os.getppid() != parent_pid:
+                    os._exit(1)
+
+        threading.Thread(target=watch, name="symexp-parent-watchdog", daemon=True).start()
 
 
 def is_complete(folder) -> bool:
@@ -650,7 +688,7 @@ def _run_local(tasks: list[dict], episodes_dir: Path, workers: int, on_result, l
         try:
             with _worker_environment():
                 executor = ProcessPoolExecutor(max_workers=max(1, min(workers, len(pending))), mp_context=ctx,
-                                               initializer=_init_local_worker)
+                                               initializer=_init_local_worker, initargs=(os.getpid(),))
                 futures = {executor.submit(run_episode_task, t, str(episodes_dir)): name
                            for name, t in pending.items()}
                 processes = dict(getattr(executor, "_processes", None) or {})  # pid -> Process
@@ -704,14 +742,56 @@ def _stop_pool(executor) -> None:
             p.join(timeout=5)
 
 
-def _run_dask(tasks: list[dict], episodes_dir: Path, address: str, on_result, log) -> None:
+SCHEDULER_ADDRESS = re.compile(r"^(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.-]*):([0-9]{1,5})$")
+SECURITY_KEYS = ("ca_file", "cert", "key")
+CONNECT_TIMEOUT_S = 15
+
+
+def check_scheduler(address: str, security_path=None):
+    """Validate a scheduler address (``tcp://HOST:PORT`` or ``tls://HOST:PORT``) and, for ``tls://``, the
+    security file (YAML ``{ca_file, cert, key}``, paths relative to it) before anything is created or
+    contacted; returns the ``distributed.Security`` to use, or None for ``tcp://``. ``InputError`` naming
+    the option or the file."""
+    m = SCHEDULER_ADDRESS.match(str(address))
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise InputError(f"expected tcp://HOST:PORT or tls://HOST:PORT, got {address!r}", key="--scheduler")
+    if m.group(1) == "tcp":
+        if security_path is not None:
+            raise InputError("a security file needs a tls:// scheduler address", key="--security")
+        return None
+    if security_path is None:
+        raise InputError("a tls:// scheduler needs --security FILE (YAML: ca_file, cert, key)", key="--scheduler")
+    from .config import check_keys, check_str
+    from .fileio import read_yaml
+
+    data = read_yaml(security_path)
+    check_keys(data, SECURITY_KEYS, security_path)
+    files = {}
+    for key in SECURITY_KEYS:
+        if key not in data:
+            raise InputError("missing key", security_path, key)
+        p = Path(check_str(data[key], key, security_path))
+        p = p if p.is_absolute() else Path(security_path).parent / p
+        if not p.is_file():
+            raise InputError(f"file {data[key]!r} not found (looked for {p})", security_path, key)
+        files[key] = str(p)
+    try:
+        from distributed.security import Security
+    except ImportError:
+        raise InputError("running on a Dask cluster needs dask[distributed] (pip install 'symexp[cluster]')",
+                         key="--scheduler") from None
+    return Security(tls_ca_file=files["ca_file"], tls_client_cert=files["cert"], tls_client_key=files["key"],
+                    require_encryption=True)
+
+
+def _run_dask(tasks: list[dict], episodes_dir: Path, address: str, on_result, log, security=None) -> None:
     try:
         from distributed import Client, as_completed
     except ImportError:
         raise InputError("running on a Dask cluster needs dask[distributed] (pip install 'symexp[cluster]')",
                          key="--scheduler") from None
     try:
-        client = Client(address, timeout="30s", set_as_default=False)
+        client = Client(address, timeout=f"{CONNECT_TIMEOUT_S}s", set_as_default=False, security=security)
     except Exception as exc:  # OSError, TimeoutError, ValueError for a malformed address
         raise InputError(f"cannot connect to the Dask scheduler at {address!r}: {exc}", key="--scheduler") from None
     futures = {}
@@ -826,6 +906,7 @@ def _now() -> str:
 
 
 def run_sweep(spec: SweepSpec, out, *, workers: int | None = None, scheduler: str | None = None,
+              security=None,
               on_start: Callable[[int, int], None] | None = None,
               on_result: Callable[[dict, dict], None] | None = None,
               log: Callable[[str], None] | None = None) -> SweepResult:
@@ -841,6 +922,10 @@ def run_sweep(spec: SweepSpec, out, *, workers: int | None = None, scheduler: st
     """
     log = log or (lambda message: None)
     out = Path(out)
+    if workers is not None and workers < 1:
+        raise InputError(f"must be >= 1, got {workers}", key="--workers")
+    if scheduler and security is None:
+        security = check_scheduler(scheduler)
     if out.exists() and not out.is_dir():
         raise InputError("exists and is not a folder", out)
     episodes_dir = out / "episodes"
@@ -848,8 +933,6 @@ def run_sweep(spec: SweepSpec, out, *, workers: int | None = None, scheduler: st
         episodes_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"cannot create the output folder: {exc.strerror or exc}", out) from None
-    if workers is not None and workers < 1:
-        raise InputError(f"must be >= 1, got {workers}", key="--workers")
     episodes = spec.episodes()
     names = [ep.name for ep in episodes]
     with _lock(out):
@@ -936,7 +1019,7 @@ def run_sweep(spec: SweepSpec, out, *, workers: int | None = None, scheduler: st
         try:
             if to_run:
                 if scheduler:
-                    _run_dask(to_run, episodes_dir.resolve(), scheduler, record, log)
+                    _run_dask(to_run, episodes_dir.resolve(), scheduler, record, log, security)
                 else:
                     _run_local(to_run, episodes_dir.resolve(), workers or default_workers(), record, log)
         except BaseException:

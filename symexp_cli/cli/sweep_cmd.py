@@ -49,6 +49,25 @@ def _sweep_progress():
             state["bar"].__exit__(None, None, None)
 
 
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 @click.command("sweep")
 @click.argument("spec_path", metavar="SPEC", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="Sweep folder to write.")
@@ -56,9 +75,12 @@ def _sweep_progress():
               help="Local worker processes (default: the CPUs available).")
 @click.option("--scheduler", metavar="tcp://HOST:PORT", default=None,
               help="Run on this Dask distributed scheduler instead of local processes (needs symexp[cluster]; "
-                   "the workers must see the same files).")
+                   "the workers must see the same files). tcp:// only on a trusted network; tls:// with "
+                   "--security.")
+@click.option("--security", "security_path", type=click.Path(dir_okay=False), default=None,
+              help="For a tls:// scheduler: YAML {ca_file, cert, key} (PEM files, relative to it).")
 @json_option
-def sweep(spec_path, output, workers, scheduler, as_json):
+def sweep(spec_path, output, workers, scheduler, security_path, as_json):
     """Run every episode of a sweep SPEC (maps x start sets x planners x seeds, configs/sweeps/*.yaml) in
     parallel and write OUT/: episodes/<map>__<startset>__<planner>__seed<N>/ (episode folders),
     sweep.json (spec copy, every episode with its status) and summary.csv.
@@ -74,18 +96,23 @@ def sweep(spec_path, output, workers, scheduler, as_json):
       $ symexp sweep configs/sweeps/paper.yaml -o /shared/paper --scheduler tcp://HOST:8786 --json | jq .failed
     """
     from ..errors import InputError, SymexpFailure
-    from ..sweep import load_sweep_spec, run_sweep
+    from ..sweep import check_scheduler, load_sweep_spec, run_sweep
 
     if scheduler and workers is not None:
         raise InputError("--workers sets the local pool; a Dask cluster has its own workers", key="--workers")
+    if security_path and not scheduler:
+        raise InputError("--security is for a tls:// --scheduler", key="--security")
+    security = check_scheduler(scheduler, security_path) if scheduler else None  # fail fast, before any work
+    # SIGTERM stops the sweep like Ctrl-C: workers stopped, sweep.json and summary.csv written, exit 130
+    click.get_current_context().with_resource(_terminate_as_interrupt())
     spec = load_sweep_spec(spec_path)
     episodes = spec.episodes()
     log(f"sweep: {len(episodes)} episode(s): {len(spec.maps)} map(s) x "
         f"{sum(len(m.start_sets) for m in spec.maps)} start set(s) x {len(spec.planners)} planner(s) x "
         f"{len(spec.seeds)} seed(s)")
     with _sweep_progress() as (on_start, on_result):
-        result = run_sweep(spec, output, workers=workers, scheduler=scheduler, on_start=on_start,
-                           on_result=on_result, log=log)
+        result = run_sweep(spec, output, workers=workers, scheduler=scheduler, security=security,
+                           on_start=on_start, on_result=on_result, log=log)
     log(f"sweep: {len(result.ran)} ran, {len(result.skipped)} skipped, {len(result.failed)} failed; wrote {output}")
     if as_json:
         emit_json(result.as_dict())
