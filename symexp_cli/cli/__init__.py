@@ -31,6 +31,10 @@ class _SymexpGroup(click.Group):
         except KeyboardInterrupt:
             click.echo("symexp: interrupted", err=True)
             sys.exit(130)
+        except click.UsageError as exc:  # one line, like every other error (the usage is in --help)
+            command = f" {exc.ctx.info_name}" if exc.ctx is not None and exc.ctx.parent is not None else ""
+            click.echo(f"symexp: error: {exc.format_message()} (see symexp{command} --help)", err=True)
+            sys.exit(2)
         except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
             raise
         except OSError as exc:  # an output that cannot be written: a bad destination (2) or the disk (1)
