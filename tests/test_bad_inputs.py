@@ -593,3 +593,47 @@ def test_kill_9_of_a_sweep_takes_its_workers_along_and_a_rerun_completes(kit, tm
     assert data["counts"] == {"done": 2, "failed": 0, "pending": 0} and data["finished"]
     assert not list((out / "episodes").glob(".tmp-*"))
     assert len((out / "summary.csv").read_text().splitlines()) == 3
+
+
+# ------------------------------------------------------------------------- nothing partial on a failure
+def full_disk(*args, **kwargs):
+    raise OSError(28, "No space left on device")
+
+
+def test_simulate_on_a_full_disk_leaves_no_folder(kit, tmp_path, monkeypatch):
+    monkeypatch.setattr("symexp_cli.simulation._write_episode", full_disk)
+    out = tmp_path / "ep"
+    result = CliRunner().invoke(main, ["-q", "simulate", str(kit / "map.npz"), "--team", str(kit / "team.yaml"),
+                                       "--planner", "frontier", "--max-time", "5", "-o", str(out)])
+    assert result.exit_code == 1, result.output
+    check_one_line(result.stderr, 1, ["ep", "No space left"])
+    assert not out.exists()
+
+
+def test_report_on_a_full_disk_leaves_nothing(kit, tmp_path, monkeypatch):
+    ep = tmp_path / "ep"
+    ok = CliRunner().invoke(main, ["-q", "simulate", str(kit / "map.npz"), "--team", str(kit / "team.yaml"),
+                                   "--planner", "frontier", "--max-time", "5", "-o", str(ep)])
+    assert ok.exit_code == 0, ok.output
+    from symexp_cli import report
+
+    calls = {"n": 0}
+
+    def late_failure(records):  # after summary.csv, stats.csv and two figures were written
+        calls["n"] += 1
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(report, "figure_synthesis", late_failure)
+    out = tmp_path / "deep" / "report"
+    result = CliRunner().invoke(main, ["-q", "report", str(ep), "-o", str(out)])
+    assert calls["n"] == 1 and result.exit_code == 1, result.output
+    assert not (tmp_path / "deep").exists()
+
+
+def test_targets_png_failure_leaves_no_targets_json(kit, tmp_path):
+    (tmp_path / "afile").write_text("x")
+    result = CliRunner().invoke(main, ["-q", "targets", str(kit / "map.npz"), "--team", str(kit / "team.yaml"),
+                                       "-o", str(tmp_path / "t.json"), "--png", str(tmp_path / "afile" / "t.png")])
+    assert result.exit_code == 2
+    check_one_line(result.stderr, 2, ["afile", "not a folder"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]

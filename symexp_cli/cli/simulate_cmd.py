@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import errno
+import shutil
 import signal
+from pathlib import Path
 
 import click
 
-from ..errors import InputError
+from ..errors import InputError, SymexpFailure
 from .common import emit_json, json_option, log
 
 PLANNER_CHOICES = ("symbolic", "frontier", "rrt")
@@ -61,6 +64,7 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     starts = load_poses(starts_path, team) if starts_path else team.start_poses()
     validate_starts(world, team, starts, starts_path or team_path)
     planner_obj = get_planner(planner)
+    created = not Path(output).exists()
     episode_dir = prepare_episode_dir(output, overwrite=overwrite)
 
     state = {"next_t": 60.0, "round": None, "round_t": -1e9}
@@ -80,8 +84,14 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
                               world_path=world_path, starts_path=starts_path, stall_limit=stall_limit,
                               planner_name=planner, progress=report, disturbance=disturbance, max_wall=max_wall,
                               stop=stop)
-    except OSError as exc:
-        raise InputError(f"cannot write the episode: {exc.strerror or exc}", output) from None
+    except BaseException as exc:  # nothing partial: remove the folder this run created (a full disk, a bug)
+        if created:
+            shutil.rmtree(output, ignore_errors=True)
+        if isinstance(exc, OSError):
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO):  # the disk, not the input: exit 1
+                raise SymexpFailure(f"{output}: cannot write the episode: {exc.strerror or exc}") from None
+            raise InputError(f"cannot write the episode: {exc.strerror or exc}", output) from None
+        raise
     m = episode["metrics"]
     log(f"{planner}: {m['termination']} after {m['exploration_time_s']:g} s, explored "
         f"{100 * m['explored_fraction']:.1f} %, collisions {m['robot_obstacle_collisions']} robot-obstacle / "
