@@ -10,8 +10,8 @@ SIGKILL and checks that its workers die with it and that a rerun completes every
 from __future__ import annotations
 
 import copy
+import io
 import json
-import math
 import os
 import shutil
 import signal
@@ -167,7 +167,8 @@ TEAM_MUTATIONS = [
 ]
 for key, value in TEAM_MUTATIONS:
     case(f"team-{key}={value!r}", TARGETS, ["team.yaml", key.split(".")[0]],
-         files={"team.yaml": lambda kit, case, key=key, value=value: yaml.safe_dump(mutate(team_dict(kit), key, value))})
+         files={"team.yaml": lambda kit, case, key=key, value=value:
+                yaml.safe_dump(mutate(team_dict(kit), key, value))})
 case("team-robot-file-unknown-key", TARGETS, ["bad_robot.yaml", "reach_method"],
      files={"bad_robot.yaml": yaml.safe_dump({**OMNI, "reach_method": "interval"}),
             "team.yaml": lambda kit, case: yaml.safe_dump(mutate(team_dict(kit), "robots.1.robot",
@@ -220,8 +221,6 @@ case("map-missing", ["info", "{case}/none.yaml"], ["none.yaml"])
 
 
 def npz_bytes(**arrays) -> bytes:
-    import io
-
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     return buf.getvalue()
@@ -445,8 +444,6 @@ def png_header(width: int, height: int) -> bytes:
 def huge_npz(path: Path, shape) -> None:
     """An .npz whose occ array declares ``shape`` but holds no data (a decompression bomb in effect)."""
     header = {"descr": "|i1", "fortran_order": False, "shape": tuple(shape)}
-    import io
-
     buf = io.BytesIO()
     np.lib.format.write_array_header_1_0(buf, header)
     with zipfile.ZipFile(path, "w") as zf:
@@ -457,8 +454,6 @@ def huge_npz(path: Path, shape) -> None:
 
 
 def npz_member(a) -> bytes:
-    import io
-
     buf = io.BytesIO()
     np.save(buf, a)
     return buf.getvalue()
@@ -512,7 +507,7 @@ def memory_results(kit, tmp_path_factory):
     with zipfile.ZipFile(m / "huge_ctrl.npz", "w") as zf:
         for k, v in arrays.items():
             if k == "value":
-                buf = __import__("io").BytesIO()
+                buf = io.BytesIO()
                 np.lib.format.write_array_header_1_0(buf, {"descr": "<i4", "fortran_order": False,
                                                            "shape": (60000, 60000)})
                 zf.writestr("value.npy", buf.getvalue())
