@@ -342,3 +342,38 @@ def test_a_killed_worker_costs_only_its_own_episode(tmp_path):
     error = json.loads((out / "episodes" / f"{target}.error.json").read_text())
     assert error["error"]["type"] == "WorkerDied"
     assert episode_dirs(out) == ["rooms__west__frontier__seed0", f"{target}.error.json"]
+
+
+def test_sigterm_stops_a_sweep_like_ctrl_c_and_leaves_sweep_json_consistent(tmp_path):
+    import signal
+
+    spec = tiny_spec(tmp_path, planners=["symbolic"], max_time=20)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "symexp_cli", "-q", "sweep", str(spec), "-o", str(out),
+                             "--workers", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + WAIT_S
+    pids = set()
+    while not pids:
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        if (out / "episodes").is_dir():
+            pids = {int(p.name.rsplit("-", 1)[1]) for p in (out / "episodes").glob(".tmp-*")}
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=WAIT_S)
+    assert proc.returncode == 130, stderr
+    assert b"Traceback" not in stderr
+    data = json.loads((out / "sweep.json").read_text())
+    assert data["finished"] is not None
+    assert data["counts"]["done"] + data["counts"]["pending"] + data["counts"]["failed"] == 2
+    assert not list((out / "episodes").glob(".tmp-*"))
+    for pid in pids:  # the pool's workers were stopped, not orphaned
+        assert not Path(f"/proc/{pid}").exists() or Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
+
+
+@pytest.mark.parametrize("address", ["tcp://", "localhost:8786", "tcp://host:0", "http://h:1"])
+def test_a_malformed_scheduler_fails_at_once(tmp_path, address):
+    t0 = time.monotonic()
+    result = run("sweep", tiny_spec(tmp_path), "-o", tmp_path / "out", "--scheduler", address)
+    assert result.exit_code == 2 and "--scheduler" in result.stderr
+    assert time.monotonic() - t0 < 5
+    assert not (tmp_path / "out").exists()
