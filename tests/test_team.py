@@ -160,3 +160,44 @@ def test_poses_errors_name_file_and_id(tmp_path, poses, key, message):
 def test_poses_file_must_exist(tmp_path):
     with pytest.raises(InputError, match="file not found"):
         load_poses(tmp_path / "none.yaml", load_team(TEAMS / "duo.yaml"))
+
+
+def test_check_separation_refuses_poses_closer_than_d_ij():
+    from symexp_cli.team import check_separation
+
+    team = load_team(TEAMS / "duo.yaml")
+    need = team.d_ij("R1", "R2")
+    check_separation(team, {"R1": np.array([1.0, 1.0, 0.0]), "R2": np.array([1.0 + need, 1.0, 0.0])}, "p.yaml")
+    with pytest.raises(InputError, match=r"p\.yaml: R1-R2: R1 and R2 are 0\.100 m apart"):
+        check_separation(team, {"R1": np.array([1.0, 1.0, 0.0]), "R2": np.array([1.1, 1.05, 0.0])}, "p.yaml")
+
+
+@pytest.mark.parametrize("value, words", [(True, "finite number"), (math.nan, "finite"), (math.inf, "finite"),
+                                          ("0.5", "finite number"), (0, "> 0"), (1.5, "<= 1")])
+def test_team_numbers_use_the_shared_rules(value, words):
+    data = yaml.safe_load((TEAMS / "duo.yaml").read_text())
+    for r in data["robots"]:
+        r["robot"] = str((TEAMS / r["robot"]).resolve())
+    data["gamma"] = value
+    with pytest.raises(InputError, match=f"t.yaml: gamma: .*{words}"):
+        team_from_dict(data, "t.yaml")
+
+
+def test_config_number_rules_and_yaml_limits():
+    from symexp_cli.config import check_bool, check_number, load_yaml_text, parse_numbers
+
+    assert check_number(3, "k", integer=True) == 3 and isinstance(check_number(3, "k"), float)
+    for bad in (math.nan, math.inf, -math.inf, True, None, "1", [1]):
+        with pytest.raises(InputError, match="f.yaml: k: expected"):
+            check_number(bad, "k", "f.yaml")
+    with pytest.raises(InputError, match="k: expected true or false"):
+        check_bool("no", "k")
+    assert parse_numbers("0.1, 0.2", "--eta", 2, positive=True) == [0.1, 0.2]
+    for text in ("0,0.1", "nan,1", "1,inf", "a,b", "1"):
+        with pytest.raises(InputError, match="--eta"):
+            parse_numbers(text, "--eta", 2, positive=True)
+    assert load_yaml_text("a: &x [1, 2]\nb: *x\n") == {"a": [1, 2], "b": [1, 2]}  # aliases are fine
+    bomb = "a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"{chr(98 + i)}: &{chr(98 + i)} [{', '.join([f'*{chr(97 + i)}'] * 10)}]\n" for i in range(6))
+    with pytest.raises(InputError, match="more than 200000 nodes"):
+        load_yaml_text(bomb, "b.yaml")
