@@ -23,7 +23,8 @@ def atomic_path(path, suffix=None):
     """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix or ".tmp")
+    _remove_stale_temporaries(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_temporary_prefix(path), suffix=suffix or ".tmp")
     os.close(fd)
     # mkstemp makes the file private (0600); outputs get the usual permissions (0666 minus the umask)
     umask = os.umask(0)
@@ -38,6 +39,35 @@ def atomic_path(path, suffix=None):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _temporary_prefix(path: Path) -> str:
+    """``.NAME.PID.``: a temporary output names the process writing it, so a later run can tell a leftover
+    of a killed process (``kill -9`` between write and rename) from a write in progress."""
+    return f".{path.name}.{os.getpid()}."
+
+
+def _remove_stale_temporaries(path: Path) -> None:
+    """Remove the temporary outputs for ``path`` left by processes that no longer run."""
+    prefix = f".{path.name}."
+    with contextlib.suppress(OSError):
+        for p in path.parent.iterdir():
+            if not (p.name.startswith(prefix) and p.name.endswith(".tmp")):
+                continue
+            pid = p.name[len(prefix):].split(".", 1)[0]
+            if pid.isdigit() and int(pid) != os.getpid() and not _running(int(pid)):
+                with contextlib.suppress(OSError):
+                    p.unlink()
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, owned by someone else
+        return True
+    return True
 
 
 def _fsync(path) -> None:
@@ -84,7 +114,8 @@ class OutputSet:
             return
         path = Path(path)
         self.mkdir(path.parent)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        _remove_stale_temporaries(path)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_temporary_prefix(path), suffix=".tmp")
         self._pending.append((Path(tmp), path))
         umask = os.umask(0)
         os.umask(umask)

@@ -632,3 +632,16 @@ def test_targets_png_failure_leaves_no_targets_json(kit, tmp_path):
     assert result.exit_code == 2
     check_one_line(result.stderr, 2, ["afile", "not a folder"])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_a_temporary_output_left_by_a_killed_process_is_removed_by_the_next_write(tmp_path):
+    from symexp_cli.fileio import write_text
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    stale = tmp_path / f".c.npz.{dead}.abc123.tmp"  # what a kill -9 between write and rename leaves
+    stale.write_text("half")
+    live = tmp_path / f".c.npz.{os.getppid()}.def456.tmp"  # a write in progress elsewhere: kept
+    live.write_text("busy")
+    write_text(tmp_path / "c.npz", "done")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["c.npz", live.name])
