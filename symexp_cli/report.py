@@ -81,7 +81,7 @@ class EpisodeRecord:
 @dataclass(frozen=True)
 class MissingEpisode:
     """An episode without a usable ``episode.json``: one a sweep lists that failed or did not run, or a
-    folder given (or listed) whose ``episode.json`` is absent (a killed run leaves only ``rounds/``) or
+    folder given (or listed) whose ``episode.json`` is absent (a killed run leaves only ``decisions/``) or
     unreadable. ``sweep``: the sweep or folder it was found through."""
 
     name: str
@@ -175,7 +175,8 @@ def collect(paths) -> tuple[list[EpisodeRecord], list[MissingEpisode]]:
         elif (p / "episode.json").is_file():
             add(p)
         elif p.is_dir():
-            what = ("an episode that did not finish (rounds/ but no episode.json)" if (p / "rounds").is_dir()
+            started = [d for d in ("decisions", "rounds") if (p / d).is_dir()]
+            what = (f"an episode that did not finish ({started[0]}/ but no episode.json)" if started
                     else "neither an episode folder (no episode.json) nor a sweep folder (no sweep.json)")
             missing.append(MissingEpisode(p.name, "missing", what, p))
         else:

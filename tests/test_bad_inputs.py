@@ -303,27 +303,31 @@ CONTROLLER_MUTATIONS = [
     ("best-missing", "best_input", lambda b: np.full_like(b, -1)),
     ("inputs-nan", "inputs", lambda u: np.full_like(u, NAN)), ("inputs-1d", "inputs", np.zeros(3)),
     ("format", "format", np.array("symexp-controller/9")), ("value-missing", "value", DELETE),
-    ("intersample-string", "intersample", np.array("yes")), ("window-missing", "format",
-                                                             np.array("symexp-controller/2")),
+    ("intersample-string", "intersample", np.array("yes")), ("window-missing", "window", DELETE),
+    ("window-order", "window", np.array([1.0, 0.0, 0.0, 1.0])), ("window-nan", "window", np.full(4, NAN)),
 ]
 for name, key, value in CONTROLLER_MUTATIONS:
     case(f"verify-{name}", ["verify", "{case}/c.npz", "--map", "{kit}/map.npz"], ["c.npz"],
          files={"c.npz": ctrl_mutation(setter(key, value))})
 for name, key, value in CONTROLLER_MUTATIONS[:6]:
     case(f"compose-{name}", ["compose", "R2={case}/c.npz", "R1={case}/c.npz", "--team", "{kit}/team.yaml",
-                             "--poses", "{kit}/poses.yaml", "-o", "{case}/j.npz"], ["c.npz"],
+                             "--poses", "{kit}/poses.yaml", "--map", "{kit}/map.npz", "-o", "{case}/j.npz"],
+         ["c.npz"],
          files={"c.npz": ctrl_mutation(setter(key, value))})
 case("verify-garbage", ["verify", "{case}/c.npz", "--map", "{kit}/map.npz"], ["c.npz"], files={"c.npz": b"xx"})
 case("verify-missing", ["verify", "{case}/none.npz", "--map", "{kit}/map.npz"], ["none.npz"])
-COMPOSE = ["compose", "{kit}/ctrl.npz", "--team", "{kit}/team.yaml", "--poses", "{kit}/poses.yaml",
+COMPOSE = ["compose", "R2={kit}/ctrl.npz", "--team", "{kit}/team.yaml", "--poses", "{kit}/poses.yaml",
            "-o", "{case}/j.npz"]
+PAPER = [*COMPOSE, "--coordination", "paper", "--map", "{kit}/map.npz"]
 case("compose-unknown-id", ["compose", "R9={kit}/ctrl.npz", *COMPOSE[2:]], ["team.yaml", "R9"])
 case("compose-max-combinations-negative", [*COMPOSE, "--max-combinations", "-1"], ["--max-combinations"])
 case("compose-max-combinations-zero", [*COMPOSE, "--max-combinations", "0"], ["--max-combinations"])
 case("compose-max-states-zero", [*COMPOSE, "--max-states", "0"], ["--max-states"])
-case("compose-targets-malformed", [*COMPOSE, "--map", "{kit}/map.npz", "--targets", "{case}/t.json"],
+case("compose-first-speed-nan", [*COMPOSE, "--first-speed", "nan"], ["--first-speed"])
+case("compose-max-wall-inf", [*COMPOSE, "--max-wall", "inf"], ["--max-wall"])
+case("compose-targets-malformed", [*PAPER, "--targets", "{case}/t.json"],
      ["t.json", "rank"], files={"t.json": json.dumps({"robots": {"R2": [{"rank": "x", "T": [[1, 1], [2, 2]]}]}})})
-case("compose-targets-other-map", [*COMPOSE, "--map", "{kit}/map.npz", "--targets", "{case}/t.json"],
+case("compose-targets-other-map", [*PAPER, "--targets", "{case}/t.json"],
      ["t.json", "map_digest"], files={"t.json": json.dumps({"map_digest": "0" * 64, "robots": {}})})
 
 # ---------------------------------------------------------------------------------------------- simulate
@@ -375,7 +379,7 @@ case("sweep-workers-and-scheduler", [*SWEEP, "--scheduler", "tcp://h:1", "--work
 # ------------------------------------------------------------------------------------- report, options
 case("report-missing-path", ["report", "{case}/none", "-o", "{case}/r"], ["none", "not found"])
 case("report-only-killed", ["report", "{case}/killed", "-o", "{case}/r"], ["no episodes"],
-     files={"killed/rounds/001/round.json": "{}"})
+     files={"killed/decisions/0001/decision.json": "{}"})
 for value in ("abc", "0", "-1G", "1K"):
     case(f"max-memory={value}", ["--max-memory", value, "info", "{kit}/map.npz"], ["--max-memory"])
 

@@ -186,7 +186,10 @@ def test_sigterm_ends_the_episode_with_a_valid_partial_folder(tmp_path):
                              "--planner", "symbolic", "-o", str(out)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, env=env)
     deadline = time.monotonic() + 120
-    while not ((out / "rounds").is_dir() and any((out / "rounds").iterdir())):  # the first round has begun
+    def planning_began():
+        return any((out / d).is_dir() and any((out / d).iterdir()) for d in ("decisions", "rounds"))
+
+    while not planning_began():  # the planner has written its first decision
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
         time.sleep(0.1)
     time.sleep(1.0)
@@ -200,9 +203,9 @@ def test_sigterm_ends_the_episode_with_a_valid_partial_folder(tmp_path):
 
 def test_report_over_complete_partial_and_missing_folders(tmp_path, episodes, wall_budget_episode):
     _, lone = episodes
-    killed = tmp_path / "killed"  # what a kill -9 leaves: rounds/ only
-    (killed / "rounds" / "001").mkdir(parents=True)
-    (killed / "rounds" / "001" / "round.json").write_text("{}")
+    killed = tmp_path / "killed"  # what a kill -9 leaves: decisions/ only
+    (killed / "decisions" / "0001").mkdir(parents=True)
+    (killed / "decisions" / "0001" / "decision.json").write_text("{}")
     broken = tmp_path / "broken"
     broken.mkdir()
     (broken / "episode.json").write_text("{not json")

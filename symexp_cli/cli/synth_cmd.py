@@ -79,12 +79,13 @@ def robot_with_eta(robot, eta_values):
     return robot.with_overrides(eta=list(checked.eta))
 
 
-def _check_synthesis_budget(occ_map, robot, option, path) -> None:
-    """Refuse (exit 2, naming the robot file or --eta) a synthesis whose grid alone exceeds the budget."""
+def _check_synthesis_budget(occ_map, robot, grid, option, path) -> None:
+    """Refuse (exit 2, naming the robot file or --eta) a synthesis whose grid (``grid``, default the whole
+    map's) alone exceeds the budget."""
     from .. import budget
     from ..synthesis import grid_for_map
 
-    grid = grid_for_map(occ_map, robot)
+    grid = grid if grid is not None else grid_for_map(occ_map, robot)
     nx, ny, nk = grid.shape3
     budget.check(budget.estimate_abstraction(nx, ny, nk, len(robot.inputs)),
                  f"synthesis on a {nx} x {ny} x {nk} grid with {len(robot.inputs)} inputs", path,
@@ -105,9 +106,12 @@ def _check_synthesis_budget(occ_map, robot, option, path) -> None:
 @click.option("--intersample/--no-intersample", default=True, show_default=True,
               help="Also require the hull of each cell and its successors to be obstacle-free "
                    "(--no-intersample: the paper's sampling-instant semantics exactly).")
+@click.option("--window/--no-window", default=True, show_default=True,
+              help="With --start: synthesize on a local window (start, target and the footprint path between "
+                   "them, plus 1 m); outside it counts as obstacle. --no-window: the whole known free space.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Controller .npz to write.")
 @json_option
-def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta, reach, intersample, output,
+def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta, reach, intersample, window, output,
           as_json):
     """Synthesize a correct-by-construction reach controller for one robot.
 
@@ -151,11 +155,17 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
         robot = robot.with_overrides(reach=reach)
     if box is None:
         box = target_from_targets_file(targets_path, robot_id, rank, occ_map.digest, data=targets_data)
-    _check_synthesis_budget(occ_map, robot, "--eta" if eta else None, None if eta else robot_path)
 
+    grid = None
+    if start_state is not None and window:
+        from ..windows import window_for
+
+        padded = np.asarray(start_state + [0.0] * (robot.model.n - len(start_state)))[: robot.model.n]
+        grid = window_for(occ_map, robot, padded, box).grid
+    _check_synthesis_budget(occ_map, robot, grid, "--eta" if eta else None, None if eta else robot_path)
     log(f"symexp synth: {robot.model.name} on {map_path}, target {box}", level=1)
     with progress_callback("fixed point") as report:
-        ctrl = synthesize(occ_map, robot, box, intersample=intersample, progress=report)
+        ctrl = synthesize(occ_map, robot, box, grid=grid, intersample=intersample, progress=report)
     stats = dict(ctrl.stats)
     log(f"symexp synth: {stats['cells']} cells, {stats['inputs']} inputs "
         f"({stats['inputs_after_pruning']} kept over all headings), {stats['winning_cells']} winning; "
@@ -169,7 +179,14 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
         inside = bool(ctrl.grid.contains(idx)[0])
         start_value = int(ctrl.value[tuple(idx[0])]) if inside else -1
         if start_value < 0:
-            raise SymexpFailure(f"start {start_state} is outside the winning domain for target {box}")
+            from ..windows import narrowest_passage
+
+            width = narrowest_passage(occ_map, state, box)
+            eta_xy = ",".join(f"{e / 2:g}" for e in robot.eta[:2])
+            why = ("no free route connects the start and the target" if width is None else
+                   f"the narrowest passage on the way is {width:.2f} m (the robot is {2 * robot.radius:.3f} m "
+                   f"across, cells {robot.eta[0]:g} m); try --eta {eta_xy}")
+            raise SymexpFailure(f"start {start_state} is outside the winning domain for target {box}: {why}")
     write_npz(output, **controller_arrays(ctrl))
     stats["start_value"] = start_value
     stats["output"] = str(output)
@@ -206,6 +223,20 @@ def verify(controller_path, map_path, team_path, as_json):
     from ..verify import verify_controller
 
     data = read_npz(controller_path)
+    from ..plans import FORMAT as PLANS_FORMAT
+
+    if str(data.get("format", "")) == PLANS_FORMAT:
+        from ..plans import JointPlans
+        from ..team import load_team
+        from ..verify_plans import verify_plans
+
+        try:
+            jp = JointPlans(data)
+        except (KeyError, ValueError, TypeError, IndexError) as exc:
+            raise InputError(f"joint controller file is missing or has a bad field: {exc}", controller_path) from None
+        verdict = verify_plans(jp, load_map(map_path), load_team(team_path) if team_path else None)
+        _report_verdict(controller_path, verdict, as_json)
+        return
     if str(data.get("format", "")) == JOINT_FORMAT:
         from ..joint import JointController
         from ..team import load_team
