@@ -618,13 +618,17 @@ def _failure(task: dict, exc: BaseException | str) -> dict:
 
 # ------------------------------------------------------------------------------------------ execution
 @contextlib.contextmanager
-def _worker_environment():
-    """Set ``WORKER_ENV`` while the local workers are spawned (they copy the environment at spawn), then
-    restore it, so the parent's own settings are untouched."""
-    saved = {k: os.environ.get(k) for k in WORKER_ENV}
+def _worker_environment(workers: int = 1):
+    """Set ``WORKER_ENV`` and each worker's memory budget (``SYMEXP_MAX_MEMORY``: an equal share of this
+    process's budget, so ``workers`` episodes at their limits still fit) while the local workers are spawned
+    (they copy the environment at spawn), then restore it, so the parent's own settings are untouched."""
+    from . import budget
+
+    saved = {k: os.environ.get(k) for k in (*WORKER_ENV, "SYMEXP_MAX_MEMORY")}
     os.environ["NUMBA_NUM_THREADS"] = WORKER_ENV["NUMBA_NUM_THREADS"]
     for k, v in WORKER_ENV.items():
         os.environ.setdefault(k, v)
+    os.environ["SYMEXP_MAX_MEMORY"] = str(max(budget.limit() // max(1, workers), 1024 ** 2))
     try:
         yield
     finally:
@@ -686,8 +690,9 @@ def _run_local(tasks: list[dict], episodes_dir: Path, workers: int, on_result, l
         executor = None
         broken = []
         try:
-            with _worker_environment():
-                executor = ProcessPoolExecutor(max_workers=max(1, min(workers, len(pending))), mp_context=ctx,
+            n_workers = max(1, min(workers, len(pending)))
+            with _worker_environment(n_workers):
+                executor = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx,
                                                initializer=_init_local_worker, initargs=(os.getpid(),))
                 futures = {executor.submit(run_episode_task, t, str(episodes_dir)): name
                            for name, t in pending.items()}

@@ -377,3 +377,15 @@ def test_a_malformed_scheduler_fails_at_once(tmp_path, address):
     assert result.exit_code == 2 and "--scheduler" in result.stderr
     assert time.monotonic() - t0 < 5
     assert not (tmp_path / "out").exists()
+
+
+def test_local_workers_share_the_memory_budget(monkeypatch):
+    from symexp_cli import budget
+    from symexp_cli.sweep import _worker_environment
+
+    monkeypatch.delenv("SYMEXP_MAX_MEMORY", raising=False)
+    monkeypatch.setattr(budget, "_LIMIT", 8 * 1024 ** 3)
+    with _worker_environment(4):
+        assert os.environ["SYMEXP_MAX_MEMORY"] == str(2 * 1024 ** 3)
+        assert budget.parse_size(os.environ["SYMEXP_MAX_MEMORY"]) == 2 * 1024 ** 3
+    assert "SYMEXP_MAX_MEMORY" not in os.environ
