@@ -67,19 +67,7 @@ def validate(arrays: dict, path=None) -> None:
         fail("model", "expected the JSON object of a robot configuration")
     if np.asarray(arrays["intersample"]).dtype.kind != "b" or np.asarray(arrays["intersample"]).ndim != 0:
         fail("intersample", "expected one boolean")
-    shape = np.asarray(arrays["shape"])
-    if shape.ndim != 1 or shape.dtype.kind not in "iu" or len(shape) not in (2, 3) or (shape < 1).any():
-        fail("shape", f"expected 2 or 3 positive integers, got {shape.tolist()!r}")
-    n = len(shape)
-    for key in ("lower", "eta"):
-        a = np.asarray(arrays[key])
-        if a.shape != (n,) or a.dtype.kind not in "fiu" or not np.isfinite(a).all():
-            fail(key, f"expected {n} finite numbers, got {a.dtype} {a.shape}")
-    if not (np.asarray(arrays["eta"]) > 0).all():
-        fail("eta", f"must be > 0, got {np.asarray(arrays['eta']).tolist()!r}")
-    periodic = np.asarray(arrays["periodic"])
-    if periodic.shape != (n,) or periodic.dtype.kind not in "biu":
-        fail("periodic", f"expected {n} booleans, got {periodic.dtype} {periodic.shape}")
+    shape = validate_grid(arrays, path)
     boxes = ("target", "window") if fmt.endswith("/2") else ("target",)
     if "window" in boxes and "window" not in arrays:
         fail("window", "missing array (format 2 records its synthesis window)")
@@ -104,6 +92,35 @@ def validate(arrays: dict, path=None) -> None:
         fail("best_input", f"indices must lie in -1 .. {inputs.shape[0] - 1}")
     if ((value > 0) & (best < 0)).any():
         fail("best_input", "no input stored for a cell of the winning domain outside the target")
+
+
+def validate_grid(arrays: dict, path=None, prefix: str = "") -> np.ndarray:
+    """Check the grid arrays ``{prefix}shape``, ``lower``, ``eta``, ``periodic`` (2 or 3 positive integer
+    counts; finite lower corner, positive finite eta, one flag per dimension); returns the shape. Shared
+    with the joint controller files, whose robots store their grids under ``r{q}_``. ``ValueError`` naming
+    ``path`` and the key."""
+    where = f"{path}: " if path is not None else ""
+
+    def fail(key, message):
+        raise ValueError(f"{where}{prefix}{key}: {message}")
+
+    for key in ("shape", "lower", "eta", "periodic"):
+        if prefix + key not in arrays:
+            fail(key, "missing array")
+    shape = np.asarray(arrays[prefix + "shape"])
+    if shape.ndim != 1 or shape.dtype.kind not in "iu" or len(shape) not in (2, 3) or (shape < 1).any():
+        fail("shape", f"expected 2 or 3 positive integers, got {shape.tolist()!r}")
+    n = len(shape)
+    for key in ("lower", "eta"):
+        a = np.asarray(arrays[prefix + key])
+        if a.shape != (n,) or a.dtype.kind not in "fiu" or not np.isfinite(a).all():
+            fail(key, f"expected {n} finite numbers, got {a.dtype} {a.shape}")
+    if not (np.asarray(arrays[prefix + "eta"]) > 0).all():
+        fail("eta", f"must be > 0, got {np.asarray(arrays[prefix + 'eta']).tolist()!r}")
+    periodic = np.asarray(arrays[prefix + "periodic"])
+    if periodic.shape != (n,) or periodic.dtype.kind not in "biu":
+        fail("periodic", f"expected {n} booleans, got {periodic.dtype} {periodic.shape}")
+    return shape
 
 
 class Controller:

@@ -62,6 +62,12 @@ def kit(tmp_path_factory):
     ok("synth", root / "map.npz", "--robot", root / "omni.yaml", "--target", "1.5,2.0,1.0,1.5", "-o",
        root / "ctrl.npz")
     ok("targets", root / "map.npz", "--team", root / "team.yaml", "-o", root / "targets.json")
+    ok("synth", root / "map.npz", "--robot", root / "unicycle.yaml", "--target", "1.4,1.9,0.7,1.3", "--start",
+       "1,1,0", "-o", root / "R1.npz")
+    ok("synth", root / "map.npz", "--robot", root / "omni.yaml", "--target", "3.0,3.5,1.2,1.7", "--start", "3,1",
+       "-o", root / "R2.npz")
+    ok("compose", f"R1={root / 'R1.npz'}", f"R2={root / 'R2.npz'}", "--team", root / "team.yaml", "--poses",
+       root / "poses.yaml", "--map", root / "map.npz", "-o", root / "joint.npz")
     return root
 
 
@@ -314,6 +320,25 @@ for name, key, value in CONTROLLER_MUTATIONS[:6]:
                              "--poses", "{kit}/poses.yaml", "--map", "{kit}/map.npz", "-o", "{case}/j.npz"],
          ["c.npz"],
          files={"c.npz": ctrl_mutation(setter(key, value))})
+def joint_mutation(key, value):
+    def build(kit, case=None):
+        with np.load(kit / "joint.npz") as f:
+            arrays = {k: f[k] for k in f.files}
+        setter(key, value)(arrays)
+        return npz_bytes(**arrays)
+    return build
+
+
+JOINT_MUTATIONS = [
+    ("model-hovercraft", "r0_model", lambda m: np.array(json.dumps({**json.loads(str(m)), "model": "hovercraft"}))),
+    ("model-list", "r0_model", np.array("[1]")), ("model-garbage", "r1_model", np.array("{x")),
+    ("eta-length", "r0_eta", np.zeros(7)), ("shape-negative", "r1_shape", lambda v: -v),
+    ("ids-missing", "ids", DELETE), ("d-shape", "d", np.zeros(3)), ("value-missing", "r0_value", DELETE),
+    ("format", "format", np.array("symexp-joint/9")), ("target-string", "r0_target", np.array("box")),
+]
+for name, key, value in JOINT_MUTATIONS:
+    case(f"verify-joint-{name}", ["verify", "{case}/j.npz", "--map", "{kit}/map.npz"], ["j.npz"],
+         files={"j.npz": joint_mutation(key, value)})
 case("verify-garbage", ["verify", "{case}/c.npz", "--map", "{kit}/map.npz"], ["c.npz"], files={"c.npz": b"xx"})
 case("verify-missing", ["verify", "{case}/none.npz", "--map", "{kit}/map.npz"], ["none.npz"])
 COMPOSE = ["compose", "R2={kit}/ctrl.npz", "--team", "{kit}/team.yaml", "--poses", "{kit}/poses.yaml",

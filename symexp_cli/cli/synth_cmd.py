@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import json
+
 import click
 
 from ..errors import InputError, SymexpFailure
@@ -225,6 +228,9 @@ def verify(controller_path, map_path, team_path, as_json):
     data = read_npz(controller_path)
     from ..plans import FORMAT as PLANS_FORMAT
 
+    if str(data.get("format", "")) in (PLANS_FORMAT, JOINT_FORMAT):
+        _validate_joint(data, controller_path)
+
     if str(data.get("format", "")) == PLANS_FORMAT:
         from ..plans import JointPlans
         from ..team import load_team
@@ -234,7 +240,9 @@ def verify(controller_path, map_path, team_path, as_json):
             jp = JointPlans(data)
         except (KeyError, ValueError, TypeError, IndexError) as exc:
             raise InputError(f"joint controller file is missing or has a bad field: {exc}", controller_path) from None
-        verdict = verify_plans(jp, load_map(map_path), load_team(team_path) if team_path else None)
+        occ_map, team = load_map(map_path), load_team(team_path) if team_path else None
+        with _naming(controller_path):
+            verdict = verify_plans(jp, occ_map, team)
         _report_verdict(controller_path, verdict, as_json)
         return
     if str(data.get("format", "")) == JOINT_FORMAT:
@@ -246,7 +254,9 @@ def verify(controller_path, map_path, team_path, as_json):
             joint = JointController(data)
         except (KeyError, ValueError, TypeError, IndexError) as exc:
             raise InputError(f"joint controller file is missing or has a bad field: {exc}", controller_path) from None
-        verdict = verify_joint(joint, load_map(map_path), load_team(team_path) if team_path else None)
+        occ_map, team = load_map(map_path), load_team(team_path) if team_path else None
+        with _naming(controller_path):
+            verdict = verify_joint(joint, occ_map, team)
         _report_verdict(controller_path, verdict, as_json)
         return
     try:
@@ -259,6 +269,37 @@ def verify(controller_path, map_path, team_path, as_json):
         raise InputError(f"bad controller file: {exc}", controller_path) from None
     occ_map = load_map(map_path)
     _report_verdict(controller_path, verify_controller(ctrl, occ_map), as_json)
+
+
+def _validate_joint(data: dict, path) -> None:
+    """Before a joint controller file is used: its ids, and every robot's grid and configuration."""
+    from ..controller import validate_grid
+    from ..models import robot_config_from_dict
+
+    ids = data.get("ids")
+    if ids is None or ids.ndim != 1 or ids.dtype.kind not in "US" or len(ids) < 1:
+        raise InputError("expected a list of robot ids", path, "ids")
+    for q in range(len(ids)):
+        try:
+            validate_grid(data, None, f"r{q}_")
+            model = json.loads(str(data[f"r{q}_model"]))
+        except (KeyError, ValueError) as exc:
+            raise InputError(f"bad joint controller file: {exc}", path) from None
+        if not isinstance(model, dict):
+            raise InputError("expected the JSON object of a robot configuration", path, f"r{q}_model")
+        robot_config_from_dict(model, f"{path}: r{q}_model")
+
+
+@contextlib.contextmanager
+def _naming(path):
+    """An ``InputError`` raised about a file's contents without naming the file (the robot configuration
+    stored in a joint controller) names ``path``."""
+    try:
+        yield
+    except InputError as exc:
+        if exc.path is None:
+            raise InputError(str(exc), path) from None
+        raise
 
 
 def _report_verdict(controller_path, verdict, as_json: bool) -> None:
