@@ -389,3 +389,63 @@ def test_local_workers_share_the_memory_budget(monkeypatch):
         assert os.environ["SYMEXP_MAX_MEMORY"] == str(2 * 1024 ** 3)
         assert budget.parse_size(os.environ["SYMEXP_MAX_MEMORY"]) == 2 * 1024 ** 3
     assert "SYMEXP_MAX_MEMORY" not in os.environ
+
+
+# --------------------------------------------------------------------------- a Dask cluster over TLS
+def _make_certificates(folder: Path) -> dict:
+    """A CA and one certificate for 127.0.0.1 signed by it (openssl), shared by scheduler, worker and client."""
+    def ssl(*args):
+        subprocess.run(["openssl", *args], cwd=folder, check=True, capture_output=True)
+
+    ssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1", "-subj", "/CN=symexp-test-ca",
+        "-keyout", "ca-key.pem", "-out", "ca.pem")
+    ssl("req", "-newkey", "rsa:2048", "-nodes", "-subj", "/CN=127.0.0.1", "-keyout", "key.pem", "-out", "req.pem")
+    (folder / "ext.cnf").write_text("subjectAltName = IP:127.0.0.1\n"
+                                    "extendedKeyUsage = serverAuth, clientAuth\n")
+    ssl("x509", "-req", "-in", "req.pem", "-CA", "ca.pem", "-CAkey", "ca-key.pem", "-CAcreateserial", "-days", "1",
+        "-extfile", "ext.cnf", "-out", "cert.pem")
+    return {"ca_file": "ca.pem", "cert": "cert.pem", "key": "key.pem"}
+
+
+def test_a_sweep_runs_on_a_tls_cluster_with_a_security_file(tmp_path):
+    pytest.importorskip("distributed")
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl not found")
+    files = _make_certificates(tmp_path)
+    (tmp_path / "security.yaml").write_text(yaml.safe_dump(files))
+    tls = ["--tls-ca-file", str(tmp_path / "ca.pem"), "--tls-cert", str(tmp_path / "cert.pem"),
+           "--tls-key", str(tmp_path / "key.pem")]
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
+    scheduler_file = tmp_path / "scheduler.json"
+    procs = []
+    try:
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                                       "--port", "0", "--protocol", "tls", "--no-dashboard", "--scheduler-file",
+                                       str(scheduler_file), *tls], cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL, start_new_session=True))
+        _wait_for(lambda: scheduler_file.is_file() and scheduler_file.stat().st_size > 0, "scheduler file", procs)
+        address = json.loads(scheduler_file.read_text())["address"]
+        assert address.startswith("tls://")
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--host",
+                                       "127.0.0.1", "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                                       "--death-timeout", "60", "--local-directory", str(tmp_path / "w"), *tls],
+                                      cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                      start_new_session=True))
+        spec = tiny_spec(tmp_path, planners=["frontier"])
+        result = run("sweep", spec, "-o", tmp_path / "out", "--scheduler", address, "--security",
+                     tmp_path / "security.yaml", "--json")
+        assert result.exit_code == 0, result.output
+        assert json.loads(result.stdout)["ran"] == 2
+        refused = run("sweep", spec, "-o", tmp_path / "out2", "--scheduler", address.replace("tls://", "tcp://"))
+        assert refused.exit_code == 2 and "cannot connect" in refused.stderr  # plain tcp:// is not let in
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=15)
