@@ -226,6 +226,17 @@ case("map-unknown-suffix", ["info", "{case}/m.txt"], ["m.txt"], files={"m.txt": 
 case("map-missing", ["info", "{case}/none.yaml"], ["none.yaml"])
 
 
+case("ingest-output-under-a-file", ["ingest", "{kit}/map.npz", "-o", "{case}/afile/m.npz"], ["afile"],
+     files={"afile": "x"})
+case("ingest-bad-yaml", ["ingest", "{case}/map.yaml", "-o", "{case}/m.npz"], ["map.yaml", "resolution"],
+     files={"map.yaml": yaml.safe_dump(mutate(MAP_YAML, "resolution", NAN))})
+case("merge-different-grids", ["merge", "{kit}/map.npz", "{case}/small.yaml", "-o", "{case}/m.npz"],
+     ["small.yaml"], files={"small.pgm": b"P5\n4 4\n255\n" + b"\xfe" * 16,
+                            "small.yaml": yaml.safe_dump({**MAP_YAML, "image": "small.pgm"})})
+case("merge-output-under-a-file", ["merge", "{kit}/map.npz", "{kit}/map.npz", "-o", "{case}/afile/m.npz"],
+     ["afile"], files={"afile": "x"})
+
+
 def npz_bytes(**arrays) -> bytes:
     buf = io.BytesIO()
     np.savez(buf, **arrays)
