@@ -22,6 +22,7 @@ from .errors import InputError
 def atomic_path(path, suffix=None):
     """Yield a temporary path beside ``path``; rename it onto ``path`` only if the block succeeds."""
     path = Path(path)
+    _check_folder(path.parent)
     path.parent.mkdir(parents=True, exist_ok=True)
     _remove_stale_temporaries(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=_temporary_prefix(path), suffix=suffix or ".tmp")
@@ -39,6 +40,15 @@ def atomic_path(path, suffix=None):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _check_folder(folder: Path) -> None:
+    """``InputError`` when ``folder`` or one of its parents exists and is not a folder."""
+    for p in (folder, *folder.parents):
+        if p.exists():
+            if not p.is_dir():
+                raise InputError("exists and is not a folder", p)
+            return
 
 
 def _temporary_prefix(path: Path) -> str:
