@@ -226,7 +226,8 @@ case("map-unknown-suffix", ["info", "{case}/m.txt"], ["m.txt"], files={"m.txt": 
 case("map-missing", ["info", "{case}/none.yaml"], ["none.yaml"])
 
 
-case("ingest-output-under-a-file", ["ingest", "{kit}/map.npz", "-o", "{case}/afile/m.npz"], ["afile", "not a folder"],
+case("ingest-output-under-a-file", ["ingest", "{kit}/map.npz", "-o", "{case}/afile/m.npz"],
+     ["afile", "not a folder"],
      files={"afile": "x"})
 case("ingest-bad-yaml", ["ingest", "{case}/map.yaml", "-o", "{case}/m.npz"], ["map.yaml", "resolution"],
      files={"map.yaml": yaml.safe_dump(mutate(MAP_YAML, "resolution", NAN))})
