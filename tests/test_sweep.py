@@ -342,3 +342,110 @@ def test_a_killed_worker_costs_only_its_own_episode(tmp_path):
     error = json.loads((out / "episodes" / f"{target}.error.json").read_text())
     assert error["error"]["type"] == "WorkerDied"
     assert episode_dirs(out) == ["rooms__west__frontier__seed0", f"{target}.error.json"]
+
+
+def test_sigterm_stops_a_sweep_like_ctrl_c_and_leaves_sweep_json_consistent(tmp_path):
+    import signal
+
+    spec = tiny_spec(tmp_path, planners=["symbolic"], max_time=20)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "symexp_cli", "-q", "sweep", str(spec), "-o", str(out),
+                             "--workers", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + WAIT_S
+    pids = set()
+    while not pids:
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        if (out / "episodes").is_dir():
+            pids = {int(p.name.rsplit("-", 1)[1]) for p in (out / "episodes").glob(".tmp-*")}
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=WAIT_S)
+    assert proc.returncode == 130, stderr
+    assert b"Traceback" not in stderr
+    data = json.loads((out / "sweep.json").read_text())
+    assert data["finished"] is not None
+    assert data["counts"]["done"] + data["counts"]["pending"] + data["counts"]["failed"] == 2
+    assert not list((out / "episodes").glob(".tmp-*"))
+    for pid in pids:  # the pool's workers were stopped, not orphaned
+        assert not Path(f"/proc/{pid}").exists() or Path(f"/proc/{pid}/stat").read_text().split()[2] == "Z"
+
+
+@pytest.mark.parametrize("address", ["tcp://", "localhost:8786", "tcp://host:0", "http://h:1"])
+def test_a_malformed_scheduler_fails_at_once(tmp_path, address):
+    t0 = time.monotonic()
+    result = run("sweep", tiny_spec(tmp_path), "-o", tmp_path / "out", "--scheduler", address)
+    assert result.exit_code == 2 and "--scheduler" in result.stderr
+    assert time.monotonic() - t0 < 5
+    assert not (tmp_path / "out").exists()
+
+
+def test_local_workers_share_the_memory_budget(monkeypatch):
+    from symexp_cli import budget
+    from symexp_cli.sweep import _worker_environment
+
+    monkeypatch.delenv("SYMEXP_MAX_MEMORY", raising=False)
+    monkeypatch.setattr(budget, "_LIMIT", 8 * 1024 ** 3)
+    with _worker_environment(4):
+        assert os.environ["SYMEXP_MAX_MEMORY"] == str(2 * 1024 ** 3)
+        assert budget.parse_size(os.environ["SYMEXP_MAX_MEMORY"]) == 2 * 1024 ** 3
+    assert "SYMEXP_MAX_MEMORY" not in os.environ
+
+
+# --------------------------------------------------------------------------- a Dask cluster over TLS
+def _make_certificates(folder: Path) -> dict:
+    """A CA and one certificate for 127.0.0.1 signed by it (openssl), shared by scheduler, worker and client."""
+    def ssl(*args):
+        subprocess.run(["openssl", *args], cwd=folder, check=True, capture_output=True)
+
+    ssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1", "-subj", "/CN=symexp-test-ca",
+        "-keyout", "ca-key.pem", "-out", "ca.pem")
+    ssl("req", "-newkey", "rsa:2048", "-nodes", "-subj", "/CN=127.0.0.1", "-keyout", "key.pem", "-out", "req.pem")
+    (folder / "ext.cnf").write_text("subjectAltName = IP:127.0.0.1\n"
+                                    "extendedKeyUsage = serverAuth, clientAuth\n")
+    ssl("x509", "-req", "-in", "req.pem", "-CA", "ca.pem", "-CAkey", "ca-key.pem", "-CAcreateserial", "-days", "1",
+        "-extfile", "ext.cnf", "-out", "cert.pem")
+    return {"ca_file": "ca.pem", "cert": "cert.pem", "key": "key.pem"}
+
+
+def test_a_sweep_runs_on_a_tls_cluster_with_a_security_file(tmp_path):
+    pytest.importorskip("distributed")
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl not found")
+    files = _make_certificates(tmp_path)
+    (tmp_path / "security.yaml").write_text(yaml.safe_dump(files))
+    tls = ["--tls-ca-file", str(tmp_path / "ca.pem"), "--tls-cert", str(tmp_path / "cert.pem"),
+           "--tls-key", str(tmp_path / "key.pem")]
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
+    scheduler_file = tmp_path / "scheduler.json"
+    procs = []
+    try:
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                                       "--port", "0", "--protocol", "tls", "--no-dashboard", "--scheduler-file",
+                                       str(scheduler_file), *tls], cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL, start_new_session=True))
+        _wait_for(lambda: scheduler_file.is_file() and scheduler_file.stat().st_size > 0, "scheduler file", procs)
+        address = json.loads(scheduler_file.read_text())["address"]
+        assert address.startswith("tls://")
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--host",
+                                       "127.0.0.1", "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                                       "--death-timeout", "60", "--local-directory", str(tmp_path / "w"), *tls],
+                                      cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                      start_new_session=True))
+        spec = tiny_spec(tmp_path, planners=["frontier"])
+        result = run("sweep", spec, "-o", tmp_path / "out", "--scheduler", address, "--security",
+                     tmp_path / "security.yaml", "--json")
+        assert result.exit_code == 0, result.output
+        assert json.loads(result.stdout)["ran"] == 2
+        refused = run("sweep", spec, "-o", tmp_path / "out2", "--scheduler", address.replace("tls://", "tcp://"))
+        assert refused.exit_code == 2 and "cannot connect" in refused.stderr  # plain tcp:// is not let in
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=15)

@@ -13,7 +13,7 @@ import click
 
 from .. import __version__
 from ..errors import InputError, SymexpFailure
-from .common import set_verbosity
+from .common import set_verbosity, verbosity
 
 
 class _SymexpGroup(click.Group):
@@ -31,13 +31,38 @@ class _SymexpGroup(click.Group):
         except KeyboardInterrupt:
             click.echo("symexp: interrupted", err=True)
             sys.exit(130)
+        except click.UsageError as exc:  # one line, like every other error (the usage is in --help)
+            command = f" {exc.ctx.info_name}" if exc.ctx is not None and exc.ctx.parent is not None else ""
+            click.echo(f"symexp: error: {exc.format_message()} (see symexp{command} --help)", err=True)
+            sys.exit(2)
+        except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort):
+            raise
+        except OSError as exc:  # an output that cannot be written: a bad destination (2) or the disk (1)
+            where = f"{exc.filename}: " if exc.filename else ""
+            click.echo(f"symexp: error: {where}{exc.strerror or exc}", err=True)
+            if verbosity() > 0:
+                raise
+            sys.exit(2 if isinstance(exc, (PermissionError, IsADirectoryError, NotADirectoryError,
+                                           FileNotFoundError, FileExistsError)) else 1)
+        except MemoryError:
+            click.echo("symexp: failed: out of memory (lower --max-memory to refuse such jobs up front)", err=True)
+            sys.exit(1)
+        except Exception as exc:  # a bug: one line unless -v, which shows the traceback
+            if verbosity() > 0:
+                raise
+            click.echo(f"symexp: internal error: {type(exc).__name__}: {exc} (rerun with -v for the traceback)",
+                       err=True)
+            sys.exit(1)
 
 
 @click.group(cls=_SymexpGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="symexp")
 @click.option("-v", "--verbose", count=True, help="More log output on stderr (repeatable).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress or log output; errors only.")
-def main(verbose: int, quiet: bool) -> None:
+@click.option("--max-memory", metavar="SIZE", envvar="SYMEXP_MAX_MEMORY",
+              help="Memory budget (e.g. 2G): jobs estimated to need more are refused up front (exit 2). "
+                   "Default: half of the physical memory, at most 80 % of ulimit -v.")
+def main(verbose: int, quiet: bool, max_memory) -> None:
     """Safe multi-robot exploration with symbolic control.
 
     Every stage reads and writes files, so stages compose in shell pipelines:
@@ -49,6 +74,9 @@ def main(verbose: int, quiet: bool) -> None:
       $ symexp verify R2.npz --map map.npz
     """
     set_verbosity(-1 if quiet else verbose)
+    from .. import budget
+
+    budget.set_limit(None if max_memory is None else budget.parse_size(max_memory))
 
 
 _COMMAND_MODULES = ("maps_cmd", "synth_cmd", "targets_cmd", "compose_cmd", "simulate_cmd", "sweep_cmd")
