@@ -199,7 +199,7 @@ def test_cli_compose_then_verify(tmp_path):
                                       "--target", f"{x0},{x1},{y0},{y1}", "-o", str(ctrl / f"{rid}.npz")])
         assert result.exit_code == 0, result.output
     joint = tmp_path / "joint.npz"
-    result = runner.invoke(main, ["compose", str(ctrl / "R2.npz"), str(ctrl / "R1.npz"), "--team", str(team_path),
+    result = runner.invoke(main, ["compose", "--coordination", "paper", str(ctrl / "R2.npz"), str(ctrl / "R1.npz"), "--team", str(team_path),
                                   "--poses", str(poses_path), "--map", str(map_path), "-o", str(joint), "--json"])
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout.strip().splitlines()[-1])
@@ -215,14 +215,14 @@ def test_cli_compose_then_verify(tmp_path):
     result = runner.invoke(main, ["verify", str(joint), "--map", str(map_path), "--team", str(strict)])
     assert result.exit_code == 1 and "symexp: failed" in result.output
     # no controller for a robot: bad usage, exit 2
-    result = runner.invoke(main, ["compose", str(ctrl / "R1.npz"), "--team", str(team_path), "--poses",
+    result = runner.invoke(main, ["compose", "--coordination", "paper", str(ctrl / "R1.npz"), "--team", str(team_path), "--poses",
                                   str(poses_path), "-o", str(tmp_path / "x.npz")])
     assert result.exit_code == 2 and "no controller for robot" in result.output
     # a pose outside a controller's domain: exit 1, nothing written
     far = tmp_path / "far.json"
     far.write_text(json.dumps({"R1": [2.6, 1.5, 0.0], "R2": [1.75, 2.0]}))  # R2 inside a block
     out = tmp_path / "y.npz"
-    result = runner.invoke(main, ["compose", str(ctrl / "R1.npz"), str(ctrl / "R2.npz"), "--team", str(team_path),
+    result = runner.invoke(main, ["compose", "--coordination", "paper", str(ctrl / "R1.npz"), str(ctrl / "R2.npz"), "--team", str(team_path),
                                   "--poses", str(far), "--map", str(map_path), "-o", str(out)])
     assert result.exit_code == 1 and not out.exists()
 
