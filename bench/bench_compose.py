@@ -7,7 +7,8 @@ The paper's robots (R1 unicycle at eta 0.05, R2/R3 omni at 0.1), d_ij = r_i + r_
 * corridor_swap: R1 and R2 swap the ends of a straight 1.4 m x 6 m corridor (target <= 5 s);
 * corridor_three_crossing: the same while R3 comes down from a hall and crosses the corridor (<= 10 s);
 * three_in_a_row: maps/arena_rooms, three robots in a row 0.5 m apart (the paper sweep's "west" start),
-  targets that make them pass each other (<= 10 s);
+  going north side by side (<= 10 s). The starts sit 5 cm off the 0.1 m cell boundaries: a
+  start exactly on one may round to either cell, and two cells 0.3 m apart cannot be certified d_ij apart;
 * two_crossing, three_far: maps/arena_blocks, a crossing and three robots far apart.
 
 Every composed file is re-checked by `symexp verify --team`. Writes bench/results/compose.json.
@@ -39,9 +40,9 @@ CASES = [
                                                                 "R2": ((0.5, 0.9, 0.7, 1.1), (5.8, 0.9)),
                                                                 "R3": ((3.0, 3.3, 0.3, 0.6), (3.2, 2.9))},
      "target_s": 10.0, "target_mb": 2048},
-    {"name": "three_in_a_row", "map": ROOMS, "robots": {"R1": ((1.35, 1.65, 1.35, 1.65), (0.5, 0.5, 0.0)),
-                                                        "R2": ((0.35, 0.65, 1.35, 1.65), (1.0, 0.5)),
-                                                        "R3": ((0.35, 0.65, 0.35, 0.65), (1.5, 0.5))},
+    {"name": "three_in_a_row", "map": ROOMS, "robots": {"R1": ((0.35, 0.65, 1.85, 2.15), (0.45, 0.5, 0.0)),
+                                                        "R2": ((0.85, 1.15, 1.85, 2.15), (0.95, 0.5)),
+                                                        "R3": ((1.35, 1.65, 1.85, 2.15), (1.45, 0.5))},
      "target_s": 10.0, "target_mb": 2048},
     {"name": "two_crossing", "map": BLOCKS, "robots": {"R1": ((5.0, 5.6, 0.4, 1.0), (2.6, 1.5, 0.0)),
                                                        "R2": ((4.85, 5.15, 4.0, 4.3), (4.5, 0.5))},
