@@ -1,29 +1,37 @@
 # symexp: the two set-up commands of the README are `make demo` (main job) and `make test` (test suite).
+# Both create and use the project's own virtual environment .venv/ (python3 -m venv), so they work with a
+# distribution python3 ("externally managed", Debian/Ubuntu: apt install python3-venv), pyenv or conda.
 PYTHON ?= python3
-PIP ?= $(PYTHON) -m pip
+VENV ?= .venv
+VPY := $(VENV)/bin/python
 export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
 export MPLCONFIGDIR ?= $(CURDIR)/.numba_cache/mpl
 OUT ?= out
-SYMEXP ?= $(PYTHON) -m symexp_cli
+SYMEXP ?= $(VPY) -m symexp_cli
 
 .PHONY: install test bench demo clean
 
-.install.stamp: pyproject.toml
-	$(PIP) install -q -e '.[test,plot,cluster]'
+$(VPY):
+	$(PYTHON) -m venv $(VENV) || { echo "make: '$(PYTHON) -m venv' failed: install venv (Debian/Ubuntu: apt install python3-venv) or set PYTHON=/path/to/python3.10+" >&2; exit 1; }
+
+$(VENV)/.install.stamp: pyproject.toml | $(VPY)
+	$(VPY) -m pip install -q --upgrade pip
+	$(VPY) -m pip install -q -e '.[test,plot,cluster]'
 	@touch $@
 
-install: .install.stamp
+install: $(VENV)/.install.stamp
 
-test: .install.stamp
-	$(PYTHON) -m pytest -q
+test: $(VENV)/.install.stamp
+	$(VPY) -m pytest -q
 
-bench: .install.stamp
-	for b in bench/bench_*.py; do $(PYTHON) $$b || exit 1; done
+bench: $(VENV)/.install.stamp
+	for b in bench/bench_*.py; do $(VPY) $$b || exit 1; done
 
-demo: .install.stamp
-	$(SYMEXP) simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/paper3.yaml --planner symbolic \
+demo: $(VENV)/.install.stamp
+	$(SYMEXP) simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/demo3.yaml --planner symbolic \
 		--seed 0 -o $(OUT)/episode --overwrite --json
+	$(SYMEXP) animate $(OUT)/episode -o $(OUT)/episode/episode.gif
 	$(SYMEXP) report $(OUT)/episode -o $(OUT)/report
 
 clean:
-	rm -rf $(OUT) .install.stamp .numba_cache .pytest_cache
+	rm -rf $(OUT) .install.stamp $(VENV)/.install.stamp .numba_cache .pytest_cache
