@@ -20,7 +20,9 @@ Outputs (all written atomically, ``fileio``)::
 
 Labels: an episode of a sweep takes its map, start set, planner and seed from ``sweep.json``; a lone episode
 folder from its name when it has the sweep's form ``<map>__<startset>__<planner>__seed<N>``, else from its
-``episode.json`` (the world file's stem, ``team`` or the starts file's stem, planner, seed).
+``episode.json`` (its ``inputs.name``, else ``names.arena_name`` of the world file, ``team`` or the starts
+file's stem, planner, seed). Episodes with the same arena name but different world digests are never averaged
+together: their arena label gets the digest's first 8 characters (``map@1a2b3c4d``).
 
 Exploration time is the simulated time of the episode. Planning does not advance simulated time, so, as in
 the paper ("we ignore the controller synthesis time"), synthesis wall time is not part of it.
@@ -49,7 +51,9 @@ IDENTITY_COLUMNS = ("name", "map", "start_set", "planner", "seed")
 # Columns that measure wall-clock time: they differ between two runs of the same episode.
 WALL_TIME_COLUMNS = ("synthesis_s_total", "synthesis_s_max", "planning_s_total", "wall_s", "planning_wall_s")
 HEADLINE_METRICS = ("exploration_time_s", "explored_fraction", "robot_robot_collisions",
-                    "robot_obstacle_collisions", "min_clearance_m", "min_separation_m", "rounds")
+                    "robot_obstacle_collisions", "min_clearance_m", "min_separation_m", "rounds", "T90_s", "T99_s",
+                    "path_length_total_m", "overlap_rate")
+ANIMATIONS = ("episode.gif", "episode.mp4")  # ``symexp animate`` outputs the report links when present
 PLANNER_COLOURS = {"symbolic": "#2ca02c", "frontier": "#1f77b4", "rrt": "#ff7f0e"}
 _FALLBACK_COLOURS = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf", "#d62728")
 THUMBNAIL_SIDE = 320
@@ -100,9 +104,28 @@ def _labels_from_episode(folder: Path, episode: dict) -> tuple:
     match = EPISODE_NAME.match(folder.name)
     if match and match["planner"] == planner and int(match["seed"]) == seed:
         return match["map"], match["start_set"], planner, seed
+    from .names import arena_name
+
     world = (inputs.get("world") or {}).get("path")
     starts_path = inputs.get("starts_path")
-    return (Path(world).stem if world else "map", Path(starts_path).stem if starts_path else "team", planner, seed)
+    name = inputs.get("name") or arena_name(world)
+    return (str(name), Path(starts_path).stem if starts_path else "team", planner, seed)
+
+
+def _separate_maps(records: list) -> list:
+    """Relabel records whose arena name is shared by different worlds (by digest) as ``name@digest8``."""
+    from dataclasses import replace
+
+    digests: dict = {}
+    for r in records:
+        digests.setdefault(r.map, set()).add(((r.episode.get("inputs") or {}).get("world") or {}).get("digest"))
+    out = []
+    for r in records:
+        if len(digests[r.map]) > 1:
+            digest = ((r.episode.get("inputs") or {}).get("world") or {}).get("digest") or "unknown"
+            r = replace(r, map=f"{r.map}@{str(digest)[:8]}")
+        out.append(r)
+    return out
 
 
 def _sweep_entry(folder: Path):
@@ -164,7 +187,7 @@ def collect(paths) -> tuple[list[EpisodeRecord], list[MissingEpisode]]:
             add(p)
         else:
             raise InputError("neither an episode folder (no episode.json) nor a sweep folder (no sweep.json)", p)
-    return records, missing
+    return _separate_maps(records), missing
 
 
 def load_episodes(paths, require: bool = True) -> list[EpisodeRecord]:
@@ -191,6 +214,8 @@ def summary_row(rec: EpisodeRecord) -> dict:
     lengths = m.get("path_length_m")
     if isinstance(lengths, dict):
         row["path_length_m_total"] = round(sum(float(x) for x in lengths.values()), 6)
+        for rid, x in lengths.items():
+            row[f"path_length_m_{rid}"] = x
     synth = m.get("synthesis_s")
     if isinstance(synth, list):
         row["synthesis_s_total"] = round(sum(float(x) for x in synth), 6)
@@ -267,6 +292,15 @@ def group_stats(records) -> list[dict]:
             out.append({"metric": col, "map": map_name, "planner": planner, "n": len(values),
                         "mean": sum(values) / len(values), "min": min(values), "max": max(values)})
     return out
+
+
+def termination_counts(records) -> str:
+    """``"5 complete, 2 max_time"``: the episodes per termination, most frequent first."""
+    counts: dict = {}
+    for r in records:
+        t = str(r.metrics.get("termination"))
+        counts[t] = counts.get(t, 0) + 1
+    return ", ".join(f"{v} {k}" for k, v in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
 def _fmt(v) -> str:
@@ -585,14 +619,19 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
         used.add(stem)
         rel = f"episodes/{stem}.png"
         save(rel, png)
-        thumbs[id(r)] = (rel, png)
+        anim = next((r.folder / a for a in ANIMATIONS if (r.folder / a).is_file()), None)
+        anim_rel = None
+        if anim is not None:  # copied beside the thumbnail so the report folder is self-contained
+            anim_rel = f"episodes/{stem}{anim.suffix}"
+            save(anim_rel, anim.read_bytes())
+        thumbs[id(r)] = (rel, png, anim_rel)
 
     maps, planners = _ordered(records, "map"), _ordered(records, "planner")
     by = groups(records)
     blocks = []  # ("h1"|"h2"|"p", text) | ("img", rel, alt, png) | ("table", header, rows) | ("gallery", items)
     blocks.append(("h1", "symexp exploration report"))
     source_text = ", ".join(str(s) for s in sources) if sources else "the given folders"
-    blocks.append(("p", f"{len(records)} complete episode(s) on {len(maps)} arena(s) ({', '.join(maps)}) with "
+    blocks.append(("p", f"{len(records)} episode(s) ({termination_counts(records)}) on {len(maps)} arena(s) ({', '.join(maps)}) with "
                         f"{len(planners)} planner(s) ({', '.join(planners)}), from {source_text}. Exploration "
                         "time is simulated time; planning and synthesis wall time are not part of it, as in "
                         "the paper's comparison (section IV-B)."))
@@ -640,14 +679,14 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
         for r in records:
             if r.map != m or id(r) not in thumbs:
                 continue
-            rel, png = thumbs[id(r)]
+            rel, png, anim_rel = thumbs[id(r)]
             mt = r.metrics
             explored = 100 * float(mt.get("explored_fraction") or 0)
             caption = (f"{r.planner}, start {r.start_set}, seed {r.seed}: {mt.get('termination')} at "
                        f"{_fmt(mt.get('exploration_time_s'))} s, explored {_fmt(explored)} %, "
                        f"collisions {mt.get('robot_robot_collisions')} robot-robot / "
                        f"{mt.get('robot_obstacle_collisions')} robot-obstacle")
-            items.append((rel, r.name, caption, png))
+            items.append((rel, r.name, caption, png, anim_rel))
         if items:
             blocks.append(("h2", f"Episodes on {m}"))
             blocks.append(("gallery", items))
@@ -672,7 +711,8 @@ def _render_md(blocks) -> str:
         elif kind == "table":
             parts.append(_md_table(b[1], b[2]))
         elif kind == "gallery":
-            parts.append("\n\n".join(f"![{name}]({rel})  \n`{name}`: {caption}" for rel, name, caption, _ in b[1]))
+            parts.append("\n\n".join(f"![{name}]({rel})  \n`{name}`: {caption}"
+                                     + (f" [animation]({anim})" if anim else "") for rel, name, caption, _, anim in b[1]))
     return "\n\n".join(parts) + "\n"
 
 
@@ -694,8 +734,9 @@ def _render_html(blocks) -> str:
             parts.append(_html_table(b[1], b[2]))
         elif kind == "gallery":
             figs = "".join(f"<figure><img alt=\"{html.escape(name)}\" width=\"320\" src=\"{_data_uri(png)}\">"
-                           f"<figcaption><code>{html.escape(name)}</code><br>{html.escape(caption)}</figcaption>"
-                           f"</figure>" for _rel, name, caption, png in b[1])
+                           f"<figcaption><code>{html.escape(name)}</code><br>{html.escape(caption)}"
+                           + (f" <a href=\"{html.escape(anim)}\">animation</a>" if anim else "")
+                           + "</figcaption></figure>" for _rel, name, caption, png, anim in b[1])
             parts.append(f"<div class=\"gallery\">{figs}</div>")
     parts.append("</body></html>\n")
     return "\n".join(parts)

@@ -109,6 +109,7 @@ import numpy as np
 
 from .errors import InputError
 from .maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap, merge_maps
+from .names import arena_name
 from .sensing import obstacle_mask, scan
 
 # Modules that register planners when imported (``get_planner`` imports them lazily). The symbolic planner's
@@ -546,7 +547,8 @@ def _versions() -> dict:
 def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 0,
                 max_time: float = DEFAULT_MAX_TIME_S, starts: dict | None = None, world_path=None,
                 starts_path=None, stall_limit: float = DEFAULT_STALL_LIMIT_S, planner_name: str | None = None,
-                progress: Callable[[dict], None] | None = None, disturbance: str = "uniform") -> dict:
+                progress: Callable[[dict], None] | None = None, disturbance: str = "uniform",
+                name: str | None = None) -> dict:
     """Run one closed-loop exploration episode and write its folder; returns the ``episode.json`` content.
 
     ``world``: the true map (unknown cells count as obstacles); ``team``: a ``team.Team``; ``planner``: a
@@ -556,7 +558,9 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     ("complete"), at ``max_time`` simulated seconds ("max_time") or when for ``stall_limit`` seconds no robot
     got ``STALL_MOVE_M`` away from where it was and the merged map did not grow ("stalled").
     ``disturbance``: ``uniform`` (within the bound) or ``extreme`` (every component at its bound, random sign).
-    ``progress(status)`` is called after every step with ``{"t", "step", "round", "explored_fraction"}``.
+    ``progress(status)`` is called after every step with ``{"t", "step", "round", "explored_fraction"}``
+    (and ``"status"``, the planner's info string of that step, when it gives one). ``name``: the arena's
+    name in episode.json (default: ``maps.arena_name`` of ``world_path``).
     """
     wall0 = time.perf_counter()
     episode_dir = Path(episode_dir)
@@ -584,6 +588,9 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     reachable = _reachable_free(world, sim.poses)
     n_reachable = int(reachable.sum())
     cell_area = world.resolution ** 2
+    from .metrics import ExploreBenchTracker
+
+    bench = ExploreBenchTracker(reachable)
 
     rec = _Recorder(sim.ids, tau)
     clear0, sep0, sep_inf0 = sim.snapshot_monitor()
@@ -614,6 +621,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
             last_progress = step
             anchor = sim.poses[:, :2].copy()
         known_before = max(known, known_before)
+        bench.update(t, merged.occ)
         if step % coverage_every == 0:
             rec.coverage.append([round(t, 9), round(fraction, 6)])
         if step >= max_steps:
@@ -660,7 +668,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         if progress is not None:
             progress({"t": step * tau, "step": step, "round": rec.current_round,
                       "explored_fraction": np.count_nonzero(true_free & (np.asarray(merged.occ) == FREE))
-                      / max(1, n_true_free)})
+                      / max(1, n_true_free), "status": (info or {}).get("status")})
 
     t_end = step * tau
     rec.trajectory(t_end, sim.poses, [np.zeros(r.model.m) for r in sim.robots], sim.robots)
@@ -690,9 +698,11 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         "planning_s": [round(r["planning_s"], 6) for r in rec.rounds.values()],
         "termination": termination,
     }
+    metrics.update(bench.result(sim.own_maps, sim.ids, metrics["path_length_m"]))
     episode = {
         "format": EPISODE_FORMAT,
         "inputs": {
+            "name": name or arena_name(world_path),
             "world": {"path": None if world_path is None else str(world_path), "digest": world.digest,
                       "shape": list(world.shape), "resolution": world.resolution, "origin": list(world.origin),
                       "true_free_cells": n_true_free, "reachable_free_cells": n_reachable},
@@ -822,9 +832,46 @@ ROBOT_COLOURS_BGR = [(40, 40, 220), (200, 120, 20), (30, 160, 30), (160, 40, 160
 
 def render_episode(world: OccupancyMap, merged: OccupancyMap, trails, radii, targets: dict, collisions, ids,
                    max_side: int = 900) -> np.ndarray:
-    """The episode picture, BGR ``uint8`` (top row = highest y): the true map in greys (occupied dark, free
-    light, unknown mid), explored free area tinted blue, each robot's trajectory in its colour with a disc
-    at its final pose, the last targets as boxes, collisions as red (obstacle) or magenta (robot) crosses."""
+    """The episode picture, BGR ``uint8``: the true map (obstacles not yet seen light grey), the explored free
+    area light blue, what the team knows as occupied black, the merged map's frontier cells, each robot's
+    trajectory in its colour from its start (circle) to its footprint at the end, its last target box,
+    collisions as crosses; axes in metres, a scale bar and a legend, cropped to the known area plus a
+    margin (``pictures``). Without matplotlib: the plain OpenCV picture (``render_episode_cv2``)."""
+    from . import pictures
+
+    if not pictures.have_matplotlib():
+        return render_episode_cv2(world, merged, trails, radii, targets, collisions, ids, max_side)
+    from .targets import frontier_cells
+
+    res, origin = world.resolution, world.origin
+    extent = pictures.crop_extent(merged.occ, res, origin)
+    fig, ax = pictures.figure(extent, max_side_in=max_side / 110)
+    pictures.draw_map(ax, pictures.map_rgb(merged.occ, world.occ), res, origin, extent)
+    pictures.draw_frontiers(ax, frontier_cells(np.asarray(merged.occ)), res, origin)
+    for i, trail in enumerate(trails):
+        colour = pictures.ROBOT_COLOURS[i % len(pictures.ROBOT_COLOURS)]
+        trail = np.asarray(trail)
+        if len(trail) == 0:
+            continue
+        ax.plot(trail[:, 0], trail[:, 1], color=colour, lw=1.2, label=f"{ids[i]} trajectory")
+        ax.plot(trail[0, 0], trail[0, 1], "o", mfc="none", mec=colour, ms=6, label="_start")
+        pictures.draw_robot(ax, trail[-1], float(radii[i]), colour, label=f"{ids[i]} at the end")
+        box = targets.get(ids[i]) if targets else None
+        if box is not None and len(box) == 4:
+            pictures.draw_box(ax, box, colour, label=f"{ids[i]} last target", ls="--")
+    for xy, kind in collisions:
+        ax.plot(xy[0], xy[1], "x", color="red" if kind == "obstacle" else "magenta", ms=8, mew=2,
+                label=f"collision ({kind})")
+    pictures.legend(ax)
+    return pictures.to_bgr(fig)
+
+
+def render_episode_cv2(world: OccupancyMap, merged: OccupancyMap, trails, radii, targets: dict, collisions, ids,
+                       max_side: int = 900) -> np.ndarray:
+    """The episode picture without matplotlib, BGR ``uint8`` (top row = highest y), cropped to the known area
+    plus a margin: the true map in greys (occupied dark, free light, unknown mid), explored free area tinted
+    blue, each robot's trajectory in its colour with a disc at its final pose, the last targets as boxes,
+    collisions as red (obstacle) or magenta (robot) crosses. No axes (the matplotlib picture has them)."""
     import cv2
 
     rows, cols = world.shape
@@ -868,4 +915,9 @@ def render_episode(world: OccupancyMap, merged: OccupancyMap, trails, radii, tar
         c = tuple(int(v) for v in np.round(px(np.asarray(xy))))
         colour = (0, 0, 255) if kind == "obstacle" else (255, 0, 255)
         cv2.drawMarker(img, c, colour, cv2.MARKER_TILTED_CROSS, max(6, scale * 2), 2)
-    return img
+    from .pictures import crop_extent
+
+    x0, x1, y0, y1 = crop_extent(merged.occ, res, world.origin)
+    c0, c1 = int(round((x0 - ox) / res)) * scale, int(round((x1 - ox) / res)) * scale
+    r0, r1 = int(round(rows - (y1 - oy) / res)) * scale, int(round(rows - (y0 - oy) / res)) * scale
+    return np.ascontiguousarray(img[max(0, r0):r1, max(0, c0):c1])

@@ -16,7 +16,7 @@ Sweep spec
     seeds: [0]                          # a list of seeds >= 0, or a count N meaning 0 .. N-1
     maps:
       - path: ../../maps/arena_rooms/arena_rooms.yaml
-        name: arena_rooms               # optional, default: the file's stem
+        name: arena_rooms               # optional, default: the file's stem (its folder for map.yaml)
         starts:                         # start sets: explicit poses per robot id ...
           - {name: west, poses: {R1: [0.5, 0.5, 0.0], R2: [1.0, 0.5], R3: [1.5, 0.5]}}
           - {name: r, random: 3, seed: 7}   # ... or N random ones: r1, r2, r3 (same seed, same poses)
@@ -284,7 +284,9 @@ def load_sweep_spec(path) -> SweepSpec:
         if "path" not in entry:
             raise InputError("missing key", path, f"{key}.path")
         map_path = _resolve(entry["path"], base, path, f"{key}.path")
-        name = _check_name(entry.get("name", map_path.stem), path, f"{key}.name")
+        from .names import arena_name
+
+        name = _check_name(entry.get("name", arena_name(map_path)), path, f"{key}.name")
         if name in {m.name for m in maps}:
             raise InputError(f"duplicate map name {name!r} (give each map a distinct name)", path, f"{key}.name")
         try:
@@ -526,7 +528,7 @@ def run_episode_task(task: dict, episodes_dir: str) -> dict:
         starts = {rid: np.asarray(p, dtype=float) for rid, p in task["starts"].items()}
         run_episode(world, team, planner, tmp, seed=int(task["seed"]), max_time=float(task["max_time"]),
                     starts=starts, world_path=task["world"], starts_path=task.get("spec"),
-                    stall_limit=float(task["stall_limit"]), planner_name=task["planner"])
+                    stall_limit=float(task["stall_limit"]), planner_name=task["planner"], name=task["map"])
         _move_into_place(tmp, final, token)
         result["status"] = "done"
         numba = sys.modules.get("numba")

@@ -458,6 +458,42 @@ _BROWN, _GREEN, _RED = (30, 70, 140), (40, 170, 40), (40, 40, 220)
 
 def render_targets(occ_map, result: SFTDResult, poses: dict | None = None, radii: dict | None = None,
                    max_side: int = 1600) -> np.ndarray:
+    """The targets picture, BGR ``uint8``: the map (free white, occupied black, unknown grey) with each
+    robot's submap tinted, frontier cells, every target's ``T`` (brown), ``S`` (green) and ``F`` (red) boxes
+    as in the paper's Fig. 1 (rank 1 solid and thicker, the others dashed) and the robots' footprints; axes in
+    metres, a scale bar and a legend, cropped to the known area plus a margin (``pictures``). Without
+    matplotlib: the plain OpenCV picture (``render_targets_cv2``)."""
+    from . import pictures
+
+    if not pictures.have_matplotlib():
+        return render_targets_cv2(occ_map, result, poses, radii, max_side)
+    res, origin = occ_map.resolution, occ_map.origin
+    img = pictures.map_rgb(occ_map.occ)
+    for k in range(len(result.ids)):
+        tint = np.asarray(_TINTS[k % len(_TINTS)][::-1], dtype=float) / 255.0
+        mask = result.owner == k
+        img[mask] = 0.75 * img[mask] + 0.25 * tint
+    extent = pictures.crop_extent(occ_map.occ, res, origin)
+    fig, ax = pictures.figure(extent, max_side_in=min(9.0, max_side / 110))
+    pictures.draw_map(ax, img, res, origin, extent)
+    pictures.draw_frontiers(ax, result.frontier, res, origin)
+    for k, rid in enumerate(result.ids):
+        colour = pictures.ROBOT_COLOURS[k % len(pictures.ROBOT_COLOURS)]
+        for t in reversed(result.targets[rid]):
+            best = t.rank == 1
+            for w in ("F", "S", "T"):
+                pictures.draw_box(ax, getattr(t, w), pictures.WINDOW_COLOURS[w], lw=1.8 if best else 0.8,
+                                  ls="-" if best else "--", label=f"{w} window")
+            ax.annotate(f"{rid}.{t.rank}", (t.T[0, 0], t.T[1, 1]), fontsize=7, color=colour)
+        if poses is not None and rid in poses:
+            pictures.draw_robot(ax, [float(v) for v in poses[rid][:3]], (radii or {}).get(rid, 0.1), colour,
+                                label=f"robot {rid}")
+    pictures.legend(ax)
+    return pictures.to_bgr(fig)
+
+
+def render_targets_cv2(occ_map, result: SFTDResult, poses: dict | None = None, radii: dict | None = None,
+                       max_side: int = 1600) -> np.ndarray:
     """A BGR ``uint8`` picture ``(rows * s, cols * s, 3)`` of the map (north up) with each robot's submap
     tinted, frontier cells dark, and every target's ``F`` (red), ``S`` (green) and ``T`` (brown) boxes as in
     the paper's Fig. 1 (rank 1 drawn thicker); ``poses`` (id -> pose) and ``radii`` (id -> m) draw the

@@ -1,11 +1,11 @@
 # make demo: configs/teams/paper3.yaml with the TurtleBot3 LDS-01 lidar (3.5 m range, configs/robots/lds01/).
 # The paper's team (section IV-A): R1 differential drive, R2 and R3 omnidirectional, TurtleBot3-size.
-# Start poses [x, y, theta] (m, m, rad) lie in the three rooms of maps/arena_rooms/arena_rooms.yaml:
-# R1 in the west room, R2 in the south-east room, R3 in the north-east room.
+# All three start in the west room of maps/arena_rooms/arena_rooms.yaml (poses [x, y, theta] in m, m, rad),
+# so the team must drive through the doorways to see the two east rooms.
 robots:
-  - {id: R1, robot: ../robots/lds01/r1_unicycle.yaml, start: [1.0, 1.0, 0.0]}
-  - {id: R2, robot: ../robots/lds01/r2_omni.yaml, start: [3.0, 1.0]}
-  - {id: R3, robot: ../robots/lds01/r3_omni.yaml, start: [3.0, 3.0]}
+  - {id: R1, robot: ../robots/lds01/r1_unicycle.yaml, start: [0.5, 1.0, 0.0]}
+  - {id: R2, robot: ../robots/lds01/r2_omni.yaml, start: [1.5, 0.5]}
+  - {id: R3, robot: ../robots/lds01/r3_omni.yaml, start: [1.5, 3.5]}
 distance:
   d_margin: 0.1            # m: d_ij = r_i + r_j + d_margin (0.326 m for two TurtleBot3-size robots)
   overrides: {}            # explicit d_ij per pair, e.g. {R1-R2: 0.5}; each must be >= r_i + r_j

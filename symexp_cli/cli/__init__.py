@@ -13,7 +13,7 @@ import click
 
 from .. import __version__
 from ..errors import InputError, SymexpFailure
-from .common import set_verbosity
+from .common import verbosity_options
 
 
 class _SymexpGroup(click.Group):
@@ -35,23 +35,26 @@ class _SymexpGroup(click.Group):
 
 @click.group(cls=_SymexpGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="symexp")
-@click.option("-v", "--verbose", count=True, help="More log output on stderr (repeatable).")
-@click.option("-q", "--quiet", is_flag=True, help="No progress or log output; errors only.")
-def main(verbose: int, quiet: bool) -> None:
+def main() -> None:
     """Safe multi-robot exploration with symbolic control.
 
     Every stage reads and writes files, so stages compose in shell pipelines:
 
     \b
-      $ symexp ingest maps/arena_a/arena.yaml -o map.npz
+      $ symexp ingest maps/arena_rooms/partial.yaml -o map.npz
       $ symexp targets map.npz --team configs/teams/paper3.yaml -o targets.json
       $ symexp synth map.npz --robot configs/robots/r2_omni.yaml --targets targets.json --id R2 -o R2.npz
       $ symexp verify R2.npz --map map.npz
+
+    -v (more) and -q (errors only) may be given before or after the subcommand.
     """
-    set_verbosity(-1 if quiet else verbose)
 
 
-_COMMAND_MODULES = ("maps_cmd", "synth_cmd", "targets_cmd", "compose_cmd", "simulate_cmd", "sweep_cmd")
+main.params.extend(verbosity_options())
+
+
+_COMMAND_MODULES = ("maps_cmd", "synth_cmd", "targets_cmd", "compose_cmd", "simulate_cmd", "sweep_cmd",
+                    "animate_cmd")
 
 
 def _register() -> None:
@@ -60,6 +63,8 @@ def _register() -> None:
     for name in _COMMAND_MODULES:
         module = importlib.import_module(f"{__name__}.{name}")
         for command in module.COMMANDS:
+            # -v/-q after the subcommand too: they add to the same context verbosity as before it.
+            command.params.extend(verbosity_options())
             main.add_command(command)
 
 

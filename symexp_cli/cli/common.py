@@ -8,17 +8,44 @@ import sys
 
 import click
 
-_VERBOSITY = 0
+_META_VERBOSE = "symexp.verbose"
+_META_QUIET = "symexp.quiet"
 
 
-def set_verbosity(level: int) -> None:
-    global _VERBOSITY
-    _VERBOSITY = level
+def verbosity() -> int:
+    """The verbosity of the running command, kept in the root click context: -1 under ``-q`` (given before
+    or after the subcommand), else the number of ``-v``. 0 outside a command (library use, workers)."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is None:
+        return 0
+    meta = ctx.find_root().meta
+    return -1 if meta.get(_META_QUIET) else int(meta.get(_META_VERBOSE, 0))
+
+
+def _add_verbose(ctx, _param, value) -> None:
+    if value:
+        meta = ctx.find_root().meta
+        meta[_META_VERBOSE] = meta.get(_META_VERBOSE, 0) + int(value)
+
+
+def _add_quiet(ctx, _param, value) -> None:
+    if value:
+        ctx.find_root().meta[_META_QUIET] = True
+
+
+def verbosity_options():
+    """``-v``/``-q`` as options that add to the context's verbosity (on the group and on every subcommand)."""
+    return [
+        click.Option(["-v", "--verbose"], count=True, expose_value=False, callback=_add_verbose,
+                     help="More log output on stderr (repeatable)."),
+        click.Option(["-q", "--quiet"], is_flag=True, expose_value=False, callback=_add_quiet,
+                     help="No progress or log output; errors only."),
+    ]
 
 
 def log(message: str, level: int = 0) -> None:
     """Log to stderr unless ``-q`` (level 0 = normal, 1 = ``-v``)."""
-    if _VERBOSITY >= level:
+    if verbosity() >= level:
         click.echo(message, err=True)
 
 
@@ -34,7 +61,7 @@ def progress(length: int, label: str):
 
     Yields a callable ``advance(n=1)``.
     """
-    if _VERBOSITY < 0 or not sys.stderr.isatty():
+    if verbosity() < 0 or not sys.stderr.isatty():
         yield lambda n=1: None
         return
     with click.progressbar(length=length, label=label, file=sys.stderr) as bar:
@@ -47,7 +74,7 @@ json_option = click.option("--json", "as_json", is_flag=True, help="Print a mach
 @contextlib.contextmanager
 def progress_callback(label: str):
     """A ``report(done, total)`` callback drawing a progress bar on stderr (terminal only, not under ``-q``)."""
-    if _VERBOSITY < 0 or not sys.stderr.isatty():
+    if verbosity() < 0 or not sys.stderr.isatty():
         yield None
         return
     state = {"bar": None, "done": 0}

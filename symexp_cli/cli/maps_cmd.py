@@ -61,13 +61,16 @@ def _summary_lines(path: str, s: dict) -> list[str]:
         f"free:       {100 * s['free_fraction']:.1f} % ({s['free_cells']} cells)",
         f"occupied:   {100 * s['occupied_fraction']:.1f} % ({s['occupied_cells']} cells)",
         f"unknown:    {100 * s['unknown_fraction']:.1f} % ({s['unknown_cells']} cells)",
+        f"free box:   " + ("none (no free cell)" if s.get("free_bbox_m") is None else
+                           "x [{:g}, {:g}] m, y [{:g}, {:g}] m (bounding box of the free cells)".format(
+                               *s["free_bbox_m"])),
         f"digest:     {s['digest']}",
     ]
 
 
 @click.command("ingest")
 @click.argument("map_path", metavar="MAP")
-@click.option("-o", "--output", metavar="MAP.npz", help="Write the normalized map (DESIGN section 2) here.")
+@click.option("-o", "--output", metavar="MAP.npz", help="Write the normalized map (map.npz) here.")
 @click.option(
     "--ros", "ros_output", metavar="OUT.yaml", help="Also write a ROS map (OUT.yaml + OUT.pgm, map_saver values)."
 )
@@ -81,9 +84,11 @@ def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, as_json):
     map back that loads to the identical grid. Give -o, --ros or both.
 
     \b
-      $ symexp ingest /opt/ros/maps/office.yaml -o map.npz --json | jq .digest
-      $ symexp ingest map.npz --ros for_nav2.yaml && ros2 run nav2_map_server map_server \\
-            --ros-args -p yaml_filename:=for_nav2.yaml
+      $ symexp ingest maps/aws_bookstore/map.yaml -o map.npz --json
+      $ symexp ingest map.npz --ros for_nav2.yaml
+
+    for_nav2.yaml loads in nav2 as it is: ros2 run nav2_map_server map_server --ros-args -p
+    yaml_filename:=for_nav2.yaml
     """
     if not output and not ros_output:
         raise click.UsageError("nothing to write: give -o MAP.npz and/or --ros OUT.yaml")
@@ -117,16 +122,19 @@ def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, as_json):
 @_ignore_yaw_option
 @json_option
 def info(map_path, threshold_rule, ignore_yaw, as_json):
-    """Print a map's size, resolution, origin, free/occupied/unknown fractions and digest.
+    """Print a map's size, resolution, origin, free/occupied/unknown fractions, the bounding box of its free
+    cells (where start poses can go) and its digest.
 
     \b
       $ symexp info maps/arena_blocks/arena_blocks.yaml
-      $ symexp info map.npz --json | jq '.unknown_fraction'
-      $ for m in maps/*/*.yaml; do symexp info "$m" --json; done | jq -s 'sort_by(.unknown_fraction)'
+      $ symexp info maps/arena_rooms/partial.yaml --json
+      $ for m in maps/*/*.yaml; do symexp info "$m" --json; done > maps.jsonl
     """
     from ..maps import map_summary
+    from ..starts import free_bounding_box
 
-    summary = map_summary(_load(map_path, threshold_rule, ignore_yaw))
+    m = _load(map_path, threshold_rule, ignore_yaw)
+    summary = {**map_summary(m), "free_bbox_m": free_bounding_box(m)}
     if as_json:
         emit_json({"map": map_path, **summary})
     else:
@@ -144,8 +152,8 @@ def merge(map_paths, output, threshold_rule, ignore_yaw, as_json):
     any says free, else unknown.
 
     \b
-      $ symexp merge rounds/003/map_R1.npz rounds/003/map_R2.npz -o merged.npz --json | jq .unknown_fraction
-      $ symexp merge a.yaml b.yaml -o merged.yaml   # a ROS map again
+      $ symexp merge maps/arena_rooms/partial.yaml maps/arena_rooms/arena_rooms.yaml -o merged.npz --json
+      $ symexp merge maps/arena_rooms/partial.yaml merged.npz -o merged.yaml   # a ROS map again
     """
     from ..maps import map_summary, merge_maps
 

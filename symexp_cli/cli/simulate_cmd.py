@@ -18,38 +18,53 @@ PLANNER_CHOICES = ("symbolic", "frontier", "rrt")
 @click.option("--max-time", default=1800.0, show_default=True, type=float, help="Simulated seconds at most.")
 @click.option("--stall-limit", default=300.0, show_default=True, type=float,
               help="End as 'stalled' after this many simulated seconds without motion or map growth.")
-@click.option("--starts", "starts_path", type=click.Path(dir_okay=False),
-              help="Poses file (YAML/JSON: id -> [x, y(, theta)]) overriding the team's starts.")
+@click.option("--starts", "starts_path", metavar="POSES|auto",
+              help="Poses file (YAML/JSON: id -> [x, y(, theta)]) overriding the team's starts, or 'auto': free, "
+                   "separated (>= d_ij), mutually reachable starts drawn with --seed (written to episode.json).")
+@click.option("--name", "arena", metavar="NAME",
+              help="The arena's name in episode.json and reports (default: the map file's stem, or its folder "
+                   "for map_saver's default map.yaml).")
 @click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="Episode folder to write.")
 @click.option("--disturbance", type=click.Choice(["uniform", "extreme"]), default="uniform", show_default=True,
               help="Draw the model error uniformly within its bound, or always at the bound (worst case).")
 @click.option("--overwrite", is_flag=True, help="Replace an earlier episode in the output folder.")
 @json_option
-def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts_path, disturbance, output, overwrite,
-             as_json):
+def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts_path, arena, disturbance, output,
+             overwrite, as_json):
     """Explore WORLD (a ROS map or map.npz taken as ground truth; unknown cells are obstacles) with a team and
     write an episode folder: episode.json (inputs, versions, metrics), trajectory.csv, events.jsonl,
     rounds/NNN/, final_map.yaml/.pgm, episode.png. Same seed, same episode.
 
     \b
       $ symexp simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/paper3.yaml \\
-            --planner frontier --seed 3 -o out/frontier_s3 --json | jq .robot_obstacle_collisions
-      $ for p in frontier rrt; do symexp simulate world.yaml --team team.yaml --planner $p -o ep_$p; done
+            --planner frontier --seed 3 --max-time 60 -o out/frontier_s3 --json
+      $ for p in frontier rrt; do symexp simulate maps/arena_blocks/arena_blocks.yaml \\
+            --team configs/teams/duo.yaml --starts auto --planner $p --max-time 30 -o out/ep_$p; done
     """
     from ..maps import load_map
     from ..simulation import get_planner, prepare_episode_dir, run_episode, validate_starts
+    from ..starts import AUTO, auto_starts
     from ..team import load_poses, load_team
 
     world = load_map(world_path)
     team = load_team(team_path)
-    starts = load_poses(starts_path, team) if starts_path else team.start_poses()
+    if starts_path == AUTO:
+        starts = auto_starts(world, team, seed, path=world_path)
+        log(f"{planner}: starts (auto, seed {seed}): " + ", ".join(
+            f"{rid} ({p[0]:g}, {p[1]:g}, {p[2]:g})" for rid, p in starts.items()), 1)
+    else:
+        starts = load_poses(starts_path, team) if starts_path else team.start_poses()
     validate_starts(world, team, starts, starts_path or team_path)
     planner_obj = get_planner(planner)
     episode_dir = prepare_episode_dir(output, overwrite=overwrite)
 
-    state = {"next_t": 60.0, "round": None, "round_t": -1e9}
+    state = {"next_t": 60.0, "round": None, "round_t": -1e9, "status": None}
 
     def report(status):
+        said = status.get("status")
+        if said and said != state["status"]:  # the planner's current decision, e.g. "R1: synthesizing target 2/5"
+            log(f"{planner}: t = {status['t']:g} s: {said}")
+            state["status"] = said
         t, rnd = status["t"], status["round"]
         new_round = rnd is not None and rnd != state["round"] and t - state["round_t"] >= 10.0
         if t >= state["next_t"] or new_round:
@@ -62,7 +77,8 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts
     try:
         episode = run_episode(world, team, planner_obj, episode_dir, seed=seed, max_time=max_time, starts=starts,
                               world_path=world_path, starts_path=starts_path, stall_limit=stall_limit,
-                              planner_name=planner, progress=report, disturbance=disturbance)
+                              planner_name=planner, progress=report, disturbance=disturbance,
+                              name=arena)
     except OSError as exc:
         raise InputError(f"cannot write the episode: {exc.strerror or exc}", output) from None
     m = episode["metrics"]
@@ -72,8 +88,9 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts
     if as_json:
         keys = ("termination", "exploration_time_s", "explored_fraction", "explored_area_m2",
                 "robot_obstacle_collisions", "robot_robot_collisions", "min_clearance_m", "min_separation_m",
-                "min_separation_inf_m", "rounds")
-        emit_json({"episode": str(output), "planner": planner, "seed": seed, **{k: m[k] for k in keys}})
+                "min_separation_inf_m", "rounds", "T90_s", "T99_s", "path_length_total_m", "overlap_rate")
+        emit_json({"episode": str(output), "name": episode["inputs"]["name"], "planner": planner, "seed": seed,
+                   "starts": episode["inputs"]["starts"], **{k: m.get(k) for k in keys}})
 
 
 COMMANDS = [simulate]
