@@ -130,3 +130,59 @@ def test_bad_inputs_exit_2(tmp_path, episodes, monkeypatch):
     result = run("report", lone, "-o", tmp_path / "r4")
     assert result.exit_code == 2 and "pip install 'symexp[plot]'" in result.stderr
     assert not (tmp_path / "r4").exists()
+
+
+def _copy_map(src_yaml: Path, folder: Path) -> Path:
+    """``src_yaml`` and its image as map_saver names them: ``folder/map.yaml`` + ``folder/map.pgm``."""
+    import yaml
+
+    folder.mkdir(parents=True)
+    meta = yaml.safe_load(src_yaml.read_text())
+    shutil.copy(src_yaml.parent / meta["image"], folder / "map.pgm")
+    meta["image"] = "map.pgm"
+    (folder / "map.yaml").write_text(yaml.safe_dump(meta))
+    return folder / "map.yaml"
+
+
+def test_maps_named_map_yaml_take_their_folder_and_never_merge(tmp_path, episodes):
+    rooms = _copy_map(ROOMS, tmp_path / "held" / "rooms_copy")
+    blocks = _copy_map(REPO / "maps" / "arena_blocks" / "arena_blocks.yaml", tmp_path / "held" / "blocks_copy")
+    eps = []
+    for world, extra in ((rooms, ()), (blocks, ("--starts", "auto")), (rooms, ("--name", "same")),
+                         (blocks, ("--name", "same", "--starts", "auto"))):
+        out = tmp_path / f"ep{len(eps)}"
+        res = run("simulate", world, "--team", DUO, "--planner", "frontier", "--max-time", "3", "-o", out, *extra)
+        assert res.exit_code == 0, res.output
+        eps.append(out)
+    names = [json.loads((e / "episode.json").read_text())["inputs"]["name"] for e in eps]
+    assert names == ["rooms_copy", "blocks_copy", "same", "same"]
+    records, _ = collect(eps)
+    maps = [r.map for r in records]
+    assert maps[:2] == ["rooms_copy", "blocks_copy"]
+    assert maps[2] != maps[3] and maps[2].startswith("same@") and maps[3].startswith("same@")
+    out = tmp_path / "report"
+    assert run("report", *eps, "-o", out).exit_code == 0
+    rows = read_rows(out / "summary.csv")
+    assert [r["map"] for r in rows] == maps
+    stats = read_rows(out / "stats.csv")
+    assert {s["map"] for s in stats} == set(maps) and all(s["n"] == "1" for s in stats)
+
+
+def test_report_header_counts_terminations_lists_new_metrics_and_links_animations(tmp_path, episodes):
+    sweep, lone = episodes
+    copy = tmp_path / "lone"
+    shutil.copytree(lone, copy)
+    assert run("animate", copy, "-o", copy / "episode.gif", "--max-frames", "3").exit_code == 0
+    out = tmp_path / "report"
+    assert run("report", sweep, copy, "-o", out).exit_code == 0
+    md = (out / "report.md").read_text()
+    terms = [json.loads((f / "episode.json").read_text())["metrics"]["termination"]
+             for f in [*sorted((sweep / "episodes").iterdir()), copy]]
+    expected = ", ".join(f"{terms.count(t)} {t}" for t in sorted(set(terms), key=lambda t: (-terms.count(t), t)))
+    assert f"5 episode(s) ({expected}) on" in md
+    for metric in ("T90_s", "T99_s", "path_length_total_m", "overlap_rate"):
+        assert metric in md
+    rows = read_rows(out / "summary.csv")
+    assert all(k in rows[0] for k in ("T90_s", "T99_s", "overlap_rate", "path_length_m_R1", "path_length_m_R2"))
+    assert "[animation](episodes/lone.gif)" in md and (out / "episodes" / "lone.gif").is_file()
+    assert '<a href="episodes/lone.gif">animation</a>' in (out / "report.html").read_text()

@@ -1,0 +1,148 @@
+"""Pictures: episode.png and targets --png (axes, crop, legend; OpenCV fallback without matplotlib) and
+`symexp animate` over both episode layouts (decisions/ and rounds/)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from symexp_cli import pictures
+from symexp_cli.animation import keyframes, render_frames
+from symexp_cli.cli import main
+from symexp_cli.fileio import write_npz
+from symexp_cli.maps import OccupancyMap, load_map
+from symexp_cli.simulation import render_episode, render_episode_cv2
+
+REPO = Path(__file__).resolve().parents[1]
+ROOMS = REPO / "maps/arena_rooms/arena_rooms.yaml"
+PARTIAL = REPO / "maps/arena_rooms/partial.yaml"
+PAPER3 = REPO / "configs/teams/paper3.yaml"
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def test_crop_is_the_known_area_plus_a_margin():
+    occ = np.full((40, 60), -1, dtype=np.int8)
+    occ[10:20, 30:40] = 0
+    x0, x1, y0, y1 = pictures.crop_extent(occ, 0.1, (-1.0, 2.0), margin=0.3)
+    assert (x0, x1, y0, y1) == pytest.approx((1.7, 3.3, 2.7, 4.3))
+    assert pictures.crop_extent(np.full((4, 4), -1), 0.5, (0, 0)) == (0, 2.0, 0, 2.0)
+    assert pictures.crop_extent(np.zeros((4, 4)), 0.5, (0, 0), margin=5) == (0, 2.0, 0, 2.0)
+    assert [pictures.nice_length(s) for s in (5.1, 0.4, 40)] == [1, 0.05, 5]
+
+
+def _drawn_on(img) -> bool:
+    """Axes labels and legend add non-grey colours and white margins a bare map raster does not have."""
+    return img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8 and (img == 255).all(axis=2).mean() > 0.05
+
+
+def test_episode_picture_has_axes_and_the_fallback_is_cropped():
+    world = load_map(ROOMS)
+    merged = load_map(PARTIAL)
+    trails = [np.array([[1.0, 1.0], [1.2, 1.1]]), np.array([[3.0, 1.0]])]
+    args = (world, merged, trails, [0.113, 0.113], {"R1": [0.6, 0.9, 0.6, 0.9]}, [((1.2, 1.1), "robot")],
+            ["R1", "R2"])
+    img = render_episode(*args)
+    assert _drawn_on(img)
+    plain = render_episode_cv2(*args)
+    rows, cols = world.shape
+    assert plain.shape[0] < rows * 8 or plain.shape[1] < cols * 8  # cropped: the partial map knows less
+    x0, x1, y0, y1 = pictures.crop_extent(merged.occ, world.resolution, world.origin)
+    scale = max(1, min(12, 900 // max(rows, cols)))
+    assert plain.shape[1] == pytest.approx(round((x1 - x0) / world.resolution) * scale, abs=scale)
+    assert plain.shape[0] == pytest.approx(round((y1 - y0) / world.resolution) * scale, abs=scale)
+
+
+def test_targets_png_with_and_without_matplotlib(tmp_path, monkeypatch):
+    png = tmp_path / "t.png"
+    res = run("targets", PARTIAL, "--team", PAPER3, "-o", tmp_path / "t.json", "--png", png)
+    assert res.exit_code == 0, res.output
+    with_axes = cv2.imread(str(png))
+    assert _drawn_on(with_axes)
+    monkeypatch.setattr(pictures, "have_matplotlib", lambda: False)
+    res = run("targets", PARTIAL, "--team", PAPER3, "-o", tmp_path / "t2.json", "--png", tmp_path / "plain.png")
+    assert res.exit_code == 0, res.output
+    plain = cv2.imread(str(tmp_path / "plain.png"))
+    assert plain.shape != with_axes.shape
+    res = run("animate", tmp_path, "-o", tmp_path / "a.gif")
+    assert res.exit_code == 2 and "symexp animate needs matplotlib: pip install 'symexp[plot]'" in res.stderr
+
+
+def test_mplconfigdir_is_set_to_a_writable_folder_when_unset(tmp_path, monkeypatch):
+    monkeypatch.delenv("MPLCONFIGDIR", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))
+    pictures._set_mplconfig()
+    import os
+
+    assert os.environ["MPLCONFIGDIR"] == str(tmp_path / ".cache" / "symexp" / "mpl")
+    monkeypatch.setenv("MPLCONFIGDIR", "/elsewhere")
+    pictures._set_mplconfig()
+    assert os.environ["MPLCONFIGDIR"] == "/elsewhere"
+
+
+def _synthetic_episode(folder: Path, layout: str) -> Path:
+    """An episode folder with two map snapshots in the given layout and a 4-step trajectory of two robots."""
+    world = load_map(ROOMS)
+    partial = load_map(PARTIAL)
+    folder.mkdir()
+    episode = {"inputs": {"team": {"robots": {"R1": {"radius": 0.113}, "R2": {"radius": 0.113}}}},
+               "metrics": {"coverage_over_time": [[0, 0.5], [2, 0.8], [3, 1.0]]}}
+    (folder / "episode.json").write_text(json.dumps(episode))
+    rows = ["t,robot,x,y,theta,v,omega"]
+    for k in range(4):
+        rows += [f"{k},R1,{1.0 + 0.1 * k},1.0,0.0,0.1,0.0", f"{k},R2,3.0,{1.0 + 0.1 * k},0.0,0.1,0.0"]
+    (folder / "trajectory.csv").write_text("\n".join(rows) + "\n")
+    box = {"target": [0.6, 0.9, 0.6, 0.9], "T": [[0.6, 0.6], [0.9, 0.9]], "S": [[0.4, 0.4], [1.1, 1.1]],
+           "F": [[0.1, 0.1], [1.4, 1.4]]}
+    for n, (t, m) in enumerate(((0.0, partial), (2.0, world))):
+        if layout == "decisions":
+            d = folder / "decisions" / f"{n:04d}"
+            d.mkdir(parents=True)
+            (d / "decision.json").write_text(json.dumps({"decision": n, "step": int(t), "t": t, "robots": ["R1"],
+                                                         "chosen": {"R1": {"rank": 1, **box}}}))
+        else:
+            d = folder / "rounds" / f"{n + 1:03d}"
+            d.mkdir(parents=True)
+            (d / "round.json").write_text(json.dumps({"round": n + 1, "chosen": {"R1": {"rank": 1,
+                                                                                         "target": box["target"]}}}))
+            (d / "targets.json").write_text(json.dumps({"robots": {"R1": [{"rank": 1, **{w: box[w] for w in "TSF"}}]}}))
+            with open(folder / "events.jsonl", "a") as fh:
+                fh.write(json.dumps({"t": t, "step": int(t), "type": "round", "round": n + 1}) + "\n")
+        write_npz(d / "map.npz", occ=m.occ, resolution=m.resolution, origin=np.asarray(m.origin), digest=m.digest)
+    shutil.copy(ROOMS, folder / "final_map.yaml")
+    shutil.copy(ROOMS.with_suffix(".pgm"), folder / "final_map.pgm")
+    (folder / "final_map.yaml").write_text(ROOMS.read_text().replace("arena_rooms.pgm", "final_map.pgm"))
+    return folder
+
+
+@pytest.mark.parametrize("layout", ["decisions", "rounds"])
+def test_animation_follows_the_merged_map_over_time(tmp_path, layout):
+    folder = _synthetic_episode(tmp_path / "ep", layout)
+    keys = keyframes(folder)
+    assert [k.t for k in keys] == [0.0, 2.0]
+    assert keys[0].chosen["R1"]["S"] == [[0.4, 0.4], [1.1, 1.1]]
+    frames = list(render_frames(folder, max_frames=10))
+    assert len(frames) == 4 and len({f.shape for f in frames}) == 1
+    assert not np.array_equal(frames[0], frames[1])  # robots moved
+    assert not np.array_equal(frames[1], frames[2])  # and the map changed at t = 2
+    for out in ("a.gif", "a.mp4"):
+        res = run("animate", folder, "-o", tmp_path / out, "--max-frames", "3", "--json")
+        assert res.exit_code == 0, res.output
+        assert json.loads(res.stdout)["frames"] == 3
+        assert (tmp_path / out).stat().st_size > 1000
+    from PIL import Image
+
+    assert Image.open(tmp_path / "a.gif").n_frames == 3
+    cap = cv2.VideoCapture(str(tmp_path / "a.mp4"))
+    ok, frame = cap.read()
+    assert ok and frame.shape[:2] == frames[0].shape[:2]
+    assert run("animate", folder, "-o", tmp_path / "a.avi").exit_code == 2
+    assert not list(tmp_path.glob(".*"))
