@@ -15,7 +15,6 @@ $(VPY):
 	$(PYTHON) -m venv $(VENV) || { echo "make: '$(PYTHON) -m venv' failed: install venv (Debian/Ubuntu: apt install python3-venv) or set PYTHON=/path/to/python3.10+" >&2; exit 1; }
 
 $(VENV)/.install.stamp: pyproject.toml | $(VPY)
-	$(VPY) -m pip install -q --upgrade pip
 	$(VPY) -m pip install -q -e '.[test,plot,cluster]'
 	@touch $@
 

@@ -1,4 +1,4 @@
-"""The symbolic model of one robot on a map (paper Definition 3.3, section II-D; DESIGN section 3).
+"""The symbolic model of one robot on a map (paper Definition 3.3, section II-D; README).
 
 Nothing here stores the transition relation. It is described by three small pieces:
 

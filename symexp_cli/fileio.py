@@ -1,7 +1,7 @@
 """Atomic file output and small readers shared by every stage.
 
 Every output of symexp is written to a temporary file in the destination folder and renamed into place, so a
-crash, a Ctrl-C or an error never leaves a half-written file behind (DESIGN section 1).
+crash, a Ctrl-C or an error never leaves a half-written file behind (README, Conventions).
 """
 
 from __future__ import annotations

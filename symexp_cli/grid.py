@@ -5,7 +5,7 @@ lies in exactly one cell, ``floor((x - lower) / eta)``; periodic dimensions (the
 cell count. A box of states maps to the cells that contain one of its points. Reach boxes computed from a
 half-open cell under the models of ``models`` have upper bounds that are suprema, never attained, so a box
 ``[a, b]`` covers cells ``floor((a - lower)/eta)`` to ``ceil((b - lower)/eta) - 1``: a box that touches a
-neighbour only on its upper boundary does not count it (DESIGN section 3, "Cells").
+neighbour only on its upper boundary does not count it (README, "Robots and symbolic models").
 
 Position grids are aligned to multiples of ``eta`` in world coordinates, so the grids of robots that share a
 quantization share cell boundaries (which the composition stage relies on).

@@ -3,7 +3,7 @@
 Paper section II-D: the workspace is known through an occupancy map whose cells are free (P_f), occupied (P_o)
 or unknown (P_u); Remark 2.3 merges the robots' maps so that an obstacle seen by any robot is an obstacle.
 This module turns a ROS map (map_server / nav2 map_io YAML + image) into that ternary grid exactly as ROS
-would publish it, writes and reads the normalized ``map.npz`` (DESIGN section 2), writes ROS maps back
+would publish it, writes and reads the normalized ``map.npz`` (README, File formats), writes ROS maps back
 (map_saver values) and merges maps.
 
 Conventions (see ``symexp_cli`` for the package-wide ones): ``occ`` is an ``int8`` array of shape
@@ -27,7 +27,7 @@ ROS semantics replicated (the full description with the sources checked is in ``
   publishes the grey value where it lies in 0..100, else -1, and ignores ``negate``.
 * The published OccupancyGrid value ``v`` becomes the ternary class: 0 free, 100 occupied, anything else
   (-1, or an intermediate cost 1..99 from scale/raw mode) unknown. symexp is conservative: unknown counts as
-  an obstacle later (DESIGN section 3), so an intermediate cost is never treated as free.
+  an obstacle later (README), so an intermediate cost is never treated as free.
 
 Example::
 
@@ -735,7 +735,7 @@ def save_ros_map(m: OccupancyMap, yaml_path) -> None:
 
 
 def save_npz(m: OccupancyMap, path) -> None:
-    """Write the normalized map (DESIGN section 2): ``occ`` int8, ``resolution`` float64 scalar, ``origin``
+    """Write the normalized map (README, File formats): ``occ`` int8, ``resolution`` float64 scalar, ``origin``
     float64 ``(2,)``, ``digest`` (str scalar). Atomic. Loadable with numpy alone (``allow_pickle=False``)."""
     write_npz(
         path,

@@ -1,5 +1,5 @@
-"""Closed-loop exploration episodes on a true map (paper section III intro and IV; DESIGN sections 1-3,
-"Exploration loop", "Collisions in the simulator", "Episode folder").
+"""Closed-loop exploration episodes on a true map (paper section III intro and IV; README,
+"Exploration episodes, sweeps and reports").
 
 One process, one episode: the robots of a team move on the ground-truth map with their true dynamics (the
 model's ``post`` plus a disturbance drawn uniformly within its bound), sense it with a 2D lidar

@@ -1,4 +1,4 @@
-"""Teams of robots and their poses (paper sections II-C, III-A, III-C; DESIGN section 2, "Team").
+"""Teams of robots and their poses (paper sections II-C, III-A, III-C; README, File formats, "Team").
 
 A team file (``configs/teams/*.yaml``) lists the robots of the multi-robot system with their models and start
 poses, and the parameters the multi-robot stages share:
@@ -62,7 +62,7 @@ class RobotEntry:
 
 @dataclass(frozen=True)
 class Team:
-    """A validated team (DESIGN section 2).
+    """A validated team (README, File formats).
 
     ``d`` maps both orders ``(id_i, id_j)`` of every pair of distinct ids to the prescribed distance ``d_ij``
     in metres (section III-C); ``tau_win``, ``phi_win`` in metres; ``source`` is the parsed YAML, so outputs

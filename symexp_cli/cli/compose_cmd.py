@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import click
 
 from .common import emit_json, json_option, log
@@ -57,9 +59,17 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
     ctrls = match_controllers(controllers, team, poses)
     for rid, ctrl in ctrls.items():
         log(f"symexp compose: {rid} <- {ctrl.source}", level=1)
+    t0 = time.perf_counter()
+    log(f"symexp compose: searching a joint strategy for {', '.join(ctrls)} (strategy {strategy}, up to "
+        f"{max_combinations} target combination(s){' from ' + str(targets_path) if targets else ''}, "
+        f"{max_states} joint states per group and move set)")
+
+    def progress(message):  # what the search tries, with the elapsed wall time: compose can take minutes
+        log(f"symexp compose: [{time.perf_counter() - t0:.1f} s] {message}")
+
     comp = compose_team(ctrls, team, poses, occ_map=occ_map, targets=targets, max_combinations=max_combinations,
                         intersample=intersample, wait=wait, strategy=strategy, max_states=max_states,
-                        log=lambda message: log(message, level=1))
+                        log=progress)
     write_npz(output, **comp.to_arrays())
     stats = comp.stats
     summary = {"output": str(output), "ids": comp.ids, "groups": stats["decoupling"],

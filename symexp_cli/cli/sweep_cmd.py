@@ -68,10 +68,13 @@ def sweep(spec_path, output, workers, scheduler, as_json):
     exit status is then 1.
 
     \b
-      $ symexp sweep configs/sweeps/tiny.yaml -o out/tiny --workers 4
-      $ symexp report out/tiny -o out/tiny/report && xdg-open out/tiny/report/report.html
-      $ dask scheduler --port 8786 &   # on a cluster: NUMBA_NUM_THREADS=1 dask worker HOST:8786 --nthreads 1
-      $ symexp sweep configs/sweeps/paper.yaml -o /shared/paper --scheduler tcp://HOST:8786 --json | jq .failed
+      $ symexp sweep configs/sweeps/tiny.yaml -o out/tiny --workers 2
+      $ symexp report out/tiny -o out/tiny/report
+
+    On a Dask cluster (pip install 'symexp[cluster]'): start `dask scheduler --port 8786` and on every node
+    `NUMBA_NUM_THREADS=1 dask worker HOST:8786 --nthreads 1`, then run
+    `symexp sweep configs/sweeps/paper.yaml -o /shared/paper --scheduler tcp://HOST:8786` with -o on a
+    filesystem every worker shares.
     """
     from ..errors import InputError, SymexpFailure
     from ..sweep import load_sweep_spec, run_sweep
@@ -105,8 +108,12 @@ def report(inputs, output, as_json):
     report.html.
 
     \b
-      $ symexp sweep configs/sweeps/paper.yaml -o out/paper && symexp report out/paper -o out/paper/report
-      $ symexp report out/ep_frontier out/ep_rrt -o out/compare --json | jq .episodes
+      $ for p in frontier rrt; do symexp simulate maps/arena_rooms/arena_rooms.yaml \\
+            --team configs/teams/duo.yaml --planner $p --max-time 20 -o out/ep_$p -q; done
+      $ symexp report out/ep_frontier out/ep_rrt -o out/compare --json
+
+    Arenas are named by their map file (its folder for map_saver's default map.yaml) or by `simulate --name`
+    and a sweep map's `name`; episodes of different maps are never averaged together.
     """
     from ..report import collect, require_matplotlib, write_report
 

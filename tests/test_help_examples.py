@@ -1,0 +1,128 @@
+"""Every example of the `--help` texts and of the README (the `$ ` lines) runs verbatim, in order, against the
+bundled maps and configs, in a fresh working folder per help text that holds the inputs the examples name
+(map.npz = maps/arena_rooms/partial.yaml, targets.json, poses.yaml/json, ctrl/R*.npz, R1.npz, joint.npz)."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from symexp_cli.cli import main
+
+REPO = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+POSES = {"R1": [1.0, 1.0, 0.0], "R2": [3.0, 1.0], "R3": [3.0, 3.0]}  # configs/teams/paper3.yaml's starts
+
+
+def examples(text: str) -> list[str]:
+    """The `$ ` lines of ``text``, each joined with its backslash continuation lines."""
+    out, current = [], None
+    for raw in text.splitlines():
+        line = raw.strip()
+        if current is not None:
+            current += " " + line.rstrip("\\").strip()
+            if not line.endswith("\\"):
+                out.append(current)
+                current = None
+            continue
+        if line.startswith("$ "):
+            body = line[2:]
+            if body.endswith("\\"):
+                current = body.rstrip("\\").strip()
+            else:
+                out.append(body)
+    return out
+
+
+def help_texts() -> dict:
+    texts = {"symexp": main.help or ""}
+    for name, cmd in sorted(main.commands.items()):
+        texts[name] = cmd.help or ""
+    return texts
+
+
+def readme_examples() -> list[str]:
+    blocks = re.findall(r"```(?:[a-z]*)\n(.*?)```", (REPO / "README.md").read_text(), flags=re.S)
+    return [e for b in blocks for e in examples(b)]
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"
+    env.setdefault("NUMBA_CACHE_DIR", str(REPO / ".numba_cache"))
+    return env
+
+
+def sh(cwd: Path, command: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", "-c", "set -eo pipefail; " + command], cwd=cwd, env=_env(),
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def inputs(tmp_path_factory):
+    """The files the examples name, made by symexp itself from the bundled map and team."""
+    import json
+
+    import yaml
+
+    d = tmp_path_factory.mktemp("example_inputs")
+    (d / "poses.yaml").write_text(yaml.safe_dump(POSES))
+    (d / "poses.json").write_text(json.dumps(POSES))
+    (d / "ctrl").mkdir()
+    _link(d)
+    setup = [
+        "symexp ingest maps/arena_rooms/partial.yaml -o map.npz -q",
+        "symexp targets map.npz --team configs/teams/paper3.yaml -o targets.json -q",
+        *(f"symexp synth map.npz --robot configs/robots/{r}.yaml --targets targets.json --id {i} -o ctrl/{i}.npz -q"
+          for i, r in (("R1", "r1_unicycle"), ("R2", "r2_omni"), ("R3", "r3_omni"))),
+        "symexp compose ctrl/R1.npz ctrl/R2.npz ctrl/R3.npz --team configs/teams/paper3.yaml --poses poses.json "
+        "--map map.npz --targets targets.json -o joint.npz -q",
+        "symexp synth maps/arena_blocks/arena_blocks.yaml --robot configs/robots/r1_unicycle.yaml "
+        "--target 5.0,5.6,0.4,1.0 --start 0.5,0.5,0 -o R1.npz -q",
+    ]
+    for command in setup:
+        res = sh(d, command)
+        assert res.returncode == 0, f"{command}\n{res.stderr}"
+    return d
+
+
+def _link(d: Path) -> None:
+    for name in ("maps", "configs"):
+        if not (d / name).exists():
+            (d / name).symlink_to(REPO / name)
+
+
+def _run_all(commands, inputs: Path, work: Path) -> None:
+    shutil.copytree(inputs, work, symlinks=True)
+    for command in commands:
+        res = sh(work, command)
+        assert res.returncode == 0, f"example failed: $ {command}\nstdout: {res.stdout[-2000:]}\n" \
+                                    f"stderr: {res.stderr[-2000:]}"
+
+
+def test_examples_are_found():
+    texts = help_texts()
+    assert len(texts) == len(main.commands) + 1 >= 12 and all(examples(t) for t in texts.values()), \
+        [k for k, t in texts.items() if not examples(t)]
+    assert examples("  $ a \\\n      b\n  $ c\n") == ["a b", "c"]
+    assert readme_examples()
+
+
+@pytest.mark.parametrize("command", sorted(help_texts()))
+def test_help_examples_run_verbatim(command, inputs, tmp_path):
+    _run_all(examples(help_texts()[command]), inputs, tmp_path / "work")
+
+
+def test_readme_examples_run_verbatim(inputs, tmp_path):
+    _run_all(readme_examples(), inputs, tmp_path / "work")
+
+
+def test_no_reference_to_documents_that_are_not_shipped():
+    for name, text in help_texts().items():
+        assert "DESIGN" not in text, name
