@@ -186,3 +186,28 @@ def test_report_header_counts_terminations_lists_new_metrics_and_links_animation
     assert all(k in rows[0] for k in ("T90_s", "T99_s", "overlap_rate", "path_length_m_R1", "path_length_m_R2"))
     assert "[animation](episodes/lone.gif)" in md and (out / "episodes" / "lone.gif").is_file()
     assert '<a href="episodes/lone.gif">animation</a>' in (out / "report.html").read_text()
+
+
+def test_sweep_names_a_map_yaml_by_its_folder_and_episodes_carry_the_name(tmp_path, episodes):
+    import yaml
+
+    world = _copy_map(ROOMS, tmp_path / "held_out" / "office_3")
+    spec = yaml.safe_load(TINY.read_text())
+    spec["team"] = str(DUO)
+    spec["maps"] = [{"path": str(world), "starts": [{"name": "west", "poses": {"R1": [0.5, 0.5, 1.5708],
+                                                                                  "R2": [1.0, 0.5]}}]}]
+    (tmp_path / "spec.yaml").write_text(yaml.safe_dump(spec))
+    assert [m.name for m in load_sweep_spec(tmp_path / "spec.yaml").maps] == ["office_3"]
+    sweep, _ = episodes
+    for folder in (sweep / "episodes").iterdir():
+        assert json.loads((folder / "episode.json").read_text())["inputs"]["name"] == "rooms"
+
+
+def test_arena_name_rules():
+    from symexp_cli.names import arena_name
+
+    assert arena_name("maps/arena_rooms/arena_rooms.yaml") == "arena_rooms"
+    assert arena_name("held_out/office_3/map.yaml") == "office_3"
+    assert arena_name("held_out/office_3/map.npz") == "office_3"
+    assert arena_name(None) == "map"
+    assert arena_name("map.yaml") == Path.cwd().name  # a bare map.yaml: the folder it lies in
