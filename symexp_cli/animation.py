@@ -9,7 +9,7 @@ The merged map over time comes from the episode's per-decision folders, preferre
 
     decisions/NNNN/map.npz        the merged map at that decision
     decisions/NNNN/decision.json  {"decision", "step", "t", "robots", "chosen": {id: {"rank", "target",
-                                   "T", "S", "F"}}}
+                                   "T", "S", "F"}}}: the robots decided then; the others keep their last choice
 
 else from the per-round folders ``rounds/NNN/map.npz`` + ``round.json`` (``chosen: {id: {rank, target}}``;
 the windows are looked up by rank in ``rounds/NNN/targets.json``) with each round's start time from the
@@ -55,10 +55,12 @@ def keyframes(folder) -> list[Keyframe]:
     decisions = sorted(p for p in (folder / "decisions").glob("*") if (p / "decision.json").is_file()
                        and (p / "map.npz").is_file())
     if decisions:
-        for d in decisions:
-            data = _read_json(d / "decision.json")
-            out.append(Keyframe(float(data.get("t", 0.0)), d / "map.npz", dict(data.get("chosen") or {})))
-        return sorted(out, key=lambda k: k.t)
+        decided = [(_read_json(d / "decision.json"), d) for d in decisions]
+        chosen: dict = {}  # a decision names the robots it re-planned: the others keep their last choice
+        for data, d in sorted(decided, key=lambda x: (float(x[0].get("t", 0.0)), x[0].get("decision", 0))):
+            chosen = {**chosen, **(data.get("chosen") or {})}
+            out.append(Keyframe(float(data.get("t", 0.0)), d / "map.npz", dict(chosen)))
+        return out
     starts = {}
     events = folder / "events.jsonl"
     if events.is_file():

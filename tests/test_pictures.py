@@ -106,8 +106,9 @@ def _synthetic_episode(folder: Path, layout: str) -> Path:
         if layout == "decisions":
             d = folder / "decisions" / f"{n:04d}"
             d.mkdir(parents=True)
-            (d / "decision.json").write_text(json.dumps({"decision": n, "step": int(t), "t": t, "robots": ["R1"],
-                                                         "chosen": {"R1": {"rank": 1, **box}}}))
+            rid = ("R1", "R2")[n]
+            (d / "decision.json").write_text(json.dumps({"decision": n, "step": int(t), "t": t, "robots": [rid],
+                                                         "chosen": {rid: {"rank": 1, **box}}}))
         else:
             d = folder / "rounds" / f"{n + 1:03d}"
             d.mkdir(parents=True)
@@ -129,6 +130,8 @@ def test_animation_follows_the_merged_map_over_time(tmp_path, layout):
     keys = keyframes(folder)
     assert [k.t for k in keys] == [0.0, 2.0]
     assert keys[0].chosen["R1"]["S"] == [[0.4, 0.4], [1.1, 1.1]]
+    if layout == "decisions":  # the second decision re-plans R2 only: R1 keeps its target
+        assert set(keys[0].chosen) == {"R1"} and set(keys[1].chosen) == {"R1", "R2"}
     frames = list(render_frames(folder, max_frames=10))
     assert len(frames) == 4 and len({f.shape for f in frames}) == 1
     assert not np.array_equal(frames[0], frames[1])  # robots moved
