@@ -82,6 +82,10 @@ def test_compose_says_when_its_search_starts(tmp_path):
     poses.write_text('{"R1": [1.0, 1.0, 0.0], "R2": [3.0, 1.0], "R3": [3.0, 3.0]}')
     res = run("compose", *ctrls, "--team", team, "--poses", poses, "--map", m, "-o", tmp_path / "joint.npz")
     assert res.exit_code == 0, res.output
+    assert res.stderr.splitlines()[0] == "compose: planning R1, R2, R3 against 0 reserved plan(s)"
+    res = run("compose", *ctrls, "--team", team, "--poses", poses, "--map", m, "-o", tmp_path / "paper.npz",
+              "--coordination", "paper")
+    assert res.exit_code == 0, res.output
     first = res.stderr.splitlines()[0]
     assert first.startswith("symexp compose: searching a joint strategy for R1, R2, R3 (strategy auto")
     assert run("compose", *ctrls, "--team", team, "--poses", poses, "--map", m, "-o", tmp_path / "j.npz",
