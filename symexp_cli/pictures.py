@@ -161,7 +161,11 @@ def figure(extent, max_side_in: float = 7.0):
     plt = pyplot()
     w, h = max(extent[1] - extent[0], 1e-3), max(extent[3] - extent[2], 1e-3)
     scale = max_side_in / max(w, h)
-    fig, ax = plt.subplots(figsize=(max(3.0, w * scale) + 2.2, max(2.5, h * scale) + 0.8), dpi=110)
+    width, height = max(3.0, w * scale) + 2.6, max(2.5, h * scale) + 0.9
+    fig, ax = plt.subplots(figsize=(width, height), dpi=110)
+    # fixed margins in inches (labels left and below, the legend on the right): tight_layout would cost as
+    # much as the drawing itself
+    fig.subplots_adjust(left=0.75 / width, right=1 - 1.85 / width, bottom=0.6 / height, top=1 - 0.3 / height)
     return fig, ax
 
 
@@ -174,13 +178,12 @@ def legend(ax) -> None:
             keep.append((h, lab))
     if keep:
         ax.legend([h for h, _ in keep], [lab for _, lab in keep], loc="upper left", bbox_to_anchor=(1.01, 1.0),
-                  fontsize=8, frameon=False)
+                  fontsize=8, markerscale=2, frameon=False)
 
 
 def to_bgr(fig) -> np.ndarray:
     """The figure as a BGR ``uint8`` array (closes it)."""
     plt = pyplot()
-    fig.tight_layout()
     fig.canvas.draw()
     rgba = np.asarray(fig.canvas.buffer_rgba())
     plt.close(fig)
