@@ -55,6 +55,7 @@ main.params.extend(verbosity_options())
 
 _COMMAND_MODULES = ("maps_cmd", "synth_cmd", "targets_cmd", "compose_cmd", "simulate_cmd", "sweep_cmd",
                     "animate_cmd")
+_COMMAND_MODULES += ("export_cmd", "run_cmd")  # ROS interop (issue 17)
 
 
 def _register() -> None:
