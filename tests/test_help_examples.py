@@ -1,6 +1,11 @@
 """Every example of the `--help` texts and of the README (the `$ ` lines) runs verbatim, in order, against the
 bundled maps and configs, in a fresh working folder per help text that holds the inputs the examples name
-(map.npz = maps/arena_rooms/partial.yaml, targets.json, poses.yaml/json, ctrl/R*.npz, R1.npz, joint.npz)."""
+(map.npz = maps/arena_rooms/partial.yaml, targets.json, poses.yaml/json, ctrl/R*.npz, R1.npz, joint.npz, an
+episode folder live/ and its rosbag2 export slam_run/).
+
+Only what needs a ROS installation or a live robot is not run, and it is named here: the parts of a line
+(split at `&&`) that start with one of ``EXTERNAL`` and the `symexp run --rosbridge` lines (they need a
+rosbridge server; live/ stands for what they write). The test checks that nothing else is left out."""
 
 from __future__ import annotations
 
@@ -17,6 +22,8 @@ from symexp_cli.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
+EXTERNAL = ("ros2", "foxglove-studio")
+NEEDS_SERVER = "symexp run --rosbridge "
 POSES = {"R1": [1.0, 1.0, 0.0], "R2": [3.0, 1.0], "R3": [3.0, 3.0]}  # configs/teams/paper3.yaml's starts
 
 
@@ -85,6 +92,9 @@ def inputs(tmp_path_factory):
         "--map map.npz --targets targets.json -o joint.npz -q",
         "symexp synth maps/arena_blocks/arena_blocks.yaml --robot configs/robots/r1_unicycle.yaml "
         "--target 5.0,5.6,0.4,1.0 --start 0.5,0.5,0 -o R1.npz -q",
+        "symexp simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/duo.yaml --planner frontier "
+        "--max-time 10 -o live -q",
+        "symexp export live -o slam_run/ -q",
     ]
     for command in setup:
         res = sh(d, command)
@@ -98,9 +108,30 @@ def _link(d: Path) -> None:
             (d / name).symlink_to(REPO / name)
 
 
+def runnable(command: str) -> tuple[str | None, list[str]]:
+    """``(what to run, the parts left out)`` of an example line (module docstring)."""
+    if command.startswith(NEEDS_SERVER):
+        return None, [command]
+    parts = [p.strip() for p in command.split(" && ")]
+    keep = [p for p in parts if p.split()[0] not in EXTERNAL]
+    return (" && ".join(keep) if keep else None), [p for p in parts if p not in keep]
+
+
+def test_only_ros_tools_and_live_servers_are_left_out():
+    assert runnable("symexp export ep/ -o ep.mcap && foxglove-studio ep.mcap") == \
+        ("symexp export ep/ -o ep.mcap", ["foxglove-studio ep.mcap"])
+    assert runnable("symexp info m.npz && echo ok") == ("symexp info m.npz && echo ok", [])
+    left = [p for t in [*help_texts().values()] for c in examples(t) for p in runnable(c)[1]]
+    left += [p for c in readme_examples() for p in runnable(c)[1]]
+    assert all(p.split()[0] in EXTERNAL or p.startswith(NEEDS_SERVER) for p in left), left
+
+
 def _run_all(commands, inputs: Path, work: Path) -> None:
     shutil.copytree(inputs, work, symlinks=True)
     for command in commands:
+        command, _ = runnable(command)
+        if command is None:
+            continue
         res = sh(work, command)
         assert res.returncode == 0, f"example failed: $ {command}\nstdout: {res.stdout[-2000:]}\n" \
                                     f"stderr: {res.stderr[-2000:]}"
