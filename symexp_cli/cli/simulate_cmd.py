@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import errno
+import shutil
+import signal
+from pathlib import Path
+
 import click
 
-from ..errors import InputError
+from ..errors import InputError, SymexpFailure
 from .common import emit_json, json_option, log
 
 PLANNER_CHOICES = ("symbolic", "frontier", "rrt")
@@ -18,7 +23,9 @@ PLANNER_CHOICES = ("symbolic", "frontier", "rrt")
 @click.option("--max-time", default=1800.0, show_default=True, type=float, help="Simulated seconds at most.")
 @click.option("--stall-limit", default=300.0, show_default=True, type=float,
               help="End as 'stalled' after this many simulated seconds without motion or map growth.")
-@click.option("--starts", "starts_path", metavar="POSES|auto",
+@click.option("--max-wall", type=float, default=None,
+              help="Wall-clock seconds at most; then the episode ends cleanly as 'wall_budget' (partial).")
+@click.option("--starts", "starts_path", metavar="POSES|auto", type=click.Path(dir_okay=False),
               help="Poses file (YAML/JSON: id -> [x, y(, theta)]) overriding the team's starts, or 'auto': free, "
                    "separated (>= d_ij), mutually reachable starts drawn with --seed (written to episode.json).")
 @click.option("--name", "arena", metavar="NAME",
@@ -33,11 +40,15 @@ PLANNER_CHOICES = ("symbolic", "frontier", "rrt")
               help="symbolic planner: reservations (a robot gets its next target as soon as it reaches one, planned "
                    "against the others' time-indexed tubes) or paper (rounds with the paper's composition).")
 @json_option
-def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts_path, arena, disturbance, output,
-             overwrite, coordination, as_json):
+def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wall, starts_path, arena, disturbance,
+             output, overwrite, coordination, as_json):
     """Explore WORLD (a ROS map or map.npz taken as ground truth; unknown cells are obstacles) with a team and
     write an episode folder: episode.json (inputs, versions, metrics), trajectory.csv, events.jsonl,
     decisions/NNNN/, final_map.yaml/.pgm, episode.png. Same seed, same episode.
+
+    SIGINT (Ctrl-C) or SIGTERM ends the episode at the next step as 'interrupted' (exit 130 or 143), and
+    --max-wall as 'wall_budget' (exit 0); either way the folder is complete, with "partial": true in
+    episode.json. A second signal stops at once.
 
     \b
       $ symexp simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/paper3.yaml \\
@@ -45,11 +56,19 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts
       $ for p in frontier rrt; do symexp simulate maps/arena_blocks/arena_blocks.yaml \\
             --team configs/teams/duo.yaml --starts auto --planner $p --max-time 30 -o out/ep_$p; done
     """
+    from ..config import check_number
     from ..maps import load_map
-    from ..simulation import get_planner, prepare_episode_dir, run_episode, validate_starts
+    from ..simulation import get_planner, prepare_episode_dir, run_episode, stop_on_signals, validate_starts
     from ..starts import AUTO, auto_starts
     from ..team import load_poses, load_team
 
+    check_number(max_time, "--max-time", positive=True)
+    check_number(stall_limit, "--stall-limit", positive=True)
+    if max_wall is not None:
+        check_number(max_wall, "--max-wall", positive=True)
+
+    # from here on SIGINT/SIGTERM end the episode cleanly; the handlers are restored when the command ends
+    stop = click.get_current_context().with_resource(stop_on_signals())
     world = load_map(world_path)
     team = load_team(team_path)
     if starts_path == AUTO:
@@ -60,6 +79,7 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts
         starts = load_poses(starts_path, team) if starts_path else team.start_poses()
     validate_starts(world, team, starts, starts_path or team_path)
     planner_obj = get_planner(planner, **({"coordination": coordination} if planner == "symbolic" else {}))
+    created = not Path(output).exists()
     episode_dir = prepare_episode_dir(output, overwrite=overwrite)
 
     state = {"next_t": 60.0, "round": None, "round_t": -1e9, "status": None}
@@ -81,10 +101,16 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts
     try:
         episode = run_episode(world, team, planner_obj, episode_dir, seed=seed, max_time=max_time, starts=starts,
                               world_path=world_path, starts_path=starts_path, stall_limit=stall_limit,
-                              planner_name=planner, progress=report, disturbance=disturbance,
-                              name=arena)
-    except OSError as exc:
-        raise InputError(f"cannot write the episode: {exc.strerror or exc}", output) from None
+                              planner_name=planner, progress=report, disturbance=disturbance, max_wall=max_wall,
+                              stop=stop, name=arena)
+    except BaseException as exc:  # nothing partial: remove the folder this run created (a full disk, a bug)
+        if created:
+            shutil.rmtree(output, ignore_errors=True)
+        if isinstance(exc, OSError):
+            if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EIO):  # the disk, not the input: exit 1
+                raise SymexpFailure(f"{output}: cannot write the episode: {exc.strerror or exc}") from None
+            raise InputError(f"cannot write the episode: {exc.strerror or exc}", output) from None
+        raise
     m = episode["metrics"]
     log(f"{planner}: {m['termination']} after {m['exploration_time_s']:g} s, explored "
         f"{100 * m['explored_fraction']:.1f} %, collisions {m['robot_obstacle_collisions']} robot-obstacle / "
@@ -94,7 +120,11 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, starts
                 "robot_obstacle_collisions", "robot_robot_collisions", "min_clearance_m", "min_separation_m",
                 "min_separation_inf_m", "rounds", "T90_s", "T99_s", "path_length_total_m", "overlap_rate")
         emit_json({"episode": str(output), "name": episode["inputs"]["name"], "planner": planner, "seed": seed,
-                   "starts": episode["inputs"]["starts"], **{k: m.get(k) for k in keys}})
+                   "partial": episode["partial"], "starts": episode["inputs"]["starts"],
+                   **{k: m.get(k) for k in keys}})
+    if m["termination"] == "interrupted":
+        log(f"symexp: interrupted; the episode in {output} is partial")
+        raise SystemExit(128 + int(stop.signum or signal.SIGINT))
 
 
 COMMANDS = [simulate]
