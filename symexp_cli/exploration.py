@@ -47,13 +47,14 @@ class ReservationPlanner:
     name = "symbolic"
 
     def __init__(self, intersample: bool = True, decision_wall: float = 20.0, max_target_m: float = 5.0,
-                 first_speed: float | None = 0.06, retry_s: float = 5.0, stuck_s: float = 30.0,
+                 retry_s: float = 5.0, stuck_s: float = 30.0,
                  candidates: int = 4, refine: bool = True):
         self.params = {"coordination": "reservations", "intersample": bool(intersample),
                        "decision_wall_s": float(decision_wall), "max_target_m": float(max_target_m),
-                       "first_speed": first_speed, "retry_s": float(retry_s), "stuck_s": float(stuck_s),
+                       "retry_s": float(retry_s), "stuck_s": float(stuck_s),
                        "candidates": int(candidates), "refine": bool(refine)}
         self.deadline = None  # an episode's wall budget (time.monotonic()), set by the simulator
+        self.trace = None     # a callable for debugging messages
 
     # -------------------------------------------------------------------------------------------- set-up
     def reset(self, team, world, rng, episode_dir) -> None:
@@ -85,12 +86,13 @@ class ReservationPlanner:
             rid = e.id
             if not self._finished(rid, step):
                 continue
-            key = (known, self.version)
+            key = (known, self.version, int(self.exhausted.sum()))
             last = self.last_try.get(rid)
             arrived = bool(self.chosen.get(rid))
-            if not arrived and last is not None and (
-                    last[1] == key or step - last[0] < self.params["retry_s"] / self.tau):
-                continue
+            if not arrived and last is not None:
+                waited = (step - last[0]) * self.tau
+                if waited < self.params["retry_s"] or (last[1] == key and waited < 3 * self.params["retry_s"]):
+                    continue
             if self.deadline is not None and time.monotonic() > self.deadline:
                 break
             self._arrived(rid, merged_map)
@@ -163,8 +165,7 @@ class ReservationPlanner:
             deadline = min(deadline, self.deadline)
         known = self._known_map(merged_map)
         entry = self.team.entry(rid)
-        found = detect_targets(known, self.team, {k: np.r_[v, [0.0] * (3 - len(v))] for k, v in states.items()},
-                               first_speed=self.params["first_speed"])
+        found = detect_targets(known, self.team, {k: np.r_[v, [0.0] * (3 - len(v))] for k, v in states.items()})
         document = found.to_json()
         candidates = self._candidates(rid, known, states[rid], document)
         reason = "no_safe_target" if not candidates else "no_winning_controller"
@@ -172,7 +173,7 @@ class ReservationPlanner:
         d = {o: self.team.d_ij(rid, o) for o in others}
         attempts = []
         previous = self.chosen.get(rid)
-        first_speed = self.params["first_speed"] if previous and previous.get("S") is not None else None
+        first_speed = self.team.first_step_speed if previous and previous.get("S") is not None else None
         for cand in candidates:
             if time.monotonic() > deadline:
                 info["events"].append({"type": "decision_budget", "robot": rid, "reason": "wall budget spent"})
@@ -189,6 +190,9 @@ class ReservationPlanner:
             if plan is None:
                 plan, replanned = self._with_yield(rid, base, step, known, states, others, first_speed, deadline)
             if plan is None:
+                plan, replanned = self._make_way(rid, base, cand["box"], step, known, states, others, first_speed,
+                                                 deadline, info)
+            if plan is None:
                 attempts[-1]["result"] = pinfo.get("result")
                 continue
             self._commit(rid, plan, base, cand, step, known, states, document, others, replanned, info,
@@ -200,14 +204,15 @@ class ReservationPlanner:
 
     def _with_yield(self, rid, base, step, known, states, others, first_speed, deadline):
         """Plan ``rid`` first and re-plan one robot that is still driving after it (same target)."""
-        from .coordination import plan_robot
+        from .coordination import cell_box, plan_robot
 
         for other in sorted(others, key=lambda o: -others[o].horizon):
             if others[other].horizon == 0 or other not in self.bases:
                 continue
             rest = {o: p for o, p in others.items() if o != other}
             mine, _ = plan_robot(rid, base, states[rid], known,
-                                 [(p, self.team.d_ij(rid, o)) for o, p in rest.items()], first_speed, deadline=deadline)
+                                 [(p, self.team.d_ij(rid, o)) for o, p in rest.items()], first_speed, deadline=deadline,
+                                 step0=[(cell_box(self.bases[other].grid, states[other]), self.team.d_ij(rid, other))])
             if mine is None:
                 continue
             against = [(p, self.team.d_ij(other, o)) for o, p in rest.items()] + [(mine, self.team.d_ij(other, rid))]
@@ -215,6 +220,72 @@ class ReservationPlanner:
             if theirs is not None:
                 return mine, {other: theirs}
         return None, {}
+
+    def _make_way(self, rid, base, box, step, known, states, others, first_speed, deadline, info):
+        """When robots that stand idle block the way, send each in turn to a free spot off the robot's footprint
+        path (1 to 2.5 m away along its own geodesic), then plan the robot against that."""
+        from .coordination import plan_robot
+        from .windows import footprint_cells, geodesic_from, path_to
+
+        me = self.team.entry(rid)
+        dist = geodesic_from(known, me.radius, np.asarray(states[rid])[None, :2])
+        goal = known.cell_of(0.5 * (box[0] + box[1]), 0.5 * (box[2] + box[3]))
+        path = path_to(dist, (int(goal[0]), int(goal[1])))
+        if not len(path):
+            return None, {}
+        px, py = known.cell_center(path[:, 0], path[:, 1])
+        path_xy = np.stack([px, py], axis=1)
+        for other in sorted(others, key=lambda o: np.abs(path_xy - states[o][:2]).max(axis=1).min()):
+            if others[other].horizon != 0 or self.chosen.get(other):
+                self._trace(f"make_way: {other} is busy (horizon {others[other].horizon})")
+                continue
+            entry = self.team.entry(other)
+            gap = self.team.d_ij(rid, other) + 2 * float(np.max(entry.robot.eta[:2])) + 0.1
+            if np.abs(path_xy - states[other][:2]).max(axis=1).min() > gap + 1.0:
+                self._trace(f"make_way: {other} is not near the path")
+                continue
+            slack = float(np.max(entry.robot.eta[:2]))
+            dj = geodesic_from(known, entry.radius + slack, np.asarray(states[other])[None, :2])
+            X, Y = known.cell_centers()
+            ok = np.isfinite(dj) & (dj >= 0.8) & (dj <= 2.5)
+            if not ok.any():
+                self._trace(f"make_way: {other} cannot move 0.8 m")
+                continue
+            rr, cc = np.nonzero(ok)
+            pts = np.stack([X[rr, cc], Y[rr, cc]], axis=1)
+            far = np.array([np.abs(path_xy - p).max(axis=1).min() > gap for p in pts])
+            if not far.any():
+                self._trace(f"make_way: no spot for {other} off the path ({len(pts)} spots)")
+                continue
+            order = np.argsort(dj[rr, cc][far])[:3]
+            for q in order:
+                x, y = pts[far][q]
+                w = 1.5 * slack
+                spot = (float(x) - w, float(x) + w, float(y) - w, float(y) + w)
+                spot_base, _ = self._base(entry.robot, known, states[other], spot)
+                if spot_base is None:
+                    self._trace(f"make_way: {other} cannot reach {spot}")
+                    continue
+                rest = {o: p for o, p in others.items() if o != other}
+                moved, _ = plan_robot(other, spot_base, states[other], known,
+                                      [(p, self.team.d_ij(other, o)) for o, p in rest.items()], None,
+                                      deadline=deadline)
+                if moved is None:
+                    self._trace(f"make_way: no plan for {other} to {spot}")
+                    continue
+                against = [(p, self.team.d_ij(rid, o)) for o, p in rest.items()] + [(moved, self.team.d_ij(rid, other))]
+                mine, _ = plan_robot(rid, base, states[rid], known, against, first_speed, deadline=deadline)
+                self._trace(f"make_way: {rid} after {other} moved to {spot}: {mine is not None}")
+                if mine is not None:
+                    self.bases[other] = spot_base
+                    self.chosen[other] = {"rank": None, "target": list(spot), "T": None, "S": None, "F": None}
+                    info["events"].append({"type": "make_way", "robot": other, "for": rid, "target": list(spot)})
+                    return mine, {other: moved}
+        return None, {}
+
+    def _trace(self, message: str) -> None:
+        if self.trace is not None:
+            self.trace(message)
 
     def _base(self, robot, known, state, box):
         """A reach controller for ``box`` on a local window holding ``state``: the window, once widened, then
@@ -239,8 +310,8 @@ class ReservationPlanner:
                 eta = np.asarray(robot.eta, dtype=float).copy()
                 eta[:2] = eta[:2] / 2.0
                 finer = robot.with_overrides(eta=eta)
-                w2 = window_for(known, finer, state, box, margin=window.margin)
-                if w2.grid.size <= 3_000_000:
+                w2 = window_for(known, finer, state, box, margin=0.4)  # finer cells: a tighter window
+                if w2.grid.size <= 1_500_000:
                     robot, window = finer, w2
                     continue
             break

@@ -20,7 +20,9 @@ Outputs (all written atomically, ``fileio``)::
 
 Labels: an episode of a sweep takes its map, start set, planner and seed from ``sweep.json``; a lone episode
 folder from its name when it has the sweep's form ``<map>__<startset>__<planner>__seed<N>``, else from its
-``episode.json`` (the world file's stem, ``team`` or the starts file's stem, planner, seed).
+``episode.json`` (its ``inputs.name``, else ``names.arena_name`` of the world file, ``team`` or the starts
+file's stem, planner, seed). Episodes with the same arena name but different world digests are never averaged
+together: their arena label gets the digest's first 8 characters (``map@1a2b3c4d``).
 
 Exploration time is the simulated time of the episode. Planning does not advance simulated time, so, as in
 the paper ("we ignore the controller synthesis time"), synthesis wall time is not part of it.
@@ -43,13 +45,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import InputError
-from .fileio import read_json, write_bytes, write_text
+from .fileio import all_or_nothing, read_json, write_text
 
 IDENTITY_COLUMNS = ("name", "map", "start_set", "planner", "seed")
 # Columns that measure wall-clock time: they differ between two runs of the same episode.
 WALL_TIME_COLUMNS = ("synthesis_s_total", "synthesis_s_max", "planning_s_total", "wall_s", "planning_wall_s")
 HEADLINE_METRICS = ("exploration_time_s", "explored_fraction", "robot_robot_collisions",
-                    "robot_obstacle_collisions", "min_clearance_m", "min_separation_m", "rounds")
+                    "robot_obstacle_collisions", "min_clearance_m", "min_separation_m", "rounds", "T90_s", "T99_s",
+                    "path_length_total_m", "overlap_rate")
+ANIMATIONS = ("episode.gif", "episode.mp4")  # ``symexp animate`` outputs the report links when present
 PLANNER_COLOURS = {"symbolic": "#2ca02c", "frontier": "#1f77b4", "rrt": "#ff7f0e"}
 _FALLBACK_COLOURS = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf", "#d62728")
 THUMBNAIL_SIDE = 320
@@ -58,7 +62,8 @@ THUMBNAIL_SIDE = 320
 # ------------------------------------------------------------------------------------------------ inputs
 @dataclass(frozen=True)
 class EpisodeRecord:
-    """A complete episode: its labels, its folder and the parsed ``episode.json``."""
+    """An episode with an ``episode.json``: its labels, its folder and the parsed file. ``partial``: the
+    episode was cut short from outside (``--max-wall``, a signal) and its metrics stop there."""
 
     name: str
     map: str
@@ -72,10 +77,16 @@ class EpisodeRecord:
     def metrics(self) -> dict:
         return self.episode.get("metrics") or {}
 
+    @property
+    def partial(self) -> bool:
+        return self.episode.get("partial") is True
+
 
 @dataclass(frozen=True)
 class MissingEpisode:
-    """An episode a sweep lists that has no complete folder (failed, or not run yet)."""
+    """An episode without a usable ``episode.json``: one a sweep lists that failed or did not run, or a
+    folder given (or listed) whose ``episode.json`` is absent (a killed run leaves only ``decisions/``) or
+    unreadable. ``sweep``: the sweep or folder it was found through."""
 
     name: str
     status: str
@@ -100,9 +111,28 @@ def _labels_from_episode(folder: Path, episode: dict) -> tuple:
     match = EPISODE_NAME.match(folder.name)
     if match and match["planner"] == planner and int(match["seed"]) == seed:
         return match["map"], match["start_set"], planner, seed
+    from .names import arena_name
+
     world = (inputs.get("world") or {}).get("path")
     starts_path = inputs.get("starts_path")
-    return (Path(world).stem if world else "map", Path(starts_path).stem if starts_path else "team", planner, seed)
+    name = inputs.get("name") or arena_name(world)
+    return (str(name), Path(starts_path).stem if starts_path else "team", planner, seed)
+
+
+def _separate_maps(records: list) -> list:
+    """Relabel records whose arena name is shared by different worlds (by digest) as ``name@digest8``."""
+    from dataclasses import replace
+
+    digests: dict = {}
+    for r in records:
+        digests.setdefault(r.map, set()).add(((r.episode.get("inputs") or {}).get("world") or {}).get("digest"))
+    out = []
+    for r in records:
+        if len(digests[r.map]) > 1:
+            digest = ((r.episode.get("inputs") or {}).get("world") or {}).get("digest") or "unknown"
+            r = replace(r, map=f"{r.map}@{str(digest)[:8]}")
+        out.append(r)
+    return out
 
 
 def _sweep_entry(folder: Path):
@@ -121,22 +151,27 @@ def _sweep_entry(folder: Path):
 
 def collect(paths) -> tuple[list[EpisodeRecord], list[MissingEpisode]]:
     """Episodes of the given episode and sweep folders (or their ``episode.json``/``sweep.json``), each once,
-    in the order given (a sweep in its spec's order), and the sweeps' episodes that are not complete.
-
-    A path that is neither is an ``InputError`` naming it.
+    in the order given (a sweep in its spec's order), and the episodes that have no usable ``episode.json``
+    (``MissingEpisode``): a sweep's episodes that failed or did not run, and folders without an episode.json
+    or with an unreadable one. Such a folder never fails the whole report; a path that does not exist is an
+    ``InputError`` naming it.
     """
-    from .sweep import is_complete, read_sweep
+    from .sweep import read_sweep
 
     records: list[EpisodeRecord] = []
     missing: list[MissingEpisode] = []
     seen = set()
 
-    def add(folder: Path, labels=None):
+    def add(folder: Path, labels=None, source=None):
         key = folder.resolve()
         if key in seen:
             return
         seen.add(key)
-        episode = _read_episode(folder)
+        try:
+            episode = _read_episode(folder)
+        except InputError as exc:
+            missing.append(MissingEpisode(folder.name, "unreadable", str(exc), source or folder))
+            return
         if labels is None:
             entry = _sweep_entry(folder)
             if entry is not None:
@@ -155,20 +190,26 @@ def collect(paths) -> tuple[list[EpisodeRecord], list[MissingEpisode]]:
             data = read_sweep(p)
             for entry in data["episodes"]:
                 folder = p / entry.get("folder", f"episodes/{entry['name']}")
-                if is_complete(folder):
-                    add(folder, (entry["map"], entry["start_set"], entry["planner"], int(entry["seed"])))
+                if (folder / "episode.json").is_file():  # complete or partial
+                    add(folder, (entry["map"], entry["start_set"], entry["planner"], int(entry["seed"])), p)
                 else:
                     missing.append(MissingEpisode(entry["name"], entry.get("status", "pending"),
                                                   entry.get("error"), p))
         elif (p / "episode.json").is_file():
             add(p)
+        elif p.is_dir():
+            started = [d for d in ("decisions", "rounds") if (p / d).is_dir()]
+            what = (f"an episode that did not finish ({started[0]}/ but no episode.json)" if started
+                    else "neither an episode folder (no episode.json) nor a sweep folder (no sweep.json)")
+            missing.append(MissingEpisode(p.name, "missing", what, p))
         else:
-            raise InputError("neither an episode folder (no episode.json) nor a sweep folder (no sweep.json)", p)
-    return records, missing
+            raise InputError("neither an episode folder nor a sweep folder", p)
+    return _separate_maps(records), missing
 
 
 def load_episodes(paths, require: bool = True) -> list[EpisodeRecord]:
-    """The complete episodes of ``paths`` (``collect``); ``InputError`` when there are none and ``require``."""
+    """The episodes of ``paths`` with an ``episode.json`` (``collect``; partial ones included); ``InputError``
+    when there are none and ``require``."""
     records, _ = collect(paths)
     if require and not records:
         raise InputError("no complete episodes to report in " + ", ".join(str(p) for p in paths))
@@ -183,7 +224,8 @@ def _scalar(v) -> bool:
 def summary_row(rec: EpisodeRecord) -> dict:
     """One flat row: the labels, every scalar metric, totals of the per-robot and per-round lists
     (``path_length_m_total``, ``synthesis_s_total``/``_max``, ``planning_s_total``) and the wall times."""
-    row = {"name": rec.name, "map": rec.map, "start_set": rec.start_set, "planner": rec.planner, "seed": rec.seed}
+    row = {"name": rec.name, "map": rec.map, "start_set": rec.start_set, "planner": rec.planner, "seed": rec.seed,
+           "partial": rec.partial}
     m = rec.metrics
     for k, v in m.items():
         if _scalar(v) and k not in row:
@@ -191,6 +233,8 @@ def summary_row(rec: EpisodeRecord) -> dict:
     lengths = m.get("path_length_m")
     if isinstance(lengths, dict):
         row["path_length_m_total"] = round(sum(float(x) for x in lengths.values()), 6)
+        for rid, x in lengths.items():
+            row[f"path_length_m_{rid}"] = x
     synth = m.get("synthesis_s")
     if isinstance(synth, list):
         row["synthesis_s_total"] = round(sum(float(x) for x in synth), 6)
@@ -226,15 +270,16 @@ def _cell(v) -> str:
     return str(v)
 
 
-def write_summary_csv(path, records) -> None:
-    """``summary.csv``: one row per episode (``summary_rows``); missing values are empty."""
+def write_summary_csv(path, records, outputs=None) -> None:
+    """``summary.csv``: one row per episode (``summary_rows``); missing values are empty. ``outputs``: an
+    ``fileio.OutputSet`` to add it to (default: written atomically at once)."""
     columns, rows = summary_rows(records)
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(columns)
     for row in rows:
         writer.writerow([_cell(row.get(c)) for c in columns])
-    write_text(path, buf.getvalue())
+    (outputs.write_text if outputs is not None else write_text)(path, buf.getvalue())
 
 
 def _numeric(v) -> bool:
@@ -267,6 +312,15 @@ def group_stats(records) -> list[dict]:
             out.append({"metric": col, "map": map_name, "planner": planner, "n": len(values),
                         "mean": sum(values) / len(values), "min": min(values), "max": max(values)})
     return out
+
+
+def termination_counts(records) -> str:
+    """``"5 complete, 2 max_time"``: the episodes per termination, most frequent first."""
+    counts: dict = {}
+    for r in records:
+        t = str(r.metrics.get("termination"))
+        counts[t] = counts.get(t, 0) + 1
+    return ", ".join(f"{v} {k}" for k, v in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
 def _fmt(v) -> str:
@@ -543,18 +597,22 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise InputError("exists and is not a folder", out)
-    try:
-        (out / "episodes").mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot create the report folder: {exc.strerror or exc}", out) from None
-    records = list(records)
+    with all_or_nothing() as outputs:  # every file or none (a full disk leaves nothing behind)
+        return _write_report(list(records), out, missing, sources, outputs)
+
+
+def _write_report(records, out: Path, missing, sources, outputs) -> dict:
     written = []
 
     def save(rel: str, data: bytes):
-        write_bytes(out / rel, data)
+        outputs.write_bytes(out / rel, data)
         written.append(rel)
 
-    write_summary_csv(out / "summary.csv", records)
+    try:
+        outputs.mkdir(out / "episodes")
+    except OSError as exc:
+        raise InputError(f"cannot create the report folder: {exc.strerror or exc}", out) from None
+    write_summary_csv(out / "summary.csv", records, outputs)
     written.append("summary.csv")
     stats = group_stats(records)
     buf = io.StringIO()
@@ -562,7 +620,7 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
     w.writerow(["metric", "map", "planner", "n", "mean", "min", "max"])
     for s in stats:
         w.writerow([s["metric"], s["map"], s["planner"], s["n"], repr(s["mean"]), repr(s["min"]), repr(s["max"])])
-    write_text(out / "stats.csv", buf.getvalue())
+    outputs.write_text(out / "stats.csv", buf.getvalue())
     written.append("stats.csv")
 
     figures = {}
@@ -585,27 +643,34 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
         used.add(stem)
         rel = f"episodes/{stem}.png"
         save(rel, png)
-        thumbs[id(r)] = (rel, png)
+        anim = next((r.folder / a for a in ANIMATIONS if (r.folder / a).is_file()), None)
+        anim_rel = None
+        if anim is not None:  # copied beside the thumbnail so the report folder is self-contained
+            anim_rel = f"episodes/{stem}{anim.suffix}"
+            save(anim_rel, anim.read_bytes())
+        thumbs[id(r)] = (rel, png, anim_rel)
 
     maps, planners = _ordered(records, "map"), _ordered(records, "planner")
     by = groups(records)
     blocks = []  # ("h1"|"h2"|"p", text) | ("img", rel, alt, png) | ("table", header, rows) | ("gallery", items)
     blocks.append(("h1", "symexp exploration report"))
     source_text = ", ".join(str(s) for s in sources) if sources else "the given folders"
-    blocks.append(("p", f"{len(records)} complete episode(s) on {len(maps)} arena(s) ({', '.join(maps)}) with "
+    blocks.append(("p", f"{len(records)} episode(s) ({termination_counts(records)}) on {len(maps)} arena(s) "
+                        f"({', '.join(maps)}) with "
                         f"{len(planners)} planner(s) ({', '.join(planners)}), from {source_text}. Exploration "
                         "time is simulated time; planning and synthesis wall time are not part of it, as in "
                         "the paper's comparison (section IV-B)."))
     blocks.append(("h2", "Comparison (the paper's Fig. 2)"))
     blocks.append(("img", "fig2_comparison.png", "Fig. 2 style comparison", figures["fig2_comparison.png"]))
-    header = ["arena", "planner", "n", "terminations"] + [f"{m} mean [min, max]" for m in HEADLINE_METRICS]
+    header = ["arena", "planner", "n", "partial", "terminations"] + [f"{m} mean [min, max]" for m in HEADLINE_METRICS]
     rows = []
     for (m, p), members in by.items():
         terms: dict = {}
         for r in members:
             t = str(r.metrics.get("termination"))
             terms[t] = terms.get(t, 0) + 1
-        row = [m, p, len(members), ", ".join(f"{k} {v}" for k, v in terms.items())]
+        row = [m, p, len(members), sum(1 for r in members if r.partial),
+               ", ".join(f"{k} {v}" for k, v in terms.items())]
         for metric in HEADLINE_METRICS:
             values = [float(r.metrics[metric]) for r in members if _numeric(r.metrics.get(metric))]
             row.append(f"{_fmt(sum(values) / len(values))} [{_fmt(min(values))}, {_fmt(max(values))}]"
@@ -630,9 +695,15 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
     blocks.append(("table", ["metric", "arena", "planner", "n", "mean", "min", "max"],
                    [[s["metric"], s["map"], s["planner"], s["n"], _fmt(s["mean"]), _fmt(s["min"]), _fmt(s["max"])]
                     for s in stats]))
+    n_partial = sum(1 for r in records if r.partial)
+    if n_partial:
+        blocks.append(("p", f"{n_partial} of these episode(s) are partial: cut short by a wall-clock budget or a "
+                            "signal (termination wall_budget or interrupted); their metrics stop at that moment."))
     if missing:
         blocks.append(("h2", "Episodes not complete"))
-        blocks.append(("table", ["episode", "status", "error", "sweep"],
+        blocks.append(("p", "Missing: no usable episode.json (failed, not run, killed before it was written, or "
+                            "unreadable). They are not part of any figure or table above."))
+        blocks.append(("table", ["episode", "status", "error", "found in"],
                        [[x.name, x.status, x.error or "", str(x.sweep)] for x in missing]))
     blocks.append(("h2", "Episodes"))
     for m in maps:
@@ -640,14 +711,15 @@ def write_report(records, out_dir, missing=(), sources=()) -> dict:
         for r in records:
             if r.map != m or id(r) not in thumbs:
                 continue
-            rel, png = thumbs[id(r)]
+            rel, png, anim_rel = thumbs[id(r)]
             mt = r.metrics
             explored = 100 * float(mt.get("explored_fraction") or 0)
-            caption = (f"{r.planner}, start {r.start_set}, seed {r.seed}: {mt.get('termination')} at "
+            caption = (f"{r.planner}, start {r.start_set}, seed {r.seed}: "
+                       f"{'PARTIAL, ' if r.partial else ''}{mt.get('termination')} at "
                        f"{_fmt(mt.get('exploration_time_s'))} s, explored {_fmt(explored)} %, "
                        f"collisions {mt.get('robot_robot_collisions')} robot-robot / "
                        f"{mt.get('robot_obstacle_collisions')} robot-obstacle")
-            items.append((rel, r.name, caption, png))
+            items.append((rel, r.name, caption, png, anim_rel))
         if items:
             blocks.append(("h2", f"Episodes on {m}"))
             blocks.append(("gallery", items))
@@ -672,7 +744,8 @@ def _render_md(blocks) -> str:
         elif kind == "table":
             parts.append(_md_table(b[1], b[2]))
         elif kind == "gallery":
-            parts.append("\n\n".join(f"![{name}]({rel})  \n`{name}`: {caption}" for rel, name, caption, _ in b[1]))
+            parts.append("\n\n".join(f"![{name}]({rel})  \n`{name}`: {caption}"
+                                     + (f" [animation]({anim})" if anim else "") for rel, name, caption, _, anim in b[1]))
     return "\n\n".join(parts) + "\n"
 
 
@@ -694,8 +767,9 @@ def _render_html(blocks) -> str:
             parts.append(_html_table(b[1], b[2]))
         elif kind == "gallery":
             figs = "".join(f"<figure><img alt=\"{html.escape(name)}\" width=\"320\" src=\"{_data_uri(png)}\">"
-                           f"<figcaption><code>{html.escape(name)}</code><br>{html.escape(caption)}</figcaption>"
-                           f"</figure>" for _rel, name, caption, png in b[1])
+                           f"<figcaption><code>{html.escape(name)}</code><br>{html.escape(caption)}"
+                           + (f" <a href=\"{html.escape(anim)}\">animation</a>" if anim else "")
+                           + "</figcaption></figure>" for _rel, name, caption, png, anim in b[1])
             parts.append(f"<div class=\"gallery\">{figs}</div>")
     parts.append("</body></html>\n")
     return "\n".join(parts)

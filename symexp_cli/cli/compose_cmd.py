@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import re
+import time
+from pathlib import Path
+
 import click
 
 from .common import emit_json, json_option, log
@@ -63,11 +67,21 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
     """
     from ..composition import compose as compose_team
     from ..composition import match_controllers
+    from ..config import check_number, check_targets_document
+    from ..errors import InputError
     from ..fileio import read_json, write_npz
     from ..maps import load_map
     from ..team import load_poses, load_team
 
+    check_number(max_combinations, "--max-combinations", integer=True, minimum=1)
+    check_number(max_states, "--max-states", integer=True, minimum=1)
+    if first_speed is not None:
+        check_number(first_speed, "--first-speed", nonnegative=True)
     team = load_team(team_path)
+    for spec in controllers:  # ID=path with an id the team does not have: name the id, not a missing file
+        head, sep, tail = str(spec).partition("=")
+        if sep and head not in team.ids and re.fullmatch(r"[A-Za-z0-9_]+", head) and not Path(spec).exists():
+            raise InputError(f"robot id {head!r} is not in the team {team.ids}", team_path, spec)
     poses = load_poses(poses_path, team)
     if max_wall is not None and not (max_wall > 0 and max_wall < float("inf")):
         raise click.BadParameter(f"must be a positive number of seconds, got {max_wall}", param_hint="--max-wall")
@@ -76,13 +90,24 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
                               as_json)
         return
     occ_map = load_map(map_path) if map_path else None
-    targets = read_json(targets_path) if targets_path else None
+    targets = check_targets_document(read_json(targets_path), targets_path) if targets_path else None
+    if targets is not None and occ_map is not None and targets.get("map_digest") not in (None, occ_map.digest):
+        raise InputError("map digest does not match --map (targets were made for another map)", targets_path,
+                         "map_digest")
     ctrls = match_controllers(controllers, team, poses)
     for rid, ctrl in ctrls.items():
         log(f"symexp compose: {rid} <- {ctrl.source}", level=1)
+    t0 = time.perf_counter()
+    log(f"symexp compose: searching a joint strategy for {', '.join(ctrls)} (strategy {strategy}, up to "
+        f"{max_combinations} target combination(s){' from ' + str(targets_path) if targets else ''}, "
+        f"{max_states} joint states per group and move set)")
+
+    def progress(message):  # what the search tries, with the elapsed wall time: compose can take minutes
+        log(f"symexp compose: [{time.perf_counter() - t0:.1f} s] {message}")
+
     comp = compose_team(ctrls, team, poses, occ_map=occ_map, targets=targets, max_combinations=max_combinations,
                         intersample=intersample, wait=wait, strategy=strategy, max_states=max_states,
-                        log=lambda message: log(message, level=1))
+                        log=progress)
     write_npz(output, **comp.to_arrays())
     stats = comp.stats
     summary = {"output": str(output), "ids": comp.ids, "groups": stats["decoupling"],

@@ -61,30 +61,67 @@ def _summary_lines(path: str, s: dict) -> list[str]:
         f"free:       {100 * s['free_fraction']:.1f} % ({s['free_cells']} cells)",
         f"occupied:   {100 * s['occupied_fraction']:.1f} % ({s['occupied_cells']} cells)",
         f"unknown:    {100 * s['unknown_fraction']:.1f} % ({s['unknown_cells']} cells)",
+        f"free box:   " + ("none (no free cell)" if s.get("free_bbox_m") is None else
+                           "x [{:g}, {:g}] m, y [{:g}, {:g}] m (bounding box of the free cells)".format(
+                               *s["free_bbox_m"])),
         f"digest:     {s['digest']}",
     ]
 
 
 @click.command("ingest")
 @click.argument("map_path", metavar="MAP")
-@click.option("-o", "--output", metavar="MAP.npz", help="Write the normalized map (DESIGN section 2) here.")
+@click.option("-o", "--output", metavar="MAP.npz", help="Write the normalized map (map.npz) here.")
 @click.option(
     "--ros", "ros_output", metavar="OUT.yaml", help="Also write a ROS map (OUT.yaml + OUT.pgm, map_saver values)."
 )
 @_threshold_rule_option
 @_ignore_yaw_option
+@click.option("--topic", default="/map", show_default=True, help="Bags: the nav_msgs/OccupancyGrid topic.")
+@click.option("--time", "time_s", type=float, metavar="T",
+              help="Bags: the last message at or before T seconds after the bag's first message.")
+@click.option("--last", is_flag=True, help="Bags: the last message of the topic.")
+@click.option("--list", "list_topics", is_flag=True, help="Bags: print the OccupancyGrid topics and counts.")
+@click.option("--free", "free_value", type=click.IntRange(0, 100), default=25, show_default=True,
+              help="Bags: values 0..FREE are free (map_saver's --free).")
+@click.option("--occ", "occ_value", type=click.IntRange(0, 100), default=65, show_default=True,
+              help="Bags: values OCC..100 are occupied (map_saver's --occ).")
 @json_option
-def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, as_json):
-    """Read a ROS map (YAML + PGM/PNG) or a map.npz and write the normalized map.
+def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, topic, time_s, last, list_topics,
+           free_value, occ_value, as_json):
+    """Read a ROS map (YAML + PGM/PNG), a map.npz or a bag's OccupancyGrid and write the normalized map.
 
     The grid is exactly what ROS map_server publishes for the YAML (see maps/FORMAT.md); --ros writes a ROS
-    map back that loads to the identical grid. Give -o, --ros or both.
+    map back that loads to the identical grid. Give -o, --ros or both. A bag (ROS1 .bag, rosbag2 folder,
+    .mcap or .db3; needs the 'ros' extra) gives the map that map_saver would save from the message.
 
     \b
-      $ symexp ingest /opt/ros/maps/office.yaml -o map.npz --json | jq .digest
-      $ symexp ingest map.npz --ros for_nav2.yaml && ros2 run nav2_map_server map_server \\
-            --ros-args -p yaml_filename:=for_nav2.yaml
+      $ symexp ingest maps/aws_bookstore/map.yaml -o map.npz --json
+      $ symexp ingest map.npz --ros for_nav2.yaml
+      $ symexp ingest slam_run/ --list
+      $ symexp ingest slam_run/ --topic /map --last -o map.npz
+
+    for_nav2.yaml loads in nav2 as it is: ros2 run nav2_map_server map_server --ros-args -p
+    yaml_filename:=for_nav2.yaml
     """
+    from ..rosbag_io import is_bag
+
+    bag = is_bag(map_path)
+    if list_topics:
+        if not bag:
+            raise InputError("--list needs a bag (.bag, .mcap, .db3 or a rosbag2 folder)", map_path)
+        from ..rosbag_io import list_grid_topics
+
+        topics = list_grid_topics(map_path)
+        if as_json:
+            emit_json({"bag": map_path, "topics": topics})
+        else:
+            for t in topics:
+                click.echo(f"{t['topic']}\t{t['count']}")
+            if not topics:
+                log(f"{map_path}: no nav_msgs/OccupancyGrid topic")
+        return
+    if not bag and (time_s is not None or last):
+        raise InputError("--time and --last apply to bags only", map_path)
     if not output and not ros_output:
         raise click.UsageError("nothing to write: give -o MAP.npz and/or --ros OUT.yaml")
     if output == "-":
@@ -93,7 +130,13 @@ def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, as_json):
         raise InputError("--ros needs a file name ending in .yaml or .yml", ros_output)
     from ..maps import map_summary, save_npz, save_ros_map
 
-    m = _load(map_path, threshold_rule, ignore_yaw)
+    if bag:
+        from ..rosbag_io import read_grid_map
+
+        m = read_grid_map(map_path, topic, time_s=time_s, last=last, free=free_value, occupied=occ_value,
+                          ignore_yaw=ignore_yaw)
+    else:
+        m = _load(map_path, threshold_rule, ignore_yaw)
     if output:
         _write("map", output, lambda: save_npz(m, output))
         log(f"wrote {output}", 1)
@@ -117,16 +160,19 @@ def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, as_json):
 @_ignore_yaw_option
 @json_option
 def info(map_path, threshold_rule, ignore_yaw, as_json):
-    """Print a map's size, resolution, origin, free/occupied/unknown fractions and digest.
+    """Print a map's size, resolution, origin, free/occupied/unknown fractions, the bounding box of its free
+    cells (where start poses can go) and its digest.
 
     \b
       $ symexp info maps/arena_blocks/arena_blocks.yaml
-      $ symexp info map.npz --json | jq '.unknown_fraction'
-      $ for m in maps/*/*.yaml; do symexp info "$m" --json; done | jq -s 'sort_by(.unknown_fraction)'
+      $ symexp info maps/arena_rooms/partial.yaml --json
+      $ for m in maps/*/*.yaml; do symexp info "$m" --json; done > maps.jsonl
     """
     from ..maps import map_summary
+    from ..starts import free_bounding_box
 
-    summary = map_summary(_load(map_path, threshold_rule, ignore_yaw))
+    m = _load(map_path, threshold_rule, ignore_yaw)
+    summary = {**map_summary(m), "free_bbox_m": free_bounding_box(m)}
     if as_json:
         emit_json({"map": map_path, **summary})
     else:
@@ -144,8 +190,8 @@ def merge(map_paths, output, threshold_rule, ignore_yaw, as_json):
     any says free, else unknown.
 
     \b
-      $ symexp merge rounds/003/map_R1.npz rounds/003/map_R2.npz -o merged.npz --json | jq .unknown_fraction
-      $ symexp merge a.yaml b.yaml -o merged.yaml   # a ROS map again
+      $ symexp merge maps/arena_rooms/partial.yaml maps/arena_rooms/arena_rooms.yaml -o merged.npz --json
+      $ symexp merge maps/arena_rooms/partial.yaml merged.npz -o merged.yaml   # a ROS map again
     """
     from ..maps import map_summary, merge_maps
 
