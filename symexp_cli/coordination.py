@@ -20,7 +20,7 @@ from .abstraction import obstacle_mask, target_mask
 from .errors import InputError, SymexpFailure
 from .grid import Grid
 from .reservations import (PARK, GameSetup, Plan, _forward, _make_plan, _slots, first_step_inputs,
-                           _paint, forbidden_cells, funnel, funnel_clear, solve, stencils_for)
+                           _paint, compact_policy, forbidden_cells, funnel, funnel_clear, solve, stencils_for)
 from .synthesis import ReachController, synthesize
 
 MODES = ("delay", "full")
@@ -85,6 +85,14 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
     if start_cell < 0:
         info.update(result="start outside the controller's grid")
         return None, info
+    blocked = obstacles | forb_inf
+    sat = np.zeros((nx + 1, ny + 1), dtype=np.int64)
+    np.cumsum(np.cumsum(blocked, axis=0, dtype=np.int64), axis=1, out=sat[1:, 1:])
+
+    def compact(pair):
+        seeds = funnel(setup, pair[0], pair[1], start_cell)
+        return pair[0], compact_policy(setup, pair, seeds, sat)
+
     rows, mode = None, None
     if K == 0 and forb_inf.any() and not (vinf[start_cell] >= 0 and funnel_clear(
             setup, funnel(setup, vinf, best, start_cell), vinf, best, forb_inf)):
@@ -96,6 +104,8 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
         info["resynthesized"] = True
     if K == 0:
         if vinf[start_cell] >= 0:
+            vinf, best = compact((vinf, best))
+
             def policy(k, cur):
                 v = vinf[cur]
                 return v, np.where(v > 0, best[cur], PARK)
@@ -104,7 +114,7 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
         tries = []
         if forb_inf.any() and vinf[start_cell] >= 0 and funnel_clear(setup, funnel(setup, vinf, best, start_cell),
                                                                      vinf, best, forb_inf):
-            tries.append(("delay", (vinf, best)))  # the reach controller already avoids the parked robots
+            tries.append(("delay", compact((vinf, best))))  # the controller already avoids the parked robots
         static = None
         for m in modes:
             tries.append((m, None))
@@ -118,6 +128,7 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
                         info["resynthesized"] = True
                     else:
                         static = (vinf, best)
+                    static = compact(static)
                 pair = static
             rows = solve(setup, pair, start_cell, forb, forb_inf, K, m, deadline=deadline)
             if rows is not None:

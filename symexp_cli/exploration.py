@@ -333,10 +333,14 @@ class ReservationPlanner:
             if not (0 <= r < dist.shape[0] and 0 <= c < dist.shape[1]) or not np.isfinite(dist[r, c]):
                 continue
             (x0, y0), (x1, y1) = t["T"]
+            if x0 <= state[0] <= x1 and y0 <= state[1] <= y1:
+                continue  # standing in it already: nothing to drive to
             item = {"label": f"rank {t['rank']}", "rank": int(t["rank"]), "box": (x0, x1, y0, y1), "T": t["T"],
-                    "S": t["S"], "F": t["F"], "geodesic_m": float(dist[r, c]), "rc": (r, c)}
+                    "S": t["S"], "F": t["F"], "geodesic_m": float(dist[r, c]), "rc": (r, c),
+                    "unknown": int(t["unknown_cells"])}
             (out if dist[r, c] <= self.params["max_target_m"] else far).append(item)
-        out.sort(key=lambda it: (it["geodesic_m"] > 2.0, it["rank"]))
+        # near targets with much unknown around them first (few short hops), the SFTD's rank breaking ties
+        out.sort(key=lambda it: (it["geodesic_m"] - 0.02 * min(it["unknown"], 100), it["rank"]))
         out = out[: self.params["candidates"]]
         if not out and not far:
             # stand where the robot's whole cell is clear, not just its centre: a controller can hold there

@@ -591,3 +591,92 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
 
     rows = _forward(grid, setup.stencils, start_cell, policy)
     return rows
+
+
+# -------------------------------------------------------------------------------------------- compaction
+@nb.njit(cache=True)
+def _admissible(cells, vinf, slot_ptr, slot_input, slot_succ, slot_check, sat, shape3, periodic_k, n_inputs):
+    """Per cell (rows) and input (columns): is the input's move obstacle-free with every successor of a
+    smaller static value? Also the successor box centre offsets (cells) per input."""
+    nx, ny, nk = shape3
+    L = cells.shape[0]
+    ok = np.zeros((L, n_inputs), dtype=np.bool_)
+    for r in range(L):
+        c = cells[r]
+        h = c % nk
+        j = (c // nk) % ny
+        i = c // (nk * ny)
+        v = vinf[c]
+        for s in range(slot_ptr[h], slot_ptr[h + 1]):
+            ax, bx, ay, by, ak, bk = slot_succ[s, 0], slot_succ[s, 1], slot_succ[s, 2], slot_succ[s, 3], slot_succ[s, 4], slot_succ[s, 5]
+            hx0 = i + min(slot_check[s, 0], ax, 0)
+            hx1 = i + max(slot_check[s, 1], bx, 0)
+            hy0 = j + min(slot_check[s, 2], ay, 0)
+            hy1 = j + max(slot_check[s, 3], by, 0)
+            if hx0 < 0 or hy0 < 0 or hx1 >= nx or hy1 >= ny:
+                continue
+            if sat[hx1 + 1, hy1 + 1] - sat[hx0, hy1 + 1] - sat[hx1 + 1, hy0] + sat[hx0, hy0] != 0:
+                continue
+            good = True
+            span = min(bk - ak + 1, nk)
+            for x in range(i + ax, i + bx + 1):
+                for y in range(j + ay, j + by + 1):
+                    for t in range(span):
+                        kk = h + ak + t
+                        if periodic_k:
+                            kk %= nk
+                        elif kk < 0 or kk >= nk:
+                            good = False
+                            break
+                        w = vinf[(x * ny + y) * nk + kk]
+                        if w < 0 or w >= v:
+                            good = False
+                            break
+                    if not good:
+                        break
+                if not good:
+                    break
+            if good:
+                ok[r, slot_input[s]] = True
+    return ok
+
+
+def compact_policy(setup: GameSetup, static, starts, obstacles_sat, max_steps: int = 10_000):
+    """A static policy with a narrow closed loop: from ``starts`` forward, every cell of a step picks, among
+    its inputs of the permissive controller C(x) (successors all of smaller value, so the values still rank
+    every run), the one whose successors land nearest to where the step's cells go on average under
+    ``best``: leading cells slow down, trailing and straying ones catch up, and the tube contracts.
+    Returns a copy of ``best`` changed only on the cells visited. A narrow tube leaves room to pass."""
+    vinf, best = static
+    best = best.copy()
+    grid = setup.grid
+    nx, ny, nk = grid.shape3
+    periodic_k = bool(grid.ndim > 2 and grid.periodic[2])
+    ptr, inp, ssucc, schk = setup.slots
+    succ_full = setup.stencils.succ.astype(np.int64)
+    n_inputs = succ_full.shape[1]
+    done = np.zeros(len(vinf), dtype=bool)
+    cur = np.unique(np.asarray(starts, dtype=np.int64))
+    for _ in range(max_steps):
+        cur = cur[(vinf[cur] > 0) & ~done[cur]]
+        if not len(cur):
+            break
+        ok = _admissible(cur, vinf, ptr, inp, ssucc, schk, obstacles_sat, (nx, ny, nk), periodic_k, n_inputs)
+        h = cur % nk
+        ci = (cur // (nk * ny)).astype(float)
+        cj = ((cur // nk) % ny).astype(float)
+        box = succ_full[h]  # (L, n_inputs, 6)
+        cx = ci[:, None] + 0.5 * (box[:, :, 0] + box[:, :, 1])
+        cy = cj[:, None] + 0.5 * (box[:, :, 2] + box[:, :, 3])
+        choice = best[cur].copy()
+        rows = np.arange(len(cur))
+        gx, gy = cx[rows, choice].mean(), cy[rows, choice].mean()  # where the step goes on average
+        d = np.where(ok, np.maximum(np.abs(cx - gx), np.abs(cy - gy)), np.inf)
+        pick = np.argmin(d, axis=1)
+        has = ok.any(axis=1)
+        choice[has] = pick[has]
+        best[cur] = choice
+        done[cur] = True
+        _, out = _expand(cur, choice.astype(np.int64), succ_full, grid.shape3, periodic_k)
+        cur = np.unique(out[out >= 0])
+    return best

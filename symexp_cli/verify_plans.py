@@ -125,18 +125,20 @@ def _check_robot(jp, q, occ_map, team):
         first_c = np.floor((rlo - grid.lower) / grid.eta).astype(np.int64)
         last_c = np.maximum(np.ceil((rhi - grid.lower) / grid.eta).astype(np.int64) - 1, first_c)
         # the cells the hull meets: the source cell (known exactly) and the cells of the reach and sweep
-        # boxes under the half-open rule (their upper bounds are suprema, rounded outward by the reach code)
+        # boxes under the half-open rule, nudged inward by 1e-9 of a cell against floating-point noise on cell
+        # boundaries (far inside the reach code's outward rounding of 1e-9 m)
         src = np.stack([i[moving], j[moving]], axis=1)
         blo = np.minimum(rlo, slo)[:, :2]
         bhi = np.maximum(rhi, shi)[:, :2]
-        hf = np.minimum(np.floor((blo - grid.lower[:2]) / grid.eta[:2]).astype(np.int64), src)
+        hf = np.minimum(np.floor((blo - grid.lower[:2]) / grid.eta[:2] + 1e-9).astype(np.int64), src)
         hl = np.maximum(np.ceil((bhi - grid.lower[:2]) / grid.eta[:2] - 1e-9).astype(np.int64) - 1, src)
         for r in range(len(moving)):
             row = moving[r]
             if hf[r, 0] < 0 or hf[r, 1] < 0 or hl[r, 0] >= nx or hl[r, 1] >= ny:
                 return f"robot {rid}: step {int(t.k[row])}: a move leaves the grid"
             if obstacles[hf[r, 0]:hl[r, 0] + 1, hf[r, 1]:hl[r, 1] + 1].any():
-                return f"robot {rid}: step {int(t.k[row])}: a move meets an obstacle"
+                return (f"robot {rid}: step {int(t.k[row])}: the move from cell {idx[row].tolist()} with input "
+                        f"{np.round(u[r], 4).tolist()} meets an obstacle (cells {hf[r].tolist()}..{hl[r].tolist()})")
             xs = np.arange(first_c[r, 0], last_c[r, 0] + 1)
             ys = np.arange(first_c[r, 1], last_c[r, 1] + 1)
             if grid.ndim > 2:
