@@ -62,6 +62,10 @@ def format_sample_dirs(keep) -> list:
 
 
 def the_yaml(folder: Path) -> Path:
+    """The folder's map: the YAML named after the folder (arena_rooms also ships partial.yaml), else its only one."""
+    named = folder / f"{folder.name}.yaml"
+    if named.exists():
+        return named
     (yaml_path,) = folder.glob("*.yaml")
     return yaml_path
 

@@ -435,9 +435,15 @@ def test_cli_on_every_shared_map(tmp_path, path, team):
         assert _run(["ingest", path, "--ignore-yaw", "-o", map_arg]).exit_code == 0
         m = load_map(map_arg)
     poses = tmp_path / "poses.json"
-    poses.write_text(json.dumps({k: [float(v) for v in p] for k, p in auto_poses(m, team.ids).items()}))
+    placed = auto_poses(m, team.ids)
+    poses.write_text(json.dumps({k: [float(v) for v in p] for k, p in placed.items()}))
     out = tmp_path / "targets.json"
     res = _run(["targets", map_arg, "--team", PAPER3, "--poses", poses, "-o", out, "--json"])
+    apart = min(np.abs(placed[a][:2] - placed[b][:2]).max() - team.d_ij(a, b)
+                for a in team.ids for b in team.ids if a < b)
+    if apart < 0:  # a map too small for the team: refused with one line naming the poses file
+        assert res.exit_code == 2 and str(poses) in res.stderr and "d_ij" in res.stderr and not out.exists()
+        return
     assert res.exit_code == 0, res.output
     doc = json.loads(out.read_text())
     check_layout(doc, m, team)
