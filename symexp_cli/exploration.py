@@ -344,8 +344,9 @@ class ReservationPlanner:
         out = out[: self.params["candidates"]]
         if not out and not far:
             # stand where the robot's whole cell is clear, not just its centre: a controller can hold there
-            slack = float(np.max(entry.robot.eta[:2]))
-            visit = self._visit(entry, known, geodesic_from(known, entry.radius + slack, np.asarray(state)[None, :2]))
+            slack = min(float(np.max(entry.robot.eta[:2])), 0.05)  # half a coarse cell: refinement does the rest
+            visit = self._visit(entry, known, geodesic_from(known, entry.radius + slack, np.asarray(state)[None, :2]),
+                                slack)
             if visit is not None:
                 out.append(visit)
         if not out and far:
@@ -363,7 +364,7 @@ class ReservationPlanner:
             out.append(nearest)
         return out
 
-    def _visit(self, entry, known, dist):
+    def _visit(self, entry, known, dist, slack):
         """Where no safe frontier target fits (the paper's target structure needs more room than there is), a
         *visit*: the footprint cell nearest (by footprint geodesic) to a reachable frontier cell, to stand in
         and scan. Its unknown cells left unseen afterwards are exhausted, like a target's frontier window."""
@@ -382,7 +383,7 @@ class ReservationPlanner:
                 front[max(int(r0), 0):max(int(r1) + 1, 0), max(int(c0), 0):max(int(c1) + 1, 0)] = False
         if not front.any():
             return None
-        w = float(np.max(entry.robot.eta[:2]))
+        w = slack
         h = footprint_halfwidth(entry.radius + w, known.resolution) + 1
         near = ndimage.minimum_filter(np.where(np.isfinite(dist), dist, np.inf), size=2 * h + 1, mode="constant",
                                       cval=np.inf)
