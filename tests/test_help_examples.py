@@ -1,6 +1,6 @@
 """Every example of the `--help` texts and of the README (the `$ ` lines) runs verbatim, in order, against the
 bundled maps and configs, in a fresh working folder per help text that holds the inputs the examples name
-(map.npz = maps/arena_rooms/partial.yaml, targets.json, poses.yaml/json, ctrl/R*.npz, R1.npz, joint.npz, an
+(map.npz = maps/arena_rooms/partial.yaml, targets.json, poses.yaml/json, ctrl/R*.npz, R1.npz, R2.npz, joint.npz, an
 episode folder live/ and its rosbag2 export slam_run/).
 
 Only what needs a ROS installation or a live robot is not run, and it is named here: the parts of a line
@@ -92,6 +92,7 @@ def inputs(tmp_path_factory):
         "--map map.npz --targets targets.json -o joint.npz -q",
         "symexp synth maps/arena_blocks/arena_blocks.yaml --robot configs/robots/r1_unicycle.yaml "
         "--target 5.0,5.6,0.4,1.0 --start 0.5,0.5,0 -o R1.npz -q",
+        "symexp synth map.npz --robot configs/robots/r2_omni.yaml --targets targets.json --id R2 -o R2.npz -q",
         "symexp simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/duo.yaml --planner frontier "
         "--max-time 10 -o live -q",
         "symexp export live -o slam_run/ -q",
