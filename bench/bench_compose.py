@@ -118,7 +118,13 @@ def main():
             cmd = [sys.executable, "-m", "symexp_cli", "compose", *ctrls, "--team", str(folder / "team.yaml"),
                    "--poses", str(folder / "poses.json"), "--map", str(case["map"]), "-o", str(folder / "joint.npz"),
                    "--json"]
-            run(cmd)  # warm numba's cache
+            try:
+                run(cmd)  # warm numba's cache
+            except SystemExit as exc:  # no joint strategy: recorded, not hidden
+                results.append({"case": case["name"], "robots": list(case["robots"]), "meets_target": False,
+                                "failed": str(exc).strip().splitlines()[-1][:400]})
+                print(json.dumps(results[-1]), file=sys.stderr)
+                continue
             runs = [run(cmd) for _ in range(REPEATS)]
             wall = min(r[0] for r in runs)
             rss = max(r[1] for r in runs)
