@@ -163,22 +163,9 @@ class RobotController:
     @staticmethod
     def from_file(path) -> "RobotController":
         """Load a ``symexp synth`` controller file; bad files are ``InputError`` naming the file."""
-        from .controller import FORMATS, Controller
-        from .fileio import read_npz
-        from .models import robot_config_from_dict
+        from .coordination import controller_from_file
 
-        data = read_npz(path)
-        if str(data.get("format", "")) not in FORMATS:
-            raise InputError(f"not a symexp reach controller (format {str(data.get('format'))!r})", path)
-        try:
-            ctrl = Controller(data)
-            robot = robot_config_from_dict(ctrl.model, path)
-        except (KeyError, ValueError) as exc:
-            raise InputError(f"controller file is missing or has a bad field: {exc}", path) from None
-        grid = Grid(lower=ctrl.lower, eta=ctrl.eta, shape=ctrl.shape, periodic=ctrl.periodic)
-        return RobotController(robot=robot, grid=grid, value=ctrl.values.reshape(grid.shape), inputs=ctrl.inputs,
-                               target=ctrl.target, intersample=ctrl.intersample, method=ctrl.reach,
-                               map_digest=ctrl.map_digest, source=str(path))
+        return RobotController.from_synthesis(controller_from_file(path), source=str(path))
 
     @staticmethod
     def from_synthesis(ctrl, source: str = "") -> "RobotController":

@@ -332,6 +332,45 @@ def forbidden_cells(grid: Grid, reserved, horizon: int | None = None) -> tuple[n
 
 # ------------------------------------------------------------------------------------------- the game
 @nb.njit(cache=True)
+def _move_worst(i, j, h, succ, check, sat, values, local_of, use_local, shape3, periodic_k):
+    """The largest value among the successors of cell ``(i, j, h)`` under one move (``succ`` its 6 successor
+    offsets, ``check`` its 4 inter-sample check offsets), or -1 when the move's hull leaves the grid or meets a
+    blocked cell of ``sat`` (a summed-area table) or a successor has no value. ``values`` is indexed by
+    ``local_of[flat cell]`` when ``use_local``, else by the flat cell."""
+    nx, ny, nk = shape3
+    ax, bx, ay, by, ak, bk = succ[0], succ[1], succ[2], succ[3], succ[4], succ[5]
+    hx0 = i + min(check[0], ax, 0)
+    hx1 = i + max(check[1], bx, 0)
+    hy0 = j + min(check[2], ay, 0)
+    hy1 = j + max(check[3], by, 0)
+    if hx0 < 0 or hy0 < 0 or hx1 >= nx or hy1 >= ny:
+        return -1
+    if sat[hx1 + 1, hy1 + 1] - sat[hx0, hy1 + 1] - sat[hx1 + 1, hy0] + sat[hx0, hy0] != 0:
+        return -1
+    worst = np.int64(0)
+    span = min(bk - ak + 1, nk)
+    for x in range(i + ax, i + bx + 1):
+        for y in range(j + ay, j + by + 1):
+            for t in range(span):
+                kk = h + ak + t
+                if periodic_k:
+                    kk %= nk
+                elif kk < 0 or kk >= nk:
+                    return -1
+                flat = (x * ny + y) * nk + kk
+                if use_local:
+                    flat = local_of[flat]
+                    if flat < 0:
+                        return -1
+                v = values[flat]
+                if v < 0:
+                    return -1
+                if v > worst:
+                    worst = v
+    return worst
+
+
+@nb.njit(cache=True)
 def _layer(V_next, V_cur, A_cur, lo, hi, cells, local_of, park_ok, forb_k, sat_k, obst, slot_ptr, slot_input,
            slot_succ, slot_check, static_act, static_succ, static_check, mode, region, shape3, periodic_k):
     """One backward layer of the time-indexed reach game over local cells ``lo .. hi-1`` (see ``solve``)."""
@@ -357,51 +396,17 @@ def _layer(V_next, V_cur, A_cur, lo, hi, cells, local_of, park_ok, forb_k, sat_k
         nmoves = slot_ptr[h + 1] - slot_ptr[h] if mode == 0 else 1
         for q in range(nmoves):
             if mode == 0:
-                s = slot_ptr[h] + q
-                ax, bx, ay, by, ak, bk = slot_succ[s, 0], slot_succ[s, 1], slot_succ[s, 2], slot_succ[s, 3], slot_succ[s, 4], slot_succ[s, 5]
-                cx0, cx1, cy0, cy1 = slot_check[s, 0], slot_check[s, 1], slot_check[s, 2], slot_check[s, 3]
-                u = slot_input[s]
+                sl = slot_ptr[h] + q
+                worst = _move_worst(i, j, h, slot_succ[sl], slot_check[sl], sat_k, V_next, local_of, True, shape3,
+                                    periodic_k)
+                u = slot_input[sl]
             else:
                 u = static_act[l]
                 if u < 0:
                     continue
-                ax, bx, ay, by, ak, bk = static_succ[l, 0], static_succ[l, 1], static_succ[l, 2], static_succ[l, 3], static_succ[l, 4], static_succ[l, 5]
-                cx0, cx1, cy0, cy1 = static_check[l, 0], static_check[l, 1], static_check[l, 2], static_check[l, 3]
-            hx0 = i + min(cx0, ax, 0)
-            hx1 = i + max(cx1, bx, 0)
-            hy0 = j + min(cy0, ay, 0)
-            hy1 = j + max(cy1, by, 0)
-            if hx0 < 0 or hy0 < 0 or hx1 >= nx or hy1 >= ny:
-                continue
-            if sat_k[hx1 + 1, hy1 + 1] - sat_k[hx0, hy1 + 1] - sat_k[hx1 + 1, hy0] + sat_k[hx0, hy0] != 0:
-                continue
-            worst = np.int64(-1)
-            ok = True
-            span = min(bk - ak + 1, nk)
-            for x in range(i + ax, i + bx + 1):
-                for y in range(j + ay, j + by + 1):
-                    for t in range(span):
-                        kk = h + ak + t
-                        if periodic_k:
-                            kk %= nk
-                        elif kk < 0 or kk >= nk:
-                            ok = False
-                            break
-                        lc = local_of[(x * ny + y) * nk + kk]
-                        if lc < 0:
-                            ok = False
-                            break
-                        v = V_next[lc]
-                        if v < 0:
-                            ok = False
-                            break
-                        if v > worst:
-                            worst = v
-                    if not ok:
-                        break
-                if not ok:
-                    break
-            if ok and 1 + worst < best:
+                worst = _move_worst(i, j, h, static_succ[l], static_check[l], sat_k, V_next, local_of, True, shape3,
+                                    periodic_k)
+            if worst >= 0 and 1 + worst < best:
                 best = 1 + worst
                 act = u
         if act != -2:
@@ -597,7 +602,7 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
 @nb.njit(cache=True)
 def _admissible(cells, vinf, slot_ptr, slot_input, slot_succ, slot_check, sat, shape3, periodic_k, n_inputs):
     """Per cell (rows) and input (columns): is the input's move obstacle-free with every successor of a
-    smaller static value? Also the successor box centre offsets (cells) per input."""
+    smaller static value?"""
     nx, ny, nk = shape3
     L = cells.shape[0]
     ok = np.zeros((L, n_inputs), dtype=np.bool_)
@@ -608,35 +613,8 @@ def _admissible(cells, vinf, slot_ptr, slot_input, slot_succ, slot_check, sat, s
         i = c // (nk * ny)
         v = vinf[c]
         for s in range(slot_ptr[h], slot_ptr[h + 1]):
-            ax, bx, ay, by, ak, bk = slot_succ[s, 0], slot_succ[s, 1], slot_succ[s, 2], slot_succ[s, 3], slot_succ[s, 4], slot_succ[s, 5]
-            hx0 = i + min(slot_check[s, 0], ax, 0)
-            hx1 = i + max(slot_check[s, 1], bx, 0)
-            hy0 = j + min(slot_check[s, 2], ay, 0)
-            hy1 = j + max(slot_check[s, 3], by, 0)
-            if hx0 < 0 or hy0 < 0 or hx1 >= nx or hy1 >= ny:
-                continue
-            if sat[hx1 + 1, hy1 + 1] - sat[hx0, hy1 + 1] - sat[hx1 + 1, hy0] + sat[hx0, hy0] != 0:
-                continue
-            good = True
-            span = min(bk - ak + 1, nk)
-            for x in range(i + ax, i + bx + 1):
-                for y in range(j + ay, j + by + 1):
-                    for t in range(span):
-                        kk = h + ak + t
-                        if periodic_k:
-                            kk %= nk
-                        elif kk < 0 or kk >= nk:
-                            good = False
-                            break
-                        w = vinf[(x * ny + y) * nk + kk]
-                        if w < 0 or w >= v:
-                            good = False
-                            break
-                    if not good:
-                        break
-                if not good:
-                    break
-            if good:
+            worst = _move_worst(i, j, h, slot_succ[s], slot_check[s], sat, vinf, cells, False, shape3, periodic_k)
+            if 0 <= worst < v:
                 ok[r, slot_input[s]] = True
     return ok
 

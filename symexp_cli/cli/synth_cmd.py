@@ -250,38 +250,25 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
     if str(data.get("format", "")) in (PLANS_FORMAT, JOINT_FORMAT):
         _validate_joint(data, controller_path)
 
-    if str(data.get("format", "")) == PLANS_FORMAT:
-        from ..plans import JointPlans
+    if str(data.get("format", "")) in (PLANS_FORMAT, JOINT_FORMAT):
         from ..team import load_team
-        from ..verify_plans import verify_plans
 
+        if str(data["format"]) == PLANS_FORMAT:
+            from ..plans import JointPlans as Loader
+            from ..verify_plans import verify_plans as check
+        else:
+            from ..joint import JointController as Loader
+            from ..verify_joint import verify_joint as check
         if robot_path or robot_id or box is not None:
             raise click.UsageError("a joint controller is certified against --team only (no --robot, --id, "
                                    "--target)")
         try:
-            jp = JointPlans(data)
+            joint = Loader(data)
         except (KeyError, ValueError, TypeError, IndexError) as exc:
             raise InputError(f"joint controller file is missing or has a bad field: {exc}", controller_path) from None
         occ_map, team = load_map(map_path), load_team(team_path) if team_path else None
         with _naming(controller_path):
-            verdict = verify_plans(jp, occ_map, team)
-        _report_verdict(controller_path, verdict, as_json, {"source": str(team_path)} if team_path else None)
-        return
-    if str(data.get("format", "")) == JOINT_FORMAT:
-        from ..joint import JointController
-        from ..team import load_team
-        from ..verify_joint import verify_joint
-
-        if robot_path or robot_id or box is not None:
-            raise click.UsageError("a joint controller is certified against --team only (no --robot, --id, "
-                                   "--target)")
-        try:
-            joint = JointController(data)
-        except (KeyError, ValueError, TypeError, IndexError) as exc:
-            raise InputError(f"joint controller file is missing or has a bad field: {exc}", controller_path) from None
-        occ_map, team = load_map(map_path), load_team(team_path) if team_path else None
-        with _naming(controller_path):
-            verdict = verify_joint(joint, occ_map, team)
+            verdict = check(joint, occ_map, team)
         _report_verdict(controller_path, verdict, as_json, {"source": str(team_path)} if team_path else None)
         return
     try:
