@@ -332,11 +332,12 @@ def forbidden_cells(grid: Grid, reserved, horizon: int | None = None) -> tuple[n
 
 # ------------------------------------------------------------------------------------------- the game
 @nb.njit(cache=True)
-def _move_worst(i, j, h, succ, check, sat, values, local_of, use_local, shape3, periodic_k):
+def _move_worst(i, j, h, succ, check, sat, values, local_of, use_local, shape3, periodic_k, bound):
     """The largest value among the successors of cell ``(i, j, h)`` under one move (``succ`` its 6 successor
     offsets, ``check`` its 4 inter-sample check offsets), or -1 when the move's hull leaves the grid or meets a
-    blocked cell of ``sat`` (a summed-area table) or a successor has no value. ``values`` is indexed by
-    ``local_of[flat cell]`` when ``use_local``, else by the flat cell."""
+    blocked cell of ``sat`` (a summed-area table) or a successor has no value, or (the move cannot be what the
+    caller looks for) a successor's value is ``>= bound``. ``values`` is indexed by ``local_of[flat cell]`` when
+    ``use_local``, else by the flat cell."""
     nx, ny, nk = shape3
     ax, bx, ay, by, ak, bk = succ[0], succ[1], succ[2], succ[3], succ[4], succ[5]
     hx0 = i + min(check[0], ax, 0)
@@ -363,7 +364,7 @@ def _move_worst(i, j, h, succ, check, sat, values, local_of, use_local, shape3, 
                     if flat < 0:
                         return -1
                 v = values[flat]
-                if v < 0:
+                if v < 0 or v >= bound:
                     return -1
                 if v > worst:
                     worst = v
@@ -371,19 +372,58 @@ def _move_worst(i, j, h, succ, check, sat, values, local_of, use_local, shape3, 
 
 
 @nb.njit(cache=True)
-def _layer(V_next, V_cur, A_cur, lo, hi, cells, local_of, park_ok, forb_k, sat_k, obst, slot_ptr, slot_input,
-           slot_succ, slot_check, static_act, static_succ, static_check, mode, region, shape3, periodic_k):
-    """One backward layer of the time-indexed reach game over local cells ``lo .. hi-1`` (see ``solve``)."""
+def _reach_boxes(i0, j0, h0, K, slot_ptr, slot_succ, first_ptr, first_succ, shape3, periodic_k):
+    """Per step ``k < K`` and heading cell ``h``, the position box ``[i_lo, i_hi, j_lo, j_hi]`` holding every cell
+    the robot can occupy at step ``k`` from the start ``(i0, j0, h0)`` (empty: ``i_lo > i_hi``). Obstacles and
+    reservations are ignored, so the boxes over-approximate the reachable cells; only those need a value."""
     nx, ny, nk = shape3
-    for l in range(lo, hi):
+    box = np.empty((max(K, 1), nk, 4), dtype=np.int64)
+    box[:, :, 0] = nx
+    box[:, :, 1] = -1
+    box[:, :, 2] = ny
+    box[:, :, 3] = -1
+    box[0, h0, 0] = i0
+    box[0, h0, 1] = i0
+    box[0, h0, 2] = j0
+    box[0, h0, 3] = j0
+    for k in range(K - 1):
+        ptr, succ = (first_ptr, first_succ) if k == 0 else (slot_ptr, slot_succ)
+        for h in range(nk):
+            b = box[k, h]
+            if b[0] > b[1]:
+                continue
+            for w in range(4):  # waiting keeps the box
+                box[k + 1, h, w] = min(box[k + 1, h, w], b[w]) if w % 2 == 0 else max(box[k + 1, h, w], b[w])
+            for s in range(ptr[h], ptr[h + 1]):
+                sc = succ[s]
+                for t in range(min(sc[5] - sc[4] + 1, nk)):
+                    kk = h + sc[4] + t
+                    if periodic_k:
+                        kk %= nk
+                    elif kk < 0 or kk >= nk:
+                        continue
+                    nb_ = box[k + 1, kk]
+                    nb_[0] = max(min(nb_[0], b[0] + sc[0]), 0)
+                    nb_[1] = min(max(nb_[1], b[1] + sc[1]), nx - 1)
+                    nb_[2] = max(min(nb_[2], b[2] + sc[2]), 0)
+                    nb_[3] = min(max(nb_[3], b[3] + sc[3]), ny - 1)
+    return box
+
+
+@nb.njit(cache=True, parallel=True)
+def _layer(V_next, V_cur, A_cur, order, cells, local_of, park_ok, forb_k, sat_k, slot_ptr, slot_input,
+           slot_succ, slot_check, static_act, static_succ, static_check, mode, shape3, periodic_k):
+    """One backward layer of the time-indexed reach game over the local cells ``order`` (see ``solve``); the
+    cells of a layer are independent (they read layer ``k + 1`` only), so they are evaluated in parallel."""
+    nx, ny, nk = shape3
+    for n in nb.prange(order.shape[0]):
+        l = order[n]
         c = cells[l]
         h = c % nk
         j = (c // nk) % ny
         i = c // (nk * ny)
         V_cur[l] = -1
         A_cur[l] = -2
-        if i < region[0] or i > region[1] or j < region[2] or j > region[3]:
-            continue
         if park_ok[l]:
             V_cur[l] = 0
             A_cur[l] = -1
@@ -393,22 +433,26 @@ def _layer(V_next, V_cur, A_cur, lo, hi, cells, local_of, park_ok, forb_k, sat_k
         if not forb_k[i, j] and V_next[l] >= 0:
             best = 1 + V_next[l]
             act = -1
-        nmoves = slot_ptr[h + 1] - slot_ptr[h] if mode == 0 else 1
-        for q in range(nmoves):
-            if mode == 0:
-                sl = slot_ptr[h] + q
+        # the static controller's move is evaluated first: its value caps the search over the other moves, which
+        # stop at the first successor that cannot reach the cap (the choice stays that of the plain minimum:
+        # waiting, else the first move of least value)
+        cap = np.int64(1 << 40)
+        u = static_act[l]
+        if u >= 0:
+            worst = _move_worst(i, j, h, static_succ[l], static_check[l], sat_k, V_next, local_of, True, shape3,
+                                periodic_k, best - 1)
+            if worst >= 0:
+                cap = 1 + worst
+        if mode == 0:
+            for sl in range(slot_ptr[h], slot_ptr[h + 1]):
                 worst = _move_worst(i, j, h, slot_succ[sl], slot_check[sl], sat_k, V_next, local_of, True, shape3,
-                                    periodic_k)
-                u = slot_input[sl]
-            else:
-                u = static_act[l]
-                if u < 0:
-                    continue
-                worst = _move_worst(i, j, h, static_succ[l], static_check[l], sat_k, V_next, local_of, True, shape3,
-                                    periodic_k)
-            if worst >= 0 and 1 + worst < best:
-                best = 1 + worst
-                act = u
+                                    periodic_k, min(best, cap + 1) - 1)
+                if worst >= 0:
+                    best = 1 + worst
+                    act = slot_input[sl]
+        if cap < best:
+            best = cap
+            act = u
         if act != -2:
             V_cur[l] = best
             A_cur[l] = act
@@ -547,39 +591,30 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
     static_check = np.zeros((L, 4), dtype=np.int64)
     static_succ[moving] = succ_full[h[moving], static_act[moving]]
     static_check[moving] = check_full[h[moving], static_act[moving]]
-    # per layer: reach box of the start (full mode), obstacles + forbidden cells as a summed-area table
-    si, sj = start_cell // (nk * ny), (start_cell // nk) % ny
-    ptr, inp, ssucc, schk = setup.slots
-    if len(ssucc):
-        rx = int(max(np.abs(ssucc[:, :2]).max(), np.abs(schk[:, :2]).max()))
-        ry = int(max(np.abs(ssucc[:, 2:4]).max(), np.abs(schk[:, 2:4]).max()))
-    else:
-        rx = ry = 0
+    # per layer: obstacles + forbidden cells as a summed-area table; the full game only on reachable cells
     obst = setup.obstacles
+    sats = np.zeros((max(K, 1), nx + 1, ny + 1), dtype=np.int32)
+    for k in range(K):
+        np.cumsum(np.cumsum(obst | forb[k], axis=0, dtype=np.int32), axis=1, out=sats[k, 1:, 1:])
+    start_local = int(local_of[start_cell])
+    if mode == "full":
+        boxes = _reach_boxes(start_cell // (nk * ny), (start_cell // nk) % ny, start_cell % nk, K, setup.slots[0],
+                             setup.slots[2], setup.first_slots[0], setup.first_slots[2], (nx, ny, nk), periodic_k)
+        ci, cj, ch = cells // (nk * ny), (cells // nk) % ny, cells % nk
+    everywhere = np.arange(L, dtype=np.int64)
     for k in range(K - 1, -1, -1):
         if deadline is not None and time.monotonic() > deadline:
             return None
-        blocked = obst | forb[k]
-        sat = np.zeros((nx + 1, ny + 1), dtype=np.int64)
-        np.cumsum(np.cumsum(blocked, axis=0, dtype=np.int64), axis=1, out=sat[1:, 1:])
-        if mode == "full":
-            region = np.array([si - k * rx, si + k * rx, sj - k * ry, sj + k * ry], dtype=np.int64)
-        else:
-            region = np.array([0, nx, 0, ny], dtype=np.int64)
-        lo, hi = 0, L
-        if mode == "full":
-            lo = int(np.searchsorted(cells, max(int(region[0]), 0) * ny * nk))
-            hi = int(np.searchsorted(cells, (min(int(region[1]), nx - 1) + 1) * ny * nk))
         if k == 0:
-            sl = setup.first_slots
-            layer_mode = 0
-            lo = int(np.searchsorted(cells, start_cell))
-            hi = lo + 1
+            sl, layer_mode, order = setup.first_slots, 0, np.array([start_local], dtype=np.int64)
+        elif mode == "full":
+            b = boxes[k][ch]
+            inside = (ci >= b[:, 0]) & (ci <= b[:, 1]) & (cj >= b[:, 2]) & (cj <= b[:, 3])
+            sl, layer_mode, order = setup.slots, 0, np.nonzero(inside)[0].astype(np.int64)
         else:
-            sl = setup.slots
-            layer_mode = 0 if mode == "full" else 1
-        _layer(V[k + 1], V[k], A[k], lo, hi, cells, local_of, park_ok[k], forb[k], sat, obst, sl[0], sl[1], sl[2],
-               sl[3], static_act, static_succ, static_check, layer_mode, region, (nx, ny, nk), periodic_k)
+            sl, layer_mode, order = setup.slots, 1, everywhere
+        _layer(V[k + 1], V[k], A[k], order, cells, local_of, park_ok[k], forb[k], sats[k], sl[0], sl[1], sl[2],
+               sl[3], static_act, static_succ, static_check, layer_mode, (nx, ny, nk), periodic_k)
     if K == 0 and vinf[start_cell] < 0:
         return None
     if K > 0 and V[0][int(local_of[start_cell])] < 0:
@@ -613,8 +648,8 @@ def _admissible(cells, vinf, slot_ptr, slot_input, slot_succ, slot_check, sat, s
         i = c // (nk * ny)
         v = vinf[c]
         for s in range(slot_ptr[h], slot_ptr[h + 1]):
-            worst = _move_worst(i, j, h, slot_succ[s], slot_check[s], sat, vinf, cells, False, shape3, periodic_k)
-            if 0 <= worst < v:
+            worst = _move_worst(i, j, h, slot_succ[s], slot_check[s], sat, vinf, cells, False, shape3, periodic_k, v)
+            if worst >= 0:
                 ok[r, slot_input[s]] = True
     return ok
 
