@@ -47,12 +47,14 @@ class ReservationPlanner:
     name = "symbolic"
 
     def __init__(self, intersample: bool = True, decision_wall: float = 20.0, max_target_m: float = 5.0,
-                 retry_s: float = 5.0, stuck_s: float = 30.0,
-                 candidates: int = 4, refine: bool = True):
+                 retry_s: float = 5.0, stuck_s: float = 30.0, candidates: int = 4, refine: bool = True,
+                 targets_per_robot: int = 20, gain_range_m: float = 5.0, decision_cost_s: float = 8.0):
         self.params = {"coordination": "reservations", "intersample": bool(intersample),
                        "decision_wall_s": float(decision_wall), "max_target_m": float(max_target_m),
                        "retry_s": float(retry_s), "stuck_s": float(stuck_s),
-                       "candidates": int(candidates), "refine": bool(refine)}
+                       "candidates": int(candidates), "refine": bool(refine),
+                       "targets_per_robot": int(targets_per_robot), "gain_range_m": float(gain_range_m),
+                       "decision_cost_s": float(decision_cost_s)}
         self.deadline = None  # an episode's wall budget (time.monotonic()), set by the simulator
         self.trace = None     # a callable for debugging messages
 
@@ -61,7 +63,7 @@ class ReservationPlanner:
         self.team = team
         self.tau = world.sampling_time
         self.episode_dir = Path(episode_dir)
-        self.plans, self.t0, self.bases, self.chosen = {}, {}, {}, {}
+        self.plans, self.t0, self.bases, self.chosen, self.goals = {}, {}, {}, {}, {}
         self.last_try: dict = {}
         self.failure: dict = {}
         self.decisions = 0
@@ -165,7 +167,8 @@ class ReservationPlanner:
             deadline = min(deadline, self.deadline)
         known = self._known_map(merged_map)
         entry = self.team.entry(rid)
-        found = detect_targets(known, self.team, {k: np.r_[v, [0.0] * (3 - len(v))] for k, v in states.items()})
+        found = detect_targets(known, self.team, {k: np.r_[v, [0.0] * (3 - len(v))] for k, v in states.items()},
+                               targets_per_robot=self.params["targets_per_robot"])
         document = found.to_json()
         candidates = self._candidates(rid, known, states[rid], document)
         reason = "no_safe_target" if not candidates else "no_winning_controller"
@@ -318,15 +321,19 @@ class ReservationPlanner:
         return None, tried[-1] if tried else None
 
     def _candidates(self, rid, known, state, document) -> list:
-        """Targets to try, best first: ranked frontier targets within ``max_target_m`` along the footprint
-        geodesic, else a transit target on the path to the nearest one."""
-        from .windows import geodesic_from, path_to
+        """Targets to try, best first, by information gain per time: the unknown cells a scan from the target
+        could reveal (``gain``; cells other robots' targets will reveal do not count, so robots spread out),
+        over the time to drive there along the footprint geodesic plus a fixed cost per decision. A target
+        farther than ``max_target_m`` is reached through a transit target on its path, so every synthesis
+        stays local; the robot keeps heading for it while it stays nearly the best (no dithering)."""
+        from .gain import visible_mask, visible_unknown
+        from .windows import geodesic_from
 
         entry = self.team.entry(rid)
         targets = document["robots"].get(rid, [])
         dist = geodesic_from(known, entry.radius, np.asarray(state)[None, :2])
         res, (ox, oy) = known.resolution, known.origin
-        out, far = [], []
+        items = []
         for t in targets:
             cx, cy = t["center"]
             r, c = int(np.floor((cy - oy) / res)), int(np.floor((cx - ox) / res))
@@ -335,34 +342,61 @@ class ReservationPlanner:
             (x0, y0), (x1, y1) = t["T"]
             if x0 <= state[0] <= x1 and y0 <= state[1] <= y1:
                 continue  # standing in it already: nothing to drive to
-            item = {"label": f"rank {t['rank']}", "rank": int(t["rank"]), "box": (x0, x1, y0, y1), "T": t["T"],
-                    "S": t["S"], "F": t["F"], "geodesic_m": float(dist[r, c]), "rc": (r, c),
-                    "unknown": int(t["unknown_cells"])}
-            (out if dist[r, c] <= self.params["max_target_m"] else far).append(item)
-        # near targets with much unknown around them first (few short hops), the SFTD's rank breaking ties
-        out.sort(key=lambda it: (it["geodesic_m"] - 0.02 * min(it["unknown"], 100), it["rank"]))
-        out = out[: self.params["candidates"]]
-        if not out and not far:
+            items.append({"label": f"rank {t['rank']}", "rank": int(t["rank"]), "box": (x0, x1, y0, y1),
+                          "T": t["T"], "S": t["S"], "F": t["F"], "geodesic_m": float(dist[r, c]), "rc": (r, c),
+                          "center": (float(cx), float(cy))})
+        if items:
+            occ = np.asarray(known.occ)
+            reach = min(float(entry.robot.sensor.range), self.params["gain_range_m"])
+            others = [0.5 * np.array([c["target"][0] + c["target"][1], c["target"][2] + c["target"][3]])
+                      for o, c in self.chosen.items() if o != rid and c]
+            claimed = visible_mask(occ, res, known.origin, np.array(others).reshape(-1, 2), reach)
+            gains = visible_unknown(occ, res, known.origin, np.array([it["center"] for it in items]), reach,
+                                    claimed=claimed)
+            speed = self._speed(entry.robot)
+            goal = self.goals.get(rid)
+            for it, g in zip(items, gains):
+                it["gain"] = int(g)
+                it["score"] = g / (it["geodesic_m"] / speed + self.params["decision_cost_s"])
+                if goal is not None and max(abs(it["center"][0] - goal[0]), abs(it["center"][1] - goal[1])) < 1.0:
+                    it["score"] *= 1.5  # the target the robot is already heading for
+            items.sort(key=lambda it: (-it["score"], it["geodesic_m"], it["rank"]))
+        out = []
+        for it in items[: self.params["candidates"]]:
+            if it["geodesic_m"] <= self.params["max_target_m"]:
+                out.append(it)
+            elif sum(o.get("towards") is not None for o in out) < 2:
+                out.append(self._transit(entry, known, dist, it))
+        if not out:
             # stand where the robot's whole cell is clear, not just its centre: a controller can hold there
             slack = min(float(np.max(entry.robot.eta[:2])), 0.05)  # half a coarse cell: refinement does the rest
             visit = self._visit(entry, known, geodesic_from(known, entry.radius + slack, np.asarray(state)[None, :2]),
                                 slack)
             if visit is not None:
                 out.append(visit)
-        if not out and far:
-            nearest = min(far, key=lambda it: it["geodesic_m"])
-            cells = path_to(dist, nearest["rc"])
-            along = dist[cells[:, 0], cells[:, 1]]
-            q = int(np.searchsorted(along, 0.8 * self.params["max_target_m"]))
-            q = min(max(q, 1), len(cells) - 1)
-            px, py = known.cell_center(cells[q, 0], cells[q, 1])
-            w = max(float(np.max(entry.robot.eta[:2])), 0.1)
-            out.append({"label": f"transit towards rank {nearest['rank']}", "rank": None,
-                        "box": (float(px) - w, float(px) + w, float(py) - w, float(py) + w),
-                        "T": [[float(px) - w, float(py) - w], [float(px) + w, float(py) + w]], "S": None, "F": None,
-                        "geodesic_m": float(along[q])})
-            out.append(nearest)
         return out
+
+    @staticmethod
+    def _speed(robot) -> float:
+        """The robot's top speed (m/s) from its input grid: the largest speed component."""
+        inputs = np.asarray(robot.inputs, dtype=float)
+        cols = [q for q, name in enumerate(robot.model.input_names) if name.startswith("v")]
+        return max(float(np.abs(inputs[:, cols]).max()) if cols else 0.0, 0.05)
+
+    def _transit(self, entry, known, dist, far) -> dict:
+        """A transit target on the footprint geodesic towards ``far``, about ``0.8 max_target_m`` along."""
+        from .windows import path_to
+
+        cells = path_to(dist, far["rc"])
+        along = dist[cells[:, 0], cells[:, 1]]
+        q = int(np.searchsorted(along, 0.8 * self.params["max_target_m"]))
+        q = min(max(q, 1), len(cells) - 1)
+        px, py = known.cell_center(cells[q, 0], cells[q, 1])
+        w = max(float(np.max(entry.robot.eta[:2])), 0.1)
+        return {"label": f"transit towards {far['label']}", "rank": None,
+                "box": (float(px) - w, float(px) + w, float(py) - w, float(py) + w),
+                "T": [[float(px) - w, float(py) - w], [float(px) + w, float(py) + w]], "S": None, "F": None,
+                "geodesic_m": float(along[q]), "towards": far["center"]}
 
     def _visit(self, entry, known, dist, slack):
         """Where no safe frontier target fits (the paper's target structure needs more room than there is), a
@@ -417,6 +451,7 @@ class ReservationPlanner:
             self.plans[other], self.t0[other] = p, step
         self.chosen[rid] = {"rank": cand["rank"], "target": list(cand["box"]), "T": cand["T"], "S": cand["S"],
                             "F": cand["F"]}
+        self.goals[rid] = cand.get("towards")
         self.failure.pop(rid, None)
         self.version += 1
         self.decisions += 1
@@ -439,7 +474,8 @@ class ReservationPlanner:
                   "order": order, "chosen": {rid: self.chosen[rid]}, "eta": eta_note,
                   "modes": {r: self.plans[r].mode for r in order},
                   "horizons": {r: self.plans[r].horizon for r in order}, "planning_s": round(planning_s, 4),
-                  "first_speed": plan.first_speed, "geodesic_m": cand.get("geodesic_m")}
+                  "first_speed": plan.first_speed, "geodesic_m": cand.get("geodesic_m"), "gain": cand.get("gain"),
+                  "targets_per_robot": self.params["targets_per_robot"]}
         write_json(folder / "decision.json", record)
         info["synthesis_s"] += planning_s
         info["events"].append({"type": "decision", "decision": self.decisions, "robot": rid, "target": cand["label"],

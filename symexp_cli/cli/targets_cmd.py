@@ -17,8 +17,11 @@ from .common import emit_json, json_option, log
               help="targets.json to write ('-' for stdout).")
 @click.option("--png", "png_path", type=click.Path(dir_okay=False),
               help="Also draw the submaps and every target's T (brown), S (green), F (red) boxes.")
+@click.option("--per-robot", "per_robot", type=click.IntRange(min=1),
+              help="Targets kept per robot (default: the team's targets_per_robot; the explorer keeps more, "
+                   "see decision.json).")
 @json_option
-def targets(map_path, team_path, poses_path, output, png_path, as_json):
+def targets(map_path, team_path, poses_path, output, png_path, per_robot, as_json):
     """Find ranked safe frontier targets for every robot of a team.
 
     A target window T lies in known free space with the robot's radius to spare, and so does every state
@@ -48,7 +51,7 @@ def targets(map_path, team_path, poses_path, output, png_path, as_json):
     check_poses(occ_map, team, poses, source)
     check_separation(team, poses, source)
 
-    result = detect_targets(occ_map, team, poses)
+    result = detect_targets(occ_map, team, poses, targets_per_robot=per_robot)
     with all_or_nothing() as outputs:  # targets.json and the picture, both or neither
         outputs.write_json(output, result.to_json())
         if png_path:
