@@ -34,8 +34,10 @@ def summed_area_table(mask: np.ndarray) -> np.ndarray:
     return table
 
 
+@nb.njit(cache=True)
 def box_sum(table: np.ndarray, r0, r1, c0, c1):
-    """Sum of the mask over rows ``r0..r1`` and columns ``c0..c1`` (inclusive, already clipped)."""
+    """Sum of the mask over rows ``r0..r1`` and columns ``c0..c1`` (inclusive, already clipped) from its
+    ``summed_area_table``: an ``njit`` function, so the kernels and scalar Python callers share it."""
     return table[r1 + 1, c1 + 1] - table[r0, c1 + 1] - table[r1 + 1, c0] + table[r0, c0]
 
 

@@ -330,11 +330,6 @@ def parse_pnm(data: bytes, path=None) -> tuple[np.ndarray, int]:
     return pixels.reshape(shape), maxval
 
 
-def read_pgm(path) -> tuple[np.ndarray, int]:
-    """Read a PGM/PPM file: ``(pixels, maxval)`` as ``parse_pnm``; a missing or unreadable file is an InputError."""
-    return parse_pnm(_read_bytes(path), path)
-
-
 def read_image(path) -> tuple[np.ndarray, int, bool]:
     """Read a map image: ``(pixels, maxval, has_alpha)``.
 

@@ -121,9 +121,8 @@ from .maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap, merge_maps
 from .names import arena_name
 from .sensing import obstacle_mask, scan
 
-# Modules that register planners when imported (``get_planner`` imports them lazily). The symbolic planner's
-# module goes here once it exists.
 DISTURBANCE_MODES = ("uniform", "extreme")
+# Modules that register planners when imported (``get_planner`` imports them lazily).
 PLANNER_MODULES: tuple[str, ...] = ("symexp_cli.baselines", "symexp_cli.exploration")
 PLANNERS: dict[str, Callable] = {}
 

@@ -39,6 +39,7 @@ import numpy as np
 
 from .config import check_mapping, check_number
 from .errors import InputError
+from .grid import wrap_angle
 from .models import RobotConfig, load_robot
 
 DEFAULT_D_MARGIN = 0.1
@@ -117,7 +118,7 @@ def parse_pose(value, path, key, default_theta: float = 0.0) -> np.ndarray:
     if len(out) == 2:
         out.append(float(default_theta))
     if not -math.pi <= out[2] < math.pi:  # leave in-range headings bit for bit as written
-        out[2] = (out[2] + math.pi) % (2 * math.pi) - math.pi
+        out[2] = float(wrap_angle(out[2]))
     return np.asarray(out, dtype=float)
 
 

@@ -55,19 +55,6 @@ def emit_json(obj) -> None:
     sys.stdout.flush()
 
 
-@contextlib.contextmanager
-def progress(length: int, label: str):
-    """A progress bar on stderr when it is a terminal, silent in pipes and under ``-q``.
-
-    Yields a callable ``advance(n=1)``.
-    """
-    if verbosity() < 0 or not sys.stderr.isatty():
-        yield lambda n=1: None
-        return
-    with click.progressbar(length=length, label=label, file=sys.stderr) as bar:
-        yield bar.update
-
-
 json_option = click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary line on stdout.")
 
 
