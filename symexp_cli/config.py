@@ -172,36 +172,3 @@ def _check_expanded_size(root, path) -> None:
                 raise InputError("YAML document refers to itself (recursive alias)", path)
             if id(c) not in sizes:
                 stack.append((c, False))
-
-
-# ------------------------------------------------------------------------------------------ targets.json
-TARGET_BOXES = ("T", "S", "F")
-
-
-def check_targets_document(data, path=None) -> dict:
-    """Validate a targets.json (``symexp targets``): ``map_digest`` (string), ``complete`` (boolean),
-    ``robots``: ``{id: [{"rank": 1.., "T"|"S"|"F": [[xmin, ymin], [xmax, ymax]], ...}, ...]}``."""
-    check_mapping(data, None, path, "a targets.json object")
-    if "map_digest" in data and not isinstance(data["map_digest"], str):
-        raise InputError(f"expected a hex string, got {data['map_digest']!r}", path, "map_digest")
-    if "complete" in data:
-        check_bool(data["complete"], "complete", path)
-    robots = check_mapping(data.get("robots"), "robots", path, "a mapping {robot id: [targets]}")
-    for rid, entries in robots.items():
-        if not isinstance(entries, list):
-            raise InputError(f"expected a list of targets, got {type(entries).__name__}", path, f"robots.{rid}")
-        for q, entry in enumerate(entries):
-            key = f"robots.{rid}[{q}]"
-            check_mapping(entry, key, path, "a target mapping {rank, T, S, F, ...}")
-            check_number(entry.get("rank"), f"{key}.rank", path, integer=True, minimum=1)
-            for name in TARGET_BOXES:
-                if name not in entry:
-                    if name == "T":
-                        raise InputError("missing key", path, f"{key}.T")
-                    continue
-                box = entry[name]
-                if not (isinstance(box, list) and len(box) == 2 and all(isinstance(c, list) for c in box)):
-                    raise InputError(f"expected [[xmin, ymin], [xmax, ymax]], got {box!r}", path, f"{key}.{name}")
-                (x0, y0), (x1, y1) = (check_vector(c, 2, f"{key}.{name}", path) for c in box)
-                check_box([x0, x1, y0, y1], f"{key}.{name}", path)
-    return data

@@ -20,7 +20,6 @@ A state is in cell ``floor((state - lower) / eta)``, heading wrapped (cells are 
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 
@@ -123,11 +122,36 @@ def validate_grid(arrays: dict, path=None, prefix: str = "") -> np.ndarray:
     return shape
 
 
-class Controller:
-    """A loaded reach controller: lookups by concrete state."""
+def cell_index(grid, state) -> tuple | None:
+    """The cell index tuple of a concrete ``state`` (its first ``len(grid.shape)`` components) on ``grid``,
+    or None outside it. ``grid`` is anything with ``lower``, ``eta``, ``shape`` and ``periodic`` (a
+    ``Controller``, a ``grid.Grid``): cell ``floor((state - lower) / eta)``, periodic dimensions wrapped."""
+    shape = tuple(int(n) for n in grid.shape)
+    state = np.asarray(state, dtype=float)[: len(shape)]
+    idx = np.floor((state - np.asarray(grid.lower, dtype=float)) / np.asarray(grid.eta, dtype=float))
+    out = []
+    for i, n, wrap in zip(idx.astype(np.int64).tolist(), shape, grid.periodic):
+        if wrap:
+            i %= n
+        elif i < 0 or i >= n:
+            return None
+        out.append(i)
+    return tuple(out)
 
-    def __init__(self, data: dict):
-        validate(data)
+
+def value_at(grid, value: np.ndarray, state) -> int:
+    """The value (worst-case steps to the target; 0 in it) at a concrete ``state`` of a value function
+    ``value`` over ``grid`` (see ``cell_index``); -1 outside the grid or the winning domain."""
+    cell = cell_index(grid, state)
+    return -1 if cell is None else int(np.asarray(value).reshape(tuple(int(n) for n in grid.shape))[cell])
+
+
+class Controller:
+    """A loaded reach controller: lookups by concrete state. ``ValueError`` naming ``path`` and the key
+    when ``data`` is not a valid controller file (``validate``)."""
+
+    def __init__(self, data: dict, path=None):
+        validate(data, path)
         self.format = str(data["format"])
         self.model = json.loads(str(data["model"]))
         self.lower = np.asarray(data["lower"], dtype=float)
@@ -147,24 +171,11 @@ class Controller:
 
     def cell(self, state):
         """Cell index tuple of a concrete state, or None outside the grid."""
-        state = np.asarray(state, dtype=float)[: len(self.shape)]
-        idx = []
-        for q, (x, lo, eta, n, wrap) in enumerate(zip(state, self.lower, self.eta, self.shape, self.periodic)):
-            if wrap:
-                period = eta * n
-                x = (x - lo) % period + lo
-            i = math.floor((x - lo) / eta)
-            if wrap:
-                i %= n
-            elif i < 0 or i >= n:
-                return None
-            idx.append(i)
-        return tuple(idx)
+        return cell_index(self, state)
 
     def value(self, state) -> int:
         """Worst-case number of steps to the target from ``state``; 0 in the target, -1 outside the domain."""
-        cell = self.cell(state)
-        return -1 if cell is None else int(self.values[cell])
+        return value_at(self, self.values, state)
 
     def input(self, state):
         """The stored best input at ``state`` as an array, or None in the target or outside the domain."""
@@ -176,11 +187,27 @@ class Controller:
 
 
 def load(path) -> Controller:
-    """Load a controller file written by ``symexp synth``."""
+    """Load a controller file written by ``symexp synth`` (numpy only; ``ValueError`` on a bad file)."""
     with np.load(path, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files}
-    validate(arrays, path)
-    return Controller(arrays)
+    return Controller(arrays, path)
+
+
+def read_controller(path, data: dict | None = None):
+    """``(Controller, RobotConfig)``: symexp's own reader of a controller file (``data``: its arrays when
+    already read). The file is read within the memory budget (``fileio.read_npz``), checked by ``validate``
+    and its stored robot configuration validated; every problem is an ``InputError`` naming the file.
+    (It imports symexp's modules; ``load`` is the numpy-only reader.)"""
+    from .errors import InputError
+    from .fileio import read_npz
+    from .models import robot_config_from_dict
+
+    data = read_npz(path) if data is None else data
+    try:
+        ctrl = Controller(data)
+    except (KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"bad controller file: {exc}", path) from None
+    return ctrl, robot_config_from_dict(ctrl.model, path)
 
 
 def controller_arrays(ctrl) -> dict:

@@ -114,9 +114,10 @@ class SFTDResult:
         return not any(self.targets[i] for i in self.ids)
 
     def to_json(self) -> dict:
-        """The ``targets.json`` document (DESIGN section 2)."""
-        return {"map_digest": self.map_digest, "complete": self.complete,
-                "robots": {i: [t.to_json() for t in self.targets[i]] for i in self.ids}}
+        """The ``targets.json`` document (``target_file``, its format's owner)."""
+        from .target_file import document
+
+        return document(self)
 
     def summary(self) -> dict:
         """The ``--json`` summary line: per-robot target counts, timing, completeness."""

@@ -158,7 +158,7 @@ def check_theorem_3_1(occ_map, team, result, rng, states=16, first_speed=None):
 
 def check_layout(doc, occ_map, team):
     """targets.json exactly as DESIGN section 2 says, ranked, non-overlapping T windows."""
-    assert list(doc) == ["map_digest", "complete", "robots"]
+    assert list(doc) == ["format", "map_digest", "complete", "robots"] and doc["format"] == "symexp-targets/1"
     assert doc["map_digest"] == occ_map.digest
     assert list(doc["robots"]) == team.ids
     assert doc["complete"] == (not any(doc["robots"].values()))

@@ -13,11 +13,27 @@ import click
 
 from .. import __version__
 from ..errors import InputError, SymexpFailure
-from .common import verbosity, verbosity_options
+from .animate_cmd import animate
+from .common import Verbosity, verbosity, verbosity_options
+from .compose_cmd import compose
+from .export_cmd import export
+from .maps_cmd import info, ingest, merge
+from .report_cmd import report
+from .run_cmd import run
+from .simulate_cmd import simulate
+from .sweep_cmd import sweep
+from .synth_cmd import synth
+from .targets_cmd import targets
+from .verify_cmd import verify
 
 
 class _SymexpGroup(click.Group):
-    """Turn library errors into one-line messages and exit codes instead of tracebacks."""
+    """Turn library errors into one-line messages and exit codes instead of tracebacks; the context object
+    is the run's ``Verbosity``."""
+
+    def make_context(self, info_name, args, parent=None, **extra):
+        extra.setdefault("obj", Verbosity())
+        return super().make_context(info_name, args, parent=parent, **extra)
 
     def invoke(self, ctx):
         try:
@@ -79,22 +95,8 @@ def main(max_memory) -> None:
 
 
 main.params.extend(verbosity_options())
-
-
-_COMMAND_MODULES = ("maps_cmd", "synth_cmd", "targets_cmd", "compose_cmd", "simulate_cmd", "sweep_cmd",
-                    "animate_cmd")
-_COMMAND_MODULES += ("export_cmd", "run_cmd")  # ROS interop (issue 17)
-
-
-def _register() -> None:
-    import importlib
-
-    for name in _COMMAND_MODULES:
-        module = importlib.import_module(f"{__name__}.{name}")
-        for command in module.COMMANDS:
-            # -v/-q after the subcommand too: they add to the same context verbosity as before it.
-            command.params.extend(verbosity_options())
-            main.add_command(command)
-
-
-_register()
+for _command in (ingest, info, merge, targets, synth, verify, compose, simulate, sweep, report, animate,
+                 export, run):  # export and run: ROS interop (issue 17)
+    # -v/-q after the subcommand too: they add to the same context verbosity as before it.
+    _command.params.extend(verbosity_options())
+    main.add_command(_command)

@@ -32,6 +32,3 @@ def animate(episode, output, fps, max_frames, as_json):
     log(f"wrote {output}: {result['frames']} frames at {fps:g} fps")
     if as_json:
         emit_json(result)
-
-
-COMMANDS = [animate]

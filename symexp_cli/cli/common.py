@@ -5,36 +5,47 @@ from __future__ import annotations
 import contextlib
 import json
 import sys
+from dataclasses import dataclass
 
 import click
 
-_META_VERBOSE = "symexp.verbose"
-_META_QUIET = "symexp.quiet"
+
+@dataclass
+class Verbosity:
+    """The ``-v`` count and the ``-q`` flag of one run of ``symexp``: the click context object, made with
+    the group's context (``_SymexpGroup.make_context``) and shared by the subcommand's, so options given
+    before and after the subcommand add to the same one."""
+
+    verbose: int = 0
+    quiet: bool = False
+
+    @property
+    def level(self) -> int:
+        """-1 under ``-q``, else the number of ``-v``."""
+        return -1 if self.quiet else self.verbose
 
 
 def verbosity() -> int:
-    """The verbosity of the running command, kept in the root click context: -1 under ``-q`` (given before
-    or after the subcommand), else the number of ``-v``. 0 outside a command (library use, workers)."""
+    """The verbosity of the running command (``Verbosity.level``); 0 outside a command (library use,
+    workers)."""
     ctx = click.get_current_context(silent=True)
-    if ctx is None:
-        return 0
-    meta = ctx.find_root().meta
-    return -1 if meta.get(_META_QUIET) else int(meta.get(_META_VERBOSE, 0))
+    obj = None if ctx is None else ctx.obj
+    return obj.level if isinstance(obj, Verbosity) else 0
 
 
 def _add_verbose(ctx, _param, value) -> None:
     if value:
-        meta = ctx.find_root().meta
-        meta[_META_VERBOSE] = meta.get(_META_VERBOSE, 0) + int(value)
+        ctx.ensure_object(Verbosity).verbose += int(value)
 
 
 def _add_quiet(ctx, _param, value) -> None:
     if value:
-        ctx.find_root().meta[_META_QUIET] = True
+        ctx.ensure_object(Verbosity).quiet = True
 
 
 def verbosity_options():
-    """``-v``/``-q`` as options that add to the context's verbosity (on the group and on every subcommand)."""
+    """``-v``/``-q`` as options that add to the context's ``Verbosity`` (on the group and on every
+    subcommand)."""
     return [
         click.Option(["-v", "--verbose"], count=True, expose_value=False, callback=_add_verbose,
                      help="More log output on stderr (repeatable)."),

@@ -65,11 +65,13 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
           --poses poses.json --map map.npz -o joint.npz --json
       $ symexp verify joint.npz --map map.npz --team configs/teams/paper3.yaml
     """
+    from .. import target_file
+    from ..compose_stage import composition_summary
     from ..composition import compose as compose_team
     from ..composition import match_controllers
-    from ..config import check_number, check_targets_document
+    from ..config import check_number
     from ..errors import InputError
-    from ..fileio import read_json, write_npz
+    from ..fileio import write_npz
     from ..maps import load_map
     from ..team import load_poses, load_team
 
@@ -90,10 +92,9 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
                               as_json)
         return
     occ_map = load_map(map_path) if map_path else None
-    targets = check_targets_document(read_json(targets_path), targets_path) if targets_path else None
-    if targets is not None and occ_map is not None and targets.get("map_digest") not in (None, occ_map.digest):
-        raise InputError("map digest does not match --map (targets were made for another map)", targets_path,
-                         "map_digest")
+    targets = target_file.read(targets_path) if targets_path else None
+    if targets is not None and occ_map is not None:
+        target_file.check_map(targets, occ_map.digest, targets_path, "--map")
     ctrls = match_controllers(controllers, team, poses)
     for rid, ctrl in ctrls.items():
         log(f"symexp compose: {rid} <- {ctrl.source}", level=1)
@@ -109,79 +110,38 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
                         intersample=intersample, wait=wait, strategy=strategy, max_states=max_states,
                         log=progress)
     write_npz(output, **comp.to_arrays())
-    stats = comp.stats
-    summary = {"output": str(output), "ids": comp.ids, "groups": stats["decoupling"],
-               "ranks": stats["ranks"], "wait": stats["moves"]["wait"], "start_value": stats["start_value"],
-               "explored_states": stats["explored_states"], "stored_states": stats["stored_states"],
-               "compose_s": stats["compose_s"], "peak_rss_mb": stats["peak_rss_mb"],
-               "joint": [{k: g[k] for k in ("robots", "explored_states", "stored_states", "value", "order")}
-                         for g in stats["groups"]]}
+    summary = {"output": str(output), **composition_summary(comp)}
     if as_json:
         emit_json(summary)
     else:
-        log(f"wrote {output}: groups {stats['decoupling']}, every robot in its goal within "
-            f"{stats['start_value']} steps ({stats['explored_states']} joint states explored)")
+        log(f"wrote {output}: groups {summary['groups']}, every robot in its goal within "
+            f"{summary['start_value']} steps ({summary['explored_states']} joint states explored)")
 
 
 def _compose_reservations(controllers, team, poses, map_path, reserved_path, order, max_wall, first_speed, output,
                           as_json):
     """`compose --coordination reservations`: plan the CTRL robots against --reserved and each other."""
-    import time
-
-    from ..coordination import controller_from_file, plan_team, reserved_from_file
-    from ..errors import InputError
+    from ..compose_stage import plan_reservations, reservation_bases
+    from ..coordination import reserved_from_file
     from ..fileio import write_npz
     from ..maps import load_map
-    from ..plans import plans_to_arrays
-
-    import numpy as np
 
     if not map_path:
         raise click.UsageError("--coordination reservations needs --map (obstacle checks and the static games)")
     t0 = time.perf_counter()
     occ_map = load_map(map_path)
     reserved = reserved_from_file(reserved_path) if reserved_path else {}
-    bases = {}
-    for spec in controllers:
-        head, sep, tail = str(spec).partition("=")
-        path = tail if sep else head
-        ctrl = controller_from_file(path)
-        rid = head if sep else __import__("pathlib").Path(path).stem
-        if rid not in team.ids:
-            raise InputError(f"robot id {rid!r} is not in the team {team.ids} (name the file <id>.npz or give "
-                             "ID=path)", path)
-        if ctrl.map_digest != occ_map.digest:
-            raise InputError(f"controller made for map {ctrl.map_digest[:12]}, the map given is "
-                             f"{occ_map.digest[:12]}", path)
-        bases[rid] = ctrl
-    for rid in reserved:
-        if rid in bases:
-            raise InputError(f"robot {rid} is both reserved and to be planned", reserved_path)
-    missing = [r for r in team.ids if r not in bases and r not in reserved]
-    if missing:
-        raise InputError(f"no controller or reserved plan for robot(s) {missing}")
+    bases = reservation_bases(controllers, team, occ_map, reserved, reserved_path)
     seq = [s.strip() for s in order.split(",")] if order else None
     if seq and sorted(seq) != sorted(bases):
         raise click.BadParameter(f"must list exactly the robots to plan {sorted(bases)}", param_hint="--order")
     log(f"compose: planning {', '.join(bases)} against {len(reserved)} reserved plan(s)")
-    if first_speed is not None and not (0 <= first_speed < float("inf")):
-        raise click.BadParameter(f"must be a speed >= 0, got {first_speed}", param_hint="--first-speed")
-    plans, stats = plan_team(bases, team, poses, occ_map, reserved=reserved, order=seq, max_wall=max_wall,
-                             first_speed={r: first_speed for r in bases}, log=lambda message: log(message))
-    ids = list(team.ids)
-    allp = {**reserved, **plans}
-    d = np.array([[0.0 if a == b else team.d_ij(a, b) for b in ids] for a in ids])
-    stats["compose_s"] = round(time.perf_counter() - t0, 4)
-    write_npz(output, **plans_to_arrays(allp, d, ids, list(reserved) + stats["order"], occ_map.digest, stats))
-    summary = {"output": str(output), "ids": ids, "order": stats["order"], "coordination": "reservations",
-               "modes": {r: p.mode for r, p in plans.items()}, "horizons": {r: p.horizon for r, p in allp.items()},
-               "rows": {r: int(len(p.k)) for r, p in allp.items()}, "compose_s": stats["compose_s"],
-               "attempts": len(stats["attempts"])}
+    arrays, summary = plan_reservations(bases, team, poses, occ_map, reserved, order=seq, max_wall=max_wall,
+                                        first_speed=first_speed, log=lambda message: log(message), started=t0)
+    write_npz(output, **arrays)
+    summary = {"output": str(output), **summary}
     if as_json:
         emit_json(summary)
     else:
-        log(f"wrote {output}: order {'>'.join(stats['order'])}, every robot parked in its target within "
-            f"{max(p.horizon for p in allp.values())} steps ({stats['compose_s']:.2f} s)")
-
-
-COMMANDS = [compose]
+        log(f"wrote {output}: order {'>'.join(summary['order'])}, every robot parked in its target within "
+            f"{max(summary['horizons'].values())} steps ({summary['compose_s']:.2f} s)")

@@ -38,6 +38,3 @@ def export(episode, output, storage, world_path, no_scan, as_json):
     log(f"wrote {output}: " + ", ".join(f"{t} {n}" for t, n in summary["topics"].items()), 1)
     if as_json:
         emit_json({"episode": episode, "output": output, **summary})
-
-
-COMMANDS = [export]

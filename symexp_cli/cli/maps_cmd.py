@@ -201,6 +201,3 @@ def merge(map_paths, output, threshold_rule, ignore_yaw, as_json):
     log(f"wrote {output} (merged {len(maps)} maps)", 1)
     if as_json:
         emit_json({"maps": list(map_paths), "output": output, **map_summary(merged)})
-
-
-COMMANDS = [ingest, info, merge]

@@ -50,6 +50,3 @@ def run(url, team_path, planner, output, map_topic, max_time, period, stale_s, c
     log(f"{planner}: {m['termination']} after {m['exploration_time_s']:g} s; wrote {output}")
     if as_json:
         emit_json({"episode": str(output), "planner": planner, **m})
-
-
-COMMANDS = [run]

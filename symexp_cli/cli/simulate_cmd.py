@@ -125,6 +125,3 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     if m["termination"] == "interrupted":
         log(f"symexp: interrupted; the episode in {output} is partial")
         raise SystemExit(128 + int(stop.signum or signal.SIGINT))
-
-
-COMMANDS = [simulate]

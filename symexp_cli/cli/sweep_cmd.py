@@ -1,4 +1,4 @@
-"""`symexp sweep` and `symexp report` (library: ``symexp_cli.sweep``, ``symexp_cli.report``)."""
+"""`symexp sweep`: many episodes in parallel, resumable (library: ``symexp_cli.sweep``)."""
 
 from __future__ import annotations
 
@@ -7,13 +7,7 @@ import sys
 
 import click
 
-from .common import emit_json, json_option, log
-
-
-def _quiet() -> bool:
-    ctx = click.get_current_context(silent=True)
-    root = ctx.find_root() if ctx is not None else None
-    return bool(root is not None and root.params.get("quiet"))
+from .common import emit_json, json_option, log, verbosity
 
 
 @contextlib.contextmanager
@@ -24,7 +18,7 @@ def _sweep_progress():
     def on_start(to_run, skipped):
         if skipped:
             log(f"sweep: {skipped} episode(s) already complete, skipped")
-        if to_run and not _quiet() and sys.stderr.isatty():
+        if to_run and verbosity() >= 0 and sys.stderr.isatty():
             state["bar"] = click.progressbar(length=to_run, label="sweep", file=sys.stderr, show_eta=True,
                                              item_show_func=lambda text: text)
             state["bar"].__enter__()
@@ -122,45 +116,3 @@ def sweep(spec_path, output, workers, scheduler, security_path, as_json):
     if result.failed:
         raise SymexpFailure(f"{len(result.failed)} episode(s) failed (see {output}/episodes/*.error.json); "
                             f"rerun the same command to retry them")
-
-
-@click.command("report")
-@click.argument("inputs", metavar="EPISODE_OR_SWEEP...", nargs=-1, required=True, type=click.Path())
-@click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="Report folder to write.")
-@json_option
-def report(inputs, output, as_json):
-    """Summarise episode folders and sweep folders: REPORT/summary.csv (one row per episode), stats.csv,
-    the paper's Fig. 2 (exploration time, robot-robot and robot-obstacle collisions per arena and planner),
-    coverage over time, synthesis time per round, episode thumbnails, report.md and a self-contained
-    report.html.
-
-    \b
-      $ for p in frontier rrt; do symexp simulate maps/arena_rooms/arena_rooms.yaml \\
-            --team configs/teams/duo.yaml --planner $p --max-time 20 -o out/ep_$p -q; done
-      $ symexp report out/ep_frontier out/ep_rrt -o out/compare --json
-
-    Arenas are named by their map file (its folder for map_saver's default map.yaml) or by `simulate --name`
-    and a sweep map's `name`; episodes of different maps are never averaged together.
-    """
-    from ..report import collect, require_matplotlib, write_report
-
-    require_matplotlib()  # fail (exit 2) before reading anything
-    records, missing = collect(inputs)
-    if not records:
-        from ..errors import InputError
-
-        found = f" ({len(missing)} without a usable episode.json)" if missing else ""
-        raise InputError(f"no episodes to report in {', '.join(inputs)}{found}")
-    partial = sum(1 for r in records if r.partial)
-    if partial:
-        log(f"report: {partial} episode(s) are partial (wall budget or interrupted) and are marked as such")
-    if missing:
-        log(f"report: {len(missing)} episode(s) have no usable episode.json and are listed as missing")
-    written = write_report(records, output, missing=missing, sources=inputs)
-    log(f"report: {written['episodes']} episode(s); wrote {output}/report.html, report.md, summary.csv")
-    if as_json:
-        emit_json({"report": str(output), "episodes": written["episodes"], "partial": partial,
-                   "missing": len(missing), "files": written["files"]})
-
-
-COMMANDS = [sweep, report]

@@ -69,6 +69,3 @@ def targets(map_path, team_path, poses_path, output, png_path, as_json):
         total = sum(len(result.targets[rid]) for rid in result.ids)
         where = "stdout" if output == "-" else output
         log(f"wrote {where}: {total} target(s) for {len(result.ids)} robot(s) in {result.timing_s:.3f} s")
-
-
-COMMANDS = [targets]

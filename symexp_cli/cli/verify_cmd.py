@@ -1,0 +1,156 @@
+"""`symexp verify`: the independent re-check of a controller file (library: ``symexp_cli.verify``,
+``verify_joint``, ``verify_plans``)."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+
+import click
+
+from ..errors import InputError, SymexpFailure
+from .common import emit_json, json_option, log
+
+
+@click.command()
+@click.argument("controller_path", metavar="CTRL.npz", type=click.Path(dir_okay=False))
+@click.option("--map", "map_path", required=True, type=click.Path(dir_okay=False), help="The map it was made for.")
+@click.option("--robot", "robot_path", type=click.Path(dir_okay=False),
+              help="Certify against this robot file (dynamics, radius, disturbance, inputs, sampling time).")
+@click.option("--target", help="Certify that the controller reaches this box XMIN,XMAX,YMIN,YMAX (metres).")
+@click.option("--team", "team_path", type=click.Path(dir_okay=False),
+              help="Joint controllers: check against this team's robots, d_ij and gamma; per-robot "
+                   "controllers: certify against the team's robot --id.")
+@click.option("--id", "robot_id", help="With --team and a per-robot controller: which robot of the team.")
+@click.option("--intersample/--no-intersample", "require_intersample", default=True, show_default=True,
+              help="With a specification: require inter-sample safety (--no-intersample accepts the "
+                   "paper's sampling-instant semantics).")
+@json_option
+def verify(controller_path, map_path, robot_path, target, team_path, robot_id, require_intersample, as_json):
+    """Re-check every guarantee of a controller file, independently of synthesis.
+
+    Exit 0 if every cell of the winning domain is obstacle-free, its stored input is admissible, and every
+    successor (recomputed cell by cell with the verifier's own reach boxes) lies in the domain with a smaller
+    value; exit 1 with the first counterexample otherwise. With --robot (or --team and --id) and --target it
+    certifies the user's specification: a file whose stored model or target is weaker than the user's
+    (smaller radius or disturbance, other dynamics, wider target, inter-sample safety off) is rejected.
+    Without a specification the file is only checked against itself ("self-consistent only"). A joint
+    controller from `symexp compose` is re-checked by `verify_joint` (separation of every pair with the file's
+    d_ij; with --team the file's d_ij must be at least the team's).
+
+    \b
+      $ symexp verify R1.npz --map maps/arena_blocks/arena_blocks.yaml \\
+          --robot configs/robots/r1_unicycle.yaml --target 5.0,5.6,0.4,1.0 && echo certified
+      $ symexp verify R2.npz --map map.npz --team configs/teams/paper3.yaml --id R2
+      $ symexp verify joint.npz --map map.npz --team configs/teams/paper3.yaml
+    """
+    from ..config import parse_numbers
+    from ..controller import read_controller
+    from ..fileio import read_npz
+    from ..joint import FORMAT as JOINT_FORMAT
+    from ..maps import load_map
+    from ..verify import Specification, verify_controller
+
+    data = read_npz(controller_path)
+    box = None
+    if target is not None:
+        box = tuple(parse_numbers(target, "--target", (4,)))
+        if box[1] <= box[0] or box[3] <= box[2]:
+            raise click.BadParameter("need XMIN < XMAX and YMIN < YMAX", param_hint="--target")
+    from ..plans import FORMAT as PLANS_FORMAT
+
+    if str(data.get("format", "")) in (PLANS_FORMAT, JOINT_FORMAT):
+        _validate_joint(data, controller_path)
+
+    if str(data.get("format", "")) in (PLANS_FORMAT, JOINT_FORMAT):
+        from ..team import load_team
+
+        if str(data["format"]) == PLANS_FORMAT:
+            from ..plans import JointPlans as Loader
+            from ..verify_plans import verify_plans as check
+        else:
+            from ..joint import JointController as Loader
+            from ..verify_joint import verify_joint as check
+        if robot_path or robot_id or box is not None:
+            raise click.UsageError("a joint controller is certified against --team only (no --robot, --id, "
+                                   "--target)")
+        try:
+            joint = Loader(data)
+        except (KeyError, ValueError, TypeError, IndexError) as exc:
+            raise InputError(f"joint controller file is missing or has a bad field: {exc}", controller_path) from None
+        occ_map, team = load_map(map_path), load_team(team_path) if team_path else None
+        with _naming(controller_path):
+            verdict = check(joint, occ_map, team)
+        _report_verdict(controller_path, verdict, as_json, {"source": str(team_path)} if team_path else None)
+        return
+    ctrl, _ = read_controller(controller_path, data)
+    spec = None
+    if robot_path and team_path:
+        raise click.UsageError("give --robot or --team with --id, not both")
+    if team_path:
+        from ..team import load_team
+
+        if not robot_id:
+            raise click.UsageError("--team with a per-robot controller needs --id")
+        team = load_team(team_path)
+        if robot_id not in team.ids:
+            raise InputError(f"no robot {robot_id!r} in the team {team.ids}", team_path, "robots")
+        spec = Specification(team.entry(robot_id).robot, box, require_intersample, f"{team_path} {robot_id}")
+    elif robot_path:
+        from ..models import load_robot
+
+        spec = Specification(load_robot(robot_path), box, require_intersample, str(robot_path))
+    elif robot_id:
+        raise click.UsageError("--id needs --team")
+    elif box is not None:
+        raise click.UsageError("--target needs --robot (or --team and --id): a target alone is no specification")
+    occ_map = load_map(map_path)
+    verdict = verify_controller(ctrl, occ_map, spec=spec)
+    _report_verdict(controller_path, verdict, as_json, verdict.specification)
+
+
+def _validate_joint(data: dict, path) -> None:
+    """Before a joint controller file is used: its ids, and every robot's grid and configuration."""
+    from ..controller import validate_grid
+    from ..models import robot_config_from_dict
+
+    ids = data.get("ids")
+    if ids is None or ids.ndim != 1 or ids.dtype.kind not in "US" or len(ids) < 1:
+        raise InputError("expected a list of robot ids", path, "ids")
+    for q in range(len(ids)):
+        try:
+            validate_grid(data, None, f"r{q}_")
+            model = json.loads(str(data[f"r{q}_model"]))
+        except (KeyError, ValueError) as exc:
+            raise InputError(f"bad joint controller file: {exc}", path) from None
+        if not isinstance(model, dict):
+            raise InputError("expected the JSON object of a robot configuration", path, f"r{q}_model")
+        robot_config_from_dict(model, f"{path}: r{q}_model")
+
+
+@contextlib.contextmanager
+def _naming(path):
+    """An ``InputError`` raised about a file's contents without naming the file (the robot configuration
+    stored in a joint controller) names ``path``."""
+    try:
+        yield
+    except InputError as exc:
+        if exc.path is None:
+            raise InputError(str(exc), path) from None
+        raise
+
+
+def _report_verdict(controller_path, verdict, as_json: bool, specification: dict | None = None) -> None:
+    """Print a verification verdict (one JSON line with --json) and exit 1 on a counterexample. The
+    specification certified is printed with it; without one the verdict is "self-consistent only"."""
+    certified = ("self-consistent only (no specification given: checked against the model and target the "
+                 "file stores)" if specification is None else
+                 "certified against " + ", ".join(f"{k} {v}" for k, v in specification.items() if v is not None))
+    if as_json:
+        emit_json({"ok": verdict.ok, "checked_cells": verdict.checked_cells, "message": verdict.message,
+                   "counterexample": verdict.counterexample, "specification": specification,
+                   "self_consistent_only": specification is None})
+    if not verdict.ok:
+        raise SymexpFailure(f"{controller_path}: {verdict.message}")
+    if not as_json:
+        log(f"{controller_path}: {verdict.message}; {certified}")
