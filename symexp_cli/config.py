@@ -12,6 +12,9 @@ expansion, so a "billion laughs" document of a few hundred bytes is refused befo
 from __future__ import annotations
 
 import math
+import re
+
+import numpy as np
 
 from .errors import InputError
 
@@ -48,6 +51,58 @@ def check_number(value, key, path=None, *, positive=False, nonnegative=False, mi
     if maximum is not None and value > maximum:
         raise InputError(f"must be <= {maximum:g}, got {value!r}", path, key)
     return int(value) if integer else float(value)
+
+
+def number_at(data, key, path=None, *, default=None, prefix="", **number_rules):
+    """``check_number`` of ``data[key]`` (the message names ``prefix + key``); "missing key" when it is absent
+    or null and there is no ``default``."""
+    value = data.get(key, default) if isinstance(data, dict) else None
+    if value is None and default is None:
+        raise InputError("missing key", path, prefix + key)
+    return check_number(value, prefix + key, path, **number_rules)
+
+
+def vector_at(data, key, n, path=None, *, default=None, **number_rules) -> list[float]:
+    """``check_vector`` of ``data[key]`` (``n`` numbers, or one repeated); "missing key" when it is absent
+    or null and there is no ``default``."""
+    value = data.get(key, default)
+    if value is None and default is None:
+        raise InputError("missing key", path, key)
+    return check_vector(value, n, key, path, **number_rules)
+
+
+def check_pose(value, key, path=None, default_theta: float = 0.0) -> np.ndarray:
+    """``[x, y]`` or ``[x, y, theta]`` of finite numbers -> ``(3,)`` float array, theta wrapped to
+    ``[-pi, pi)`` (``grid.wrap_angle``; a heading already in range is kept bit for bit)."""
+    from .grid import wrap_angle
+
+    if not isinstance(value, (list, tuple)) or len(value) not in (2, 3):
+        raise InputError(f"expected [x, y] or [x, y, theta], got {value!r}", path, key)
+    out = [check_number(item, key, path) for item in value]
+    if len(out) == 2:
+        out.append(float(default_theta))
+    if not -math.pi <= out[2] < math.pi:
+        out[2] = float(wrap_angle(out[2]))
+    return np.asarray(out, dtype=float)
+
+
+_NUMBER_TEXT = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def check_number_text(value, key, path=None, **number_rules) -> float:
+    """``check_number`` for the keys of a ROS map YAML, read as ROS map_server reads them: yaml-cpp's
+    ``as<double>()`` also takes quoted numbers and forms like ``"1e-05"`` that PyYAML leaves as text."""
+    if isinstance(value, str) and _NUMBER_TEXT.fullmatch(value.strip()):
+        value = value.strip()
+    elif not _is_number(value):
+        raise InputError(f"expected a number, got {short_repr(value)}", path, key)
+    return check_number(float(value), key, path, **number_rules)
+
+
+def short_repr(value) -> str:
+    """``repr(value)``, cut to 60 characters for a one-line message."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def check_bool(value, key, path=None) -> bool:

@@ -51,6 +51,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .config import check_number_text, short_repr
 from .errors import InputError
 from .fileio import atomic_path, read_npz, read_yaml, write_npz
 
@@ -566,29 +567,6 @@ class RosMapMetadata:
     mode: str
 
 
-_NUMBER_TEXT = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
-
-
-def _number(value, yaml_path, key: str) -> float:
-    # yaml-cpp's as<double>() also reads quoted numbers and forms like "1e-05" that PyYAML leaves as text.
-    if isinstance(value, bool) or value is None:
-        raise InputError(f"expected a number, got {value!r}", yaml_path, key)
-    if isinstance(value, (int, float)):
-        out = float(value)
-    elif isinstance(value, str) and _NUMBER_TEXT.fullmatch(value.strip()):
-        out = float(value.strip())
-    else:
-        raise InputError(f"expected a number, got {_short(value)}", yaml_path, key)
-    if not math.isfinite(out):
-        raise InputError(f"expected a finite number, got {value!r}", yaml_path, key)
-    return out
-
-
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
 def read_ros_map_yaml(yaml_path) -> RosMapMetadata:
     """Read and validate a ROS map YAML; every problem is one ``InputError`` naming the file and the key.
 
@@ -613,24 +591,22 @@ def read_ros_map_yaml(yaml_path) -> RosMapMetadata:
 
     image = require("image")
     if not isinstance(image, str) or not image.strip():
-        raise InputError(f"expected an image file name, got {_short(image)}", yaml_path, "image")
+        raise InputError(f"expected an image file name, got {short_repr(image)}", yaml_path, "image")
     image_path = Path(image)
     if not image_path.is_absolute():
         image_path = yaml_path.parent / image_path
 
-    resolution = _number(require("resolution"), yaml_path, "resolution")
-    if resolution <= 0:
-        raise InputError(f"must be > 0, got {resolution!r}", yaml_path, "resolution")
+    resolution = check_number_text(require("resolution"), "resolution", yaml_path, positive=True)
     if not MIN_RESOLUTION_M <= resolution <= MAX_RESOLUTION_M:
         raise InputError(f"must lie in [{MIN_RESOLUTION_M:g}, {MAX_RESOLUTION_M:g}] m per cell, got {resolution!r}",
                          yaml_path, "resolution")
 
     origin = require("origin")
     if not isinstance(origin, (list, tuple)) or len(origin) != 3:
-        raise InputError(f"expected [x, y, yaw], got {_short(origin)}", yaml_path, "origin")
-    origin = tuple(_number(v, yaml_path, "origin") for v in origin)
+        raise InputError(f"expected [x, y, yaw], got {short_repr(origin)}", yaml_path, "origin")
+    origin = tuple(check_number_text(v, "origin", yaml_path) for v in origin)
     if max(abs(origin[0]), abs(origin[1])) > MAX_ORIGIN_M:
-        raise InputError(f"must lie within {MAX_ORIGIN_M:g} m of 0, got {_short(list(origin))}", yaml_path, "origin")
+        raise InputError(f"must lie within {MAX_ORIGIN_M:g} m of 0, got {short_repr(list(origin))}", yaml_path, "origin")
 
     negate = require("negate")
     if isinstance(negate, bool):
@@ -638,11 +614,11 @@ def read_ros_map_yaml(yaml_path) -> RosMapMetadata:
     elif isinstance(negate, int) and negate in (0, 1):
         negate = bool(negate)
     else:
-        raise InputError(f"expected 0, 1, true or false, got {_short(negate)}", yaml_path, "negate")
+        raise InputError(f"expected 0, 1, true or false, got {short_repr(negate)}", yaml_path, "negate")
 
     thresholds = {}
     for key in ("occupied_thresh", "free_thresh"):
-        value = _number(require(key), yaml_path, key)
+        value = check_number_text(require(key), key, yaml_path)
         if not 0.0 <= value <= 1.0:
             raise InputError(f"must lie in [0, 1], got {value!r}", yaml_path, key)
         thresholds[key] = value
@@ -657,7 +633,7 @@ def read_ros_map_yaml(yaml_path) -> RosMapMetadata:
     if mode is None and "mode" in doc:
         raise InputError("empty value (expected trinary, scale or raw)", yaml_path, "mode")
     if not isinstance(mode, str) or mode not in MODES:
-        raise InputError(f"unknown mode {_short(mode)} (expected trinary, scale or raw)", yaml_path, "mode")
+        raise InputError(f"unknown mode {short_repr(mode)} (expected trinary, scale or raw)", yaml_path, "mode")
 
     return RosMapMetadata(
         yaml_path=yaml_path,
@@ -682,7 +658,7 @@ def load_ros_grid(yaml_path, threshold_rule: str = "ros1") -> tuple[np.ndarray, 
     try:
         found = meta.image.is_file()
     except (OSError, ValueError):
-        raise InputError(f"invalid image file name {_short(str(meta.image))}", meta.yaml_path, "image") from None
+        raise InputError(f"invalid image file name {short_repr(str(meta.image))}", meta.yaml_path, "image") from None
     if not found:
         what = "is not a file" if meta.image.exists() else "not found"
         raise InputError(f"image file {meta.image} {what}", meta.yaml_path, "image")

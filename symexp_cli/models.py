@@ -425,30 +425,10 @@ MAX_INPUTS = 100_000         # inputs in all (the product of the axes)
 MAX_BEAMS = 100_000
 
 
-def _number(data, key, path, positive=False, nonnegative=False, prefix="", maximum=None):
-    from .config import check_number
-
-    value = data.get(key) if isinstance(data, dict) else None
-    key = prefix + key
-    if value is None:
-        raise InputError("missing key", path, key)
-    return check_number(value, key, path, positive=positive, nonnegative=nonnegative, maximum=maximum)
-
-
-def _vector(data, key, n, path, positive=False, nonnegative=False, default=None, maximum=None):
-    from .config import check_vector
-
-    value = data.get(key, default)
-    if value is None:
-        raise InputError("missing key", path, key)
-    return np.asarray(check_vector(value, n, key, path, positive=positive, nonnegative=nonnegative,
-                                   maximum=maximum), dtype=float)
-
-
 def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
     """Validate a robot configuration mapping (the contents of a ``configs/robots/*.yaml``); unknown keys
     are refused (a model class may accept more through its ``config_keys``)."""
-    from .config import check_bool, check_keys, check_mapping
+    from .config import check_bool, check_keys, check_mapping, number_at, vector_at
 
     check_mapping(data, None, path, "a mapping of robot settings")
     name = data.get("model")
@@ -457,10 +437,11 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
     model = MODELS[name]()
     check_keys(data, ROBOT_KEYS + tuple(getattr(model, "config_keys", ())), path)
     n = model.n
-    radius = _number(data, "radius", path, positive=True, maximum=MAX_LENGTH_M)
-    tau = _number(data, "sampling_time", path, positive=True, maximum=MAX_SAMPLING_TIME_S)
-    eta = _vector(data, "eta", n, path, positive=True, maximum=MAX_LENGTH_M)
-    disturbance = _vector(data, "disturbance", n, path, nonnegative=True, default=[0.0] * n, maximum=MAX_LENGTH_M)
+    radius = number_at(data, "radius", path, positive=True, maximum=MAX_LENGTH_M)
+    tau = number_at(data, "sampling_time", path, positive=True, maximum=MAX_SAMPLING_TIME_S)
+    eta = np.asarray(vector_at(data, "eta", n, path, positive=True, maximum=MAX_LENGTH_M), dtype=float)
+    disturbance = np.asarray(vector_at(data, "disturbance", n, path, nonnegative=True, default=[0.0] * n,
+                                       maximum=MAX_LENGTH_M), dtype=float)
 
     lower = np.full(n, np.nan)
     upper = np.full(n, np.nan)
@@ -478,8 +459,8 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
         if not isinstance(spec, dict):
             raise InputError("expected {min, max, periodic}", path, f"states.{sname}")
         check_keys(spec, ("min", "max", "periodic"), path, f"states.{sname}")
-        lo = _number(spec, "min", path, prefix=f"states.{sname}.")
-        hi = _number(spec, "max", path, prefix=f"states.{sname}.")
+        lo = number_at(spec, "min", path, prefix=f"states.{sname}.")
+        hi = number_at(spec, "max", path, prefix=f"states.{sname}.")
         if hi <= lo:
             raise InputError("max must be greater than min", path, f"states.{sname}")
         periodic[q] = check_bool(spec.get("periodic", model.periodic[q]), f"states.{sname}.periodic", path)
@@ -505,11 +486,11 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
         if not isinstance(spec, dict):
             raise InputError("missing or not a mapping {min, max, step}", path, key)
         check_keys(spec, ("min", "max", "step"), path, key)
-        lo = _number(spec, "min", path, prefix=key + ".", maximum=MAX_INPUT_MAGNITUDE)
-        hi = _number(spec, "max", path, prefix=key + ".", maximum=MAX_INPUT_MAGNITUDE)
+        lo = number_at(spec, "min", path, prefix=key + ".", maximum=MAX_INPUT_MAGNITUDE)
+        hi = number_at(spec, "max", path, prefix=key + ".", maximum=MAX_INPUT_MAGNITUDE)
         if lo < -MAX_INPUT_MAGNITUDE:
             raise InputError(f"must be >= {-MAX_INPUT_MAGNITUDE:g}, got {lo!r}", path, key + ".min")
-        step = _number(spec, "step", path, positive=True, prefix=key + ".")
+        step = number_at(spec, "step", path, positive=True, prefix=key + ".")
         if hi < lo:
             raise InputError("max must be >= min", path, key)
         count = (hi - lo) / step
@@ -543,10 +524,10 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
         unknown = set(noise) - {"model", "bound", "std"}
         if unknown:
             raise InputError(f"unknown key(s) {sorted(unknown)}", path, "sensor.noise")
-        bound = _number(noise, "bound", path, nonnegative=True, prefix="sensor.noise.", maximum=MAX_LENGTH_M)
+        bound = number_at(noise, "bound", path, nonnegative=True, prefix="sensor.noise.", maximum=MAX_LENGTH_M)
         std = 0.0
         if noise_model == "gaussian":
-            std = _number(noise, "std", path, positive=True, prefix="sensor.noise.", maximum=MAX_LENGTH_M)
+            std = number_at(noise, "std", path, positive=True, prefix="sensor.noise.", maximum=MAX_LENGTH_M)
             if bound <= 0:
                 raise InputError("a gaussian noise needs a bound > 0 (it is truncated there)", path,
                                  "sensor.noise.bound")
@@ -554,12 +535,12 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
             raise InputError("std only applies to the gaussian noise model", path, "sensor.noise.std")
     else:
         noise_model, std = "uniform", 0.0
-        bound = _number(sensor_spec, "noise", path, nonnegative=True, prefix="sensor.", maximum=MAX_LENGTH_M)
-    beams = _number(sensor_spec, "beams", path, positive=True, prefix="sensor.", maximum=MAX_BEAMS)
+        bound = number_at(sensor_spec, "noise", path, nonnegative=True, prefix="sensor.", maximum=MAX_LENGTH_M)
+    beams = number_at(sensor_spec, "beams", path, positive=True, prefix="sensor.", maximum=MAX_BEAMS)
     if beams != int(beams):
         raise InputError(f"expected a whole number, got {sensor_spec['beams']!r}", path, "sensor.beams")
     sensor = SensorConfig(
-        range=_number(sensor_spec, "range", path, positive=True, prefix="sensor.", maximum=MAX_LENGTH_M),
+        range=number_at(sensor_spec, "range", path, positive=True, prefix="sensor.", maximum=MAX_LENGTH_M),
         beams=int(beams),
         noise=bound, noise_model=noise_model, noise_std=std,
     )

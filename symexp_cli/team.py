@@ -30,16 +30,14 @@ Every configuration error is an ``InputError`` naming the file and the key.
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .config import check_mapping, check_number
+from .config import check_keys, check_mapping, check_number, check_pose, number_at
 from .errors import InputError
-from .grid import wrap_angle
 from .models import RobotConfig, load_robot
 
 DEFAULT_D_MARGIN = 0.1
@@ -106,22 +104,6 @@ class Team:
 
 
 # --------------------------------------------------------------------------------------------------- parsing
-def _positive(data: dict, key: str, default, path, *, upper=None, integer=False):
-    return check_number(data.get(key, default), key, path, positive=True, maximum=upper, integer=integer)
-
-
-def parse_pose(value, path, key, default_theta: float = 0.0) -> np.ndarray:
-    """``[x, y]`` or ``[x, y, theta]`` -> ``(3,)`` float array, theta wrapped to ``[-pi, pi)``."""
-    if not isinstance(value, (list, tuple)) or len(value) not in (2, 3):
-        raise InputError(f"expected [x, y] or [x, y, theta], got {value!r}", path, key)
-    out = [check_number(item, key, path) for item in value]
-    if len(out) == 2:
-        out.append(float(default_theta))
-    if not -math.pi <= out[2] < math.pi:  # leave in-range headings bit for bit as written
-        out[2] = float(wrap_angle(out[2]))
-    return np.asarray(out, dtype=float)
-
-
 def team_from_dict(data: dict, path=None) -> Team:
     """Validate a team mapping (the contents of a ``configs/teams/*.yaml``); robot paths are relative to
     ``path``'s folder (or the working directory when ``path`` is None)."""
@@ -130,10 +112,8 @@ def team_from_dict(data: dict, path=None) -> Team:
     robots_spec = data.get("robots")
     if not isinstance(robots_spec, list) or not robots_spec:
         raise InputError("expected a non-empty list of {id, robot, start}", path, "robots")
-    unknown = set(data) - {"robots", "distance", "gamma", "tau_win", "phi_win", "targets_per_robot",
-                           "first_step_speed"}
-    if unknown:
-        raise InputError(f"unknown key(s) {sorted(unknown)}", path, sorted(unknown)[0])
+    check_keys(data, ("robots", "distance", "gamma", "tau_win", "phi_win", "targets_per_robot", "first_step_speed"),
+               path)
     entries: list[RobotEntry] = []
     for q, spec in enumerate(robots_spec):
         key = f"robots[{q}]"
@@ -156,21 +136,16 @@ def team_from_dict(data: dict, path=None) -> Team:
         robot = load_robot(robot_path)
         if "start" not in spec:
             raise InputError("missing key", path, f"{key}.start")
-        start = parse_pose(spec["start"], path, f"{key}.start")
-        unknown = set(spec) - {"id", "robot", "start"}
-        if unknown:
-            raise InputError(f"unknown key(s) {sorted(unknown)}", path, f"{key}.{sorted(unknown)[0]}")
+        start = check_pose(spec["start"], f"{key}.start", path)
+        check_keys(spec, ("id", "robot", "start"), path, key)
         entries.append(RobotEntry(id=rid, robot=robot, start=start, path=str(robot_path)))
 
     radius = {e.id: e.radius for e in entries}
     distance = data.get("distance")
     distance = {} if distance is None else distance
-    if not isinstance(distance, dict):
-        raise InputError("expected a mapping {d_margin, overrides}", path, "distance")
-    unknown = set(distance) - {"d_margin", "overrides"}
-    if unknown:
-        raise InputError(f"unknown key(s) {sorted(unknown)}", path, f"distance.{sorted(unknown)[0]}")
-    margin = check_number(distance.get("d_margin", DEFAULT_D_MARGIN), "distance.d_margin", path, nonnegative=True)
+    check_mapping(distance, "distance", path, "a mapping {d_margin, overrides}")
+    check_keys(distance, ("d_margin", "overrides"), path, "distance")
+    margin = number_at(distance, "d_margin", path, default=DEFAULT_D_MARGIN, prefix="distance.", nonnegative=True)
     d = {}
     for a in entries:
         for b in entries:
@@ -178,8 +153,7 @@ def team_from_dict(data: dict, path=None) -> Team:
                 d[(a.id, b.id)] = a.radius + b.radius + float(margin)
     overrides = distance.get("overrides")
     overrides = {} if overrides is None else overrides
-    if not isinstance(overrides, dict):
-        raise InputError("expected a mapping {Ri-Rj: d_ij}", path, "distance.overrides")
+    check_mapping(overrides, "distance.overrides", path, "a mapping {Ri-Rj: d_ij}")
     for pair, value in overrides.items():
         key = f"distance.overrides.{pair}"
         ids = str(pair).split("-")
@@ -192,19 +166,20 @@ def team_from_dict(data: dict, path=None) -> Team:
                              path, key)
         d[(ids[0], ids[1])] = d[(ids[1], ids[0])] = float(value)
 
-    gamma = _positive(data, "gamma", DEFAULT_GAMMA, path, upper=1.0)
+    gamma = number_at(data, "gamma", path, default=DEFAULT_GAMMA, positive=True, maximum=1.0)
     largest = max(radius.values())
-    tau_win = _positive(data, "tau_win", max(DEFAULT_TAU_WIN, largest), path)
+    tau_win = number_at(data, "tau_win", path, default=max(DEFAULT_TAU_WIN, largest), positive=True)
     if tau_win < largest:
         raise InputError(f"must be >= every robot radius (largest {largest:g}), got {tau_win}", path, "tau_win")
-    phi_win = _positive(data, "phi_win", DEFAULT_PHI_WIN, path)
+    phi_win = number_at(data, "phi_win", path, default=DEFAULT_PHI_WIN, positive=True)
     if phi_win <= largest:
         raise InputError(f"must exceed every robot radius (largest {largest:g}), else no frontier can lie in F; "
                          f"got {phi_win}", path, "phi_win")
-    targets_per_robot = _positive(data, "targets_per_robot", DEFAULT_TARGETS_PER_ROBOT, path, integer=True)
+    targets_per_robot = number_at(data, "targets_per_robot", path, default=DEFAULT_TARGETS_PER_ROBOT, positive=True,
+                                  integer=True)
     first_step_speed = data.get("first_step_speed", DEFAULT_FIRST_STEP_SPEED)
     if first_step_speed is not None:
-        first_step_speed = _positive(data, "first_step_speed", DEFAULT_FIRST_STEP_SPEED, path)
+        first_step_speed = number_at(data, "first_step_speed", path, default=DEFAULT_FIRST_STEP_SPEED, positive=True)
     return Team(robots=entries, d=d, gamma=gamma, tau_win=tau_win, phi_win=phi_win,
                 targets_per_robot=targets_per_robot, first_step_speed=first_step_speed,
                 path=None if path is None else str(path), source=data)
@@ -245,7 +220,7 @@ def load_poses(path, team: Team) -> dict[str, np.ndarray]:
     for rid, value in data.items():
         if rid not in team.ids:
             raise InputError(f"robot id {rid!r} is not in the team {team.ids}", path, str(rid))
-        poses[rid] = parse_pose(value, path, str(rid), default_theta=float(team.entry(rid).start[2]))
+        poses[rid] = check_pose(value, str(rid), path, default_theta=float(team.entry(rid).start[2]))
     missing = [rid for rid in team.ids if rid not in poses]
     if missing:
         raise InputError(f"no pose for robot(s) {missing}", path)
