@@ -88,9 +88,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from .config import check_pose
 from .errors import InputError
 from .fileio import read_json, write_json
-from .team import parse_pose
 
 SWEEP_FORMAT = "symexp-sweep-1"
 DEFAULT_STALL_LIMIT_S = 300.0
@@ -335,7 +335,7 @@ def _start_sets(spec, world, team, path, key) -> list[StartSet]:
             for rid, value in raw.items():
                 if rid not in team.ids:
                     raise InputError(f"robot id {rid!r} is not in the team {team.ids}", path, f"{skey}.poses.{rid}")
-                poses[rid] = tuple(float(v) for v in parse_pose(value, path, f"{skey}.poses.{rid}",
+                poses[rid] = tuple(float(v) for v in check_pose(value, f"{skey}.poses.{rid}", path,
                                                               default_theta=float(team.entry(rid).start[2])))
             missing = [rid for rid in team.ids if rid not in poses]
             if missing:
