@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from .abstraction import obstacle_mask, target_mask
+from .controller import value_at
 from .errors import InputError, SymexpFailure
 from .grid import Grid
 from .reservations import (PARK, GameSetup, Plan, _forward, _make_plan, _slots, first_step_inputs,
@@ -28,24 +29,13 @@ MODES = ("delay", "full")
 
 def controller_from_file(path) -> ReachController:
     """A ``symexp synth`` controller file as a ``synthesis.ReachController`` (errors name the file)."""
-    from .controller import FORMATS, Controller
-    from .fileio import read_npz
-    from .models import robot_config_from_dict
+    from .controller import read_controller
 
-    data = read_npz(path)
-    if str(data.get("format", "")) not in FORMATS:
-        raise InputError(f"not a symexp reach controller (format {str(data.get('format'))!r})", path)
-    try:
-        c = Controller(data)
-        robot = robot_config_from_dict(c.model, path)
-        grid = Grid(lower=c.lower, eta=c.eta, shape=c.shape, periodic=c.periodic)
-        value = c.values.reshape(grid.shape)
-        best = c.best_input.reshape(grid.shape)
-    except (KeyError, ValueError) as exc:
-        raise InputError(f"controller file is missing or has a bad field: {exc}", path) from None
-    return ReachController(robot=robot, grid=grid, target=c.target, value=value, best_input=best, inputs=c.inputs,
-                           intersample=c.intersample, method=c.reach, map_digest=c.map_digest,
-                           stats={"source": str(path)})
+    c, robot = read_controller(path)
+    grid = Grid(lower=c.lower, eta=c.eta, shape=c.shape, periodic=c.periodic)
+    return ReachController(robot=robot, grid=grid, target=c.target, value=c.values.reshape(grid.shape),
+                           best_input=c.best_input.reshape(grid.shape), inputs=c.inputs, intersample=c.intersample,
+                           method=c.reach, map_digest=c.map_digest, stats={"source": str(path)})
 
 
 def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_speed: float | None = None,
@@ -153,7 +143,7 @@ def candidate_orders(bases: dict, poses: dict, ids: list[str], limit: int = 24) 
     """Priority orders to try: robots with a heading first (their full game is the costly one), longer trips
     first; then every other permutation (up to four robots) or every rotation."""
     def start_value(rid):
-        b = base_value(bases[rid], poses[rid])
+        b = value_at(bases[rid].grid, bases[rid].value, poses[rid])
         return b if b >= 0 else 10 ** 9
 
     first = sorted(ids, key=lambda r: (-(bases[r].grid.ndim > 2), -start_value(r), ids.index(r)))
@@ -173,14 +163,6 @@ def cell_box(grid: Grid, state) -> tuple:
     idx = grid.cell_of(np.asarray(state, dtype=float)[: grid.ndim])
     lo, hi = grid.cell_box(idx)
     return (float(lo[0, 0]), float(hi[0, 0]), float(lo[0, 1]), float(hi[0, 1]))
-
-
-def base_value(ctrl: ReachController, state) -> int:
-    """Value of a reach controller at a concrete state (-1 outside the grid or the domain)."""
-    idx = ctrl.grid.cell_of(np.asarray(state, dtype=float)[: ctrl.grid.ndim])
-    if not ctrl.grid.contains(idx)[0]:
-        return -1
-    return int(ctrl.value[tuple(idx[0])])
 
 
 def plan_team(bases: dict, team, poses: dict, occ_map, reserved: dict | None = None, order=None,

@@ -158,7 +158,7 @@ class ReservationPlanner:
         return out
 
     def _decide(self, rid, step, merged_map, states, info) -> None:
-        from .coordination import base_value, plan_robot
+        from .coordination import plan_robot
         from .targets import detect_targets
 
         t0 = time.perf_counter()
@@ -293,7 +293,7 @@ class ReservationPlanner:
     def _base(self, robot, known, state, box):
         """A reach controller for ``box`` on a local window holding ``state``: the window, once widened, then
         at half the position quantization. Returns ``(controller or None, eta used)``."""
-        from .coordination import base_value
+        from .controller import value_at
         from .synthesis import synthesize
         from .windows import widen, window_for
 
@@ -302,7 +302,7 @@ class ReservationPlanner:
         for attempt in range(3):
             ctrl = synthesize(known, robot, box, grid=window.grid, intersample=self.params["intersample"])
             tried.append([float(e) for e in robot.eta[:2]])
-            if base_value(ctrl, state) >= 0:
+            if value_at(ctrl.grid, ctrl.value, state) >= 0:
                 return ctrl, tried[-1]
             if attempt == 0:
                 wider = widen(window, known, robot, state, box)

@@ -29,12 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .controller import value_at
 from .errors import SymexpFailure
-
-
-def _box_of(entry) -> tuple[float, float, float, float]:
-    (x0, y0), (x1, y1) = entry["T"]
-    return float(x0), float(x1), float(y0), float(y1)
+from .target_file import target_box
 
 
 class RoundPlanner:
@@ -214,7 +211,7 @@ class RoundPlanner:
         w = self.team.tau_win
         box = (state[0] - w, state[0] + w, state[1] - w, state[1] + w)
         ctrl = synthesize(merged_map, robot, box, intersample=self.params["intersample"])
-        return ctrl if _value_at(ctrl, state) >= 0 else None
+        return ctrl if value_at(ctrl.grid, ctrl.value, state) >= 0 else None
 
     def _without_exhausted(self, merged_map):
         """The merged map with the unknown cells of already visited frontier windows marked occupied."""
@@ -238,14 +235,7 @@ class RoundPlanner:
         """The best-ranked target whose winning domain holds the robot; else a parking target."""
         robot = entry.robot
         for target in document["robots"].get(entry.id, []):
-            ctrl = synthesize(merged_map, robot, _box_of(target), intersample=self.params["intersample"])
-            if _value_at(ctrl, state) >= 0:
+            ctrl = synthesize(merged_map, robot, target_box(target), intersample=self.params["intersample"])
+            if value_at(ctrl.grid, ctrl.value, state) >= 0:
                 return ctrl, int(target["rank"])
         return self._parking(robot, merged_map, state, synthesize), None
-
-
-def _value_at(ctrl, state) -> int:
-    idx = ctrl.grid.cell_of(np.asarray(state, dtype=float)[: ctrl.grid.ndim])
-    if not ctrl.grid.contains(idx)[0]:
-        return -1
-    return int(ctrl.value[tuple(idx[0])])

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from .abstraction import Stencils, obstacle_mask, prune_stencils, successor_stencils
+from .abstraction import Stencils, box_sum, obstacle_mask, prune_stencils, successor_stencils
 from .grid import Grid
 
 PARK = -1
@@ -346,7 +346,7 @@ def _move_worst(i, j, h, succ, check, sat, values, local_of, use_local, shape3, 
     hy1 = j + max(check[3], by, 0)
     if hx0 < 0 or hy0 < 0 or hx1 >= nx or hy1 >= ny:
         return -1
-    if sat[hx1 + 1, hy1 + 1] - sat[hx0, hy1 + 1] - sat[hx1 + 1, hy0] + sat[hx0, hy0] != 0:
+    if box_sum(sat, hx0, hx1, hy0, hy1) != 0:
         return -1
     worst = np.int64(0)
     span = min(bk - ak + 1, nk)
@@ -412,9 +412,11 @@ def _reach_boxes(i0, j0, h0, K, slot_ptr, slot_succ, first_ptr, first_succ, shap
 
 @nb.njit(cache=True, parallel=True)
 def _layer(V_next, V_cur, A_cur, order, cells, local_of, park_ok, forb_k, sat_k, slot_ptr, slot_input,
-           slot_succ, slot_check, static_act, static_succ, static_check, mode, shape3, periodic_k):
+           slot_succ, slot_check, static_act, static_succ, static_check, mode, static_ok, shape3, periodic_k):
     """One backward layer of the time-indexed reach game over the local cells ``order`` (see ``solve``); the
-    cells of a layer are independent (they read layer ``k + 1`` only), so they are evaluated in parallel."""
+    cells of a layer are independent (they read layer ``k + 1`` only), so they are evaluated in parallel.
+    ``mode`` 0: the moves of the slots (and waiting), 1: the static controller's move (and waiting).
+    ``static_ok``: the static controller's input is allowed at this step (not at a restricted first step)."""
     nx, ny, nk = shape3
     for n in nb.prange(order.shape[0]):
         l = order[n]
@@ -437,7 +439,7 @@ def _layer(V_next, V_cur, A_cur, order, cells, local_of, park_ok, forb_k, sat_k,
         # stop at the first successor that cannot reach the cap (the choice stays that of the plain minimum:
         # waiting, else the first move of least value)
         cap = np.int64(1 << 40)
-        u = static_act[l]
+        u = static_act[l] if static_ok else -1
         if u >= 0:
             worst = _move_worst(i, j, h, static_succ[l], static_check[l], sat_k, V_next, local_of, True, shape3,
                                 periodic_k, best - 1)
@@ -614,7 +616,7 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
         else:
             sl, layer_mode, order = setup.slots, 1, everywhere
         _layer(V[k + 1], V[k], A[k], order, cells, local_of, park_ok[k], forb[k], sats[k], sl[0], sl[1], sl[2],
-               sl[3], static_act, static_succ, static_check, layer_mode, (nx, ny, nk), periodic_k)
+               sl[3], static_act, static_succ, static_check, layer_mode, k > 0, (nx, ny, nk), periodic_k)
     if K == 0 and vinf[start_cell] < 0:
         return None
     if K > 0 and V[0][int(local_of[start_cell])] < 0:

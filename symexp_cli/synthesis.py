@@ -24,7 +24,7 @@ import numba as nb
 import numpy as np
 
 from . import budget
-from .abstraction import (Stencils, all_stencil_slots, obstacle_mask, prune_stencils, successor_stencils,
+from .abstraction import (Stencils, all_stencil_slots, box_sum, obstacle_mask, prune_stencils, successor_stencils,
                           target_mask)
 from .grid import Grid, grid_for_robot
 
@@ -74,8 +74,7 @@ def _init_counters(obstacles, sat, target, periodic_k, slot_k, succ, check):
                     y0 = j + cy0
                     y1 = j + cy1
                     if y0 >= 0 and y1 < ny:
-                        blocked = sat[x1 + 1, y1 + 1] - sat[x0, y1 + 1] - sat[x1 + 1, y0] + sat[x0, y0]
-                        if blocked == 0:
+                        if box_sum(sat, x0, x1, y0, y1) == 0:
                             c = volume
                 counters[s, i, j] = c
     return counters

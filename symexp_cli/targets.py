@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from .abstraction import summed_area_table
+from .abstraction import box_sum, summed_area_table
 from .errors import InputError
 
 HEADING_PIECES = 16
@@ -285,7 +285,7 @@ def box_is_clear(sat_bad: np.ndarray, shape, resolution: float, origin, box: np.
     r0, r1 = _closed_range(box[0, 1], box[1, 1], origin[1], resolution)
     if c0 < 0 or r0 < 0 or c1 >= cols or r1 >= rows:
         return False
-    return int(sat_bad[r1 + 1, c1 + 1] - sat_bad[r0, c1 + 1] - sat_bad[r1 + 1, c0] + sat_bad[r0, c0]) == 0
+    return int(box_sum(sat_bad, r0, r1, c0, c1)) == 0
 
 
 def cells_in_box(sat: np.ndarray, shape, resolution: float, origin, box: np.ndarray) -> int:
@@ -297,7 +297,7 @@ def cells_in_box(sat: np.ndarray, shape, resolution: float, origin, box: np.ndar
     c1, r1 = min(c1, cols - 1), min(r1, rows - 1)
     if c1 < c0 or r1 < r0:
         return 0
-    return int(sat[r1 + 1, c1 + 1] - sat[r0, c1 + 1] - sat[r1 + 1, c0] + sat[r0, c0])
+    return int(box_sum(sat, r0, r1, c0, c1))
 
 
 # ------------------------------------------------------------------------------------------ poses

@@ -211,3 +211,26 @@ def test_a_windowed_controller_verifies_on_the_full_map(tmp_path):
     verdict = verify_controller(Controller(controller_arrays(ctrl)), world)
     assert verdict.ok, verdict.message
     assert obstacle_cells_direct(world, ctrl.grid, robot.radius).any()
+
+
+def test_a_first_step_speed_bound_holds_in_every_game(tmp_path):
+    """Robots standing in targets whose safety window was computed for slow first steps: the corridor swap
+    planned with a first-step speed bound of 0.04 m/s uses no faster first input in either robot's plan, even
+    where the robot's static controller would start faster (checked on the rows themselves and by the
+    verifier)."""
+    world = corridor()
+    team = load_team(DUO)
+    poses = _poses(SWAP)
+    bound = 0.04
+    plans, stats = plan_team(_bases(world, team, SWAP), team, poses, world, max_wall=60,
+                             first_speed={rid: bound for rid in SWAP})
+    for rid, plan in plans.items():
+        first = plan.action[(plan.k == 0) & (plan.action >= 0)]
+        speeds = np.asarray(plan.inputs)[first][:, [q for q, name in enumerate(plan.robot.model.input_names)
+                                                     if name.startswith("v")]]
+        assert np.all(np.abs(speeds) <= bound + 1e-12), rid
+    ids = team.ids
+    d = np.array([[0.0 if a == b else team.d_ij(a, b) for b in ids] for a in ids])
+    verdict = verify_plans(JointPlans(plans_to_arrays(plans, d, ids, stats["order"], world.digest, stats)), world,
+                           team)
+    assert verdict.ok, verdict.message
