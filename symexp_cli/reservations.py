@@ -50,7 +50,7 @@ from .grid import Grid
 PARK = -1
 EPS = 1e-9
 # Budget of (cell, step) states of the full game; beyond it only the delay game is tried.
-MAX_FULL_STATES = 40_000_000
+MAX_FULL_STATES = 20_000_000
 
 
 # ------------------------------------------------------------------------------------------------- plans
@@ -577,7 +577,7 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
     if local_of[start_cell] < 0:
         return None
     target = setup.target_cells[cells]
-    V = np.full((K + 1, L), -1, dtype=np.int64)
+    V = np.full((K + 1, L), -1, dtype=np.int32)
     A = np.full((max(K, 1), L), -2, dtype=np.int32)
     V[K] = vinf[cells]
     park_ok = np.zeros((K + 1, L), dtype=bool)

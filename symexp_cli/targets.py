@@ -511,28 +511,36 @@ def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = N
                       timing_s=time.perf_counter() - t0, counts=counts)
 
 
+@nb.njit(cache=True)
 def _grow_owner(owner: np.ndarray, dist: np.ndarray, free: np.ndarray, steps: int = 8):
     """Give free cells next to a submap (within ``steps`` cells, 8-connected) the owner of their nearest
-    owned neighbour, with the distance grown by one cell per step."""
+    owned neighbour, with the distance grown by one cell per step (synchronous steps: a cell grown in a step
+    feeds the next step only)."""
+    rows, cols = owner.shape
     owner = owner.copy()
     dist = dist.copy()
-    rows, cols = owner.shape
+    diag = math.sqrt(2.0)
     for _ in range(steps):
+        new_o = owner.copy()
+        new_d = dist.copy()
         grew = False
-        pad_o = np.full((rows + 2, cols + 2), -1, dtype=owner.dtype)
-        pad_d = np.full((rows + 2, cols + 2), np.inf)
-        pad_o[1:-1, 1:-1], pad_d[1:-1, 1:-1] = owner, dist
-        best_o, best_d = owner.copy(), dist.copy()
-        for dr in (-1, 0, 1):
-            for dc in (-1, 0, 1):
-                if dr == dc == 0:
+        for r in range(rows):
+            for c in range(cols):
+                if not free[r, c] or owner[r, c] >= 0:
                     continue
-                o = pad_o[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
-                dd = pad_d[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols] + math.hypot(dr, dc)
-                take = free & (owner < 0) & (o >= 0) & (dd < best_d)
-                best_o[take], best_d[take] = o[take], dd[take]
-                grew |= bool(take.any())
-        owner, dist = best_o, best_d
+                for dr in range(-1, 2):
+                    for dc in range(-1, 2):
+                        rr, cc = r + dr, c + dc
+                        if (dr == 0 and dc == 0) or rr < 0 or cc < 0 or rr >= rows or cc >= cols:
+                            continue
+                        if owner[rr, cc] < 0:
+                            continue
+                        dd = dist[rr, cc] + (diag if dr != 0 and dc != 0 else 1.0)
+                        if dd < new_d[r, c]:
+                            new_o[r, c] = owner[rr, cc]
+                            new_d[r, c] = dd
+                            grew = True
+        owner, dist = new_o, new_d
         if not grew:
             break
     return owner, dist

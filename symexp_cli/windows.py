@@ -51,19 +51,34 @@ def footprint_cells(occ: np.ndarray, resolution: float, radius: float) -> np.nda
 
 def geodesic_from(occ_map, radius: float, sources) -> np.ndarray:
     """Footprint geodesic distance (metres, ``inf`` where unreachable) from the world points ``sources``
-    ``(N, 2)`` to every map cell, through footprint cells (a source's own free cell always counts)."""
+    ``(N, 2)`` to every map cell, through footprint cells (a source's own free cell always counts).
+
+    The result is read-only and remembered for the last few (map digest, radius, source cells): one
+    exploration decision asks for the same field several times (candidates, transit, making way)."""
     from .targets import geodesic_submaps
 
-    free = footprint_cells(occ_map.occ, occ_map.resolution, radius)
     pts = np.atleast_2d(np.asarray(sources, dtype=float))
     rows, cols = occ_map.cell_of(pts[:, 0], pts[:, 1])
+    key = (occ_map.digest, float(radius), tuple(np.asarray(rows).tolist()), tuple(np.asarray(cols).tolist()))
+    if key in _GEODESICS:
+        return _GEODESICS[key]
+    free = footprint_cells(occ_map.occ, occ_map.resolution, radius)
     inside = occ_map.in_bounds(rows, cols)
     occ = np.asarray(occ_map.occ)
     for r, c in zip(rows[inside], cols[inside]):  # a robot stands where it stands, even where it barely fits
         if occ[r, c] == 0:
             free[r, c] = True
     _, dist = geodesic_submaps(free, np.stack([rows, cols], axis=1))
-    return dist * occ_map.resolution
+    dist = dist * occ_map.resolution
+    dist.setflags(write=False)
+    _GEODESICS[key] = dist
+    while len(_GEODESICS) > _GEODESICS_KEPT:
+        _GEODESICS.pop(next(iter(_GEODESICS)))
+    return dist
+
+
+_GEODESICS: dict = {}  # (digest, radius, rows, cols) -> field, oldest first
+_GEODESICS_KEPT = 4
 
 
 def path_to(dist: np.ndarray, goal_rc) -> np.ndarray:
