@@ -637,23 +637,39 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
 
 # -------------------------------------------------------------------------------------------- compaction
 @nb.njit(cache=True)
-def _admissible(cells, vinf, slot_ptr, slot_input, slot_succ, slot_check, sat, shape3, periodic_k, n_inputs):
-    """Per cell (rows) and input (columns): is the input's move obstacle-free with every successor of a
-    smaller static value?"""
+def _compact_step(cur, vinf, best, slot_ptr, slot_input, slot_succ, slot_check, succ_full, sat, shape3, periodic_k):
+    """One step of ``compact_policy``: per cell of ``cur``, the input of C(x) (a slot whose move is clear with
+    every successor of smaller static value) whose successor box centre is nearest, in the infinity norm,
+    to the mean of the centres under ``best`` (lowest input index on ties); ``best`` where C(x) is empty."""
     nx, ny, nk = shape3
-    L = cells.shape[0]
-    ok = np.zeros((L, n_inputs), dtype=np.bool_)
+    L = cur.shape[0]
+    gx = 0.0
+    gy = 0.0
     for r in range(L):
-        c = cells[r]
+        c = cur[r]
+        s = succ_full[c % nk, best[c]]
+        gx += c // (nk * ny) + 0.5 * (s[0] + s[1])
+        gy += (c // nk) % ny + 0.5 * (s[2] + s[3])
+    gx /= L
+    gy /= L
+    choice = np.empty(L, dtype=np.int64)
+    for r in range(L):
+        c = cur[r]
         h = c % nk
         j = (c // nk) % ny
         i = c // (nk * ny)
-        v = vinf[c]
-        for s in range(slot_ptr[h], slot_ptr[h + 1]):
-            worst = _move_worst(i, j, h, slot_succ[s], slot_check[s], sat, vinf, cells, False, shape3, periodic_k, v)
-            if worst >= 0:
-                ok[r, slot_input[s]] = True
-    return ok
+        pick = best[c]
+        nearest = np.inf
+        for sl in range(slot_ptr[h], slot_ptr[h + 1]):
+            sc = slot_succ[sl]
+            d = max(abs(i + 0.5 * (sc[0] + sc[1]) - gx), abs(j + 0.5 * (sc[2] + sc[3]) - gy))
+            if d > nearest or (d == nearest and slot_input[sl] > pick):
+                continue
+            if _move_worst(i, j, h, sc, slot_check[sl], sat, vinf, cur, False, shape3, periodic_k, vinf[c]) >= 0:
+                nearest = d
+                pick = slot_input[sl]
+        choice[r] = pick
+    return choice
 
 
 def compact_policy(setup: GameSetup, static, starts, obstacles_sat, max_steps: int = 10_000):
@@ -669,27 +685,14 @@ def compact_policy(setup: GameSetup, static, starts, obstacles_sat, max_steps: i
     periodic_k = bool(grid.ndim > 2 and grid.periodic[2])
     ptr, inp, ssucc, schk = setup.slots
     succ_full = setup.stencils.succ.astype(np.int64)
-    n_inputs = succ_full.shape[1]
     done = np.zeros(len(vinf), dtype=bool)
     cur = np.unique(np.asarray(starts, dtype=np.int64))
     for _ in range(max_steps):
         cur = cur[(vinf[cur] > 0) & ~done[cur]]
         if not len(cur):
             break
-        ok = _admissible(cur, vinf, ptr, inp, ssucc, schk, obstacles_sat, (nx, ny, nk), periodic_k, n_inputs)
-        h = cur % nk
-        ci = (cur // (nk * ny)).astype(float)
-        cj = ((cur // nk) % ny).astype(float)
-        box = succ_full[h]  # (L, n_inputs, 6)
-        cx = ci[:, None] + 0.5 * (box[:, :, 0] + box[:, :, 1])
-        cy = cj[:, None] + 0.5 * (box[:, :, 2] + box[:, :, 3])
-        choice = best[cur].copy()
-        rows = np.arange(len(cur))
-        gx, gy = cx[rows, choice].mean(), cy[rows, choice].mean()  # where the step goes on average
-        d = np.where(ok, np.maximum(np.abs(cx - gx), np.abs(cy - gy)), np.inf)
-        pick = np.argmin(d, axis=1)
-        has = ok.any(axis=1)
-        choice[has] = pick[has]
+        choice = _compact_step(cur, vinf, best, ptr, inp, ssucc, schk, succ_full, obstacles_sat, (nx, ny, nk),
+                               periodic_k)
         best[cur] = choice
         done[cur] = True
         _, out = _expand(cur, choice.astype(np.int64), succ_full, grid.shape3, periodic_k)
