@@ -39,7 +39,7 @@ Output folder
 ::
 
     OUT/sweep.json                   spec copy (text and parsed), every episode with its status
-    OUT/summary.csv                  one row per complete episode (``report.summary_rows``)
+    OUT/summary.csv                  one row per complete episode (``results.summary_rows``)
     OUT/episodes/<map>__<startset>__<planner>__seed<N>/   episode folders (``simulation.run_episode``)
     OUT/episodes/<name>.error.json   the error of a failed episode (removed when it later succeeds)
     OUT/.sweep.lock                  held while a sweep runs, so two sweeps never share one folder
@@ -90,9 +90,9 @@ from typing import Callable
 
 from .errors import InputError
 from .fileio import read_json, write_json
+from .results import SWEEP_FORMAT, episode_name, is_complete, read_sweep, versions
 from .team import parse_pose
 
-SWEEP_FORMAT = "symexp-sweep-1"
 DEFAULT_STALL_LIMIT_S = 300.0
 RANDOM_START_TRIES = 2000
 MAX_RANDOM_START_SETS = 1000   # per ``random:`` entry (each is drawn and checked when the spec is read)
@@ -181,14 +181,6 @@ class SweepSpec:
                             team=str(self.team_path), starts=dict(s.poses), max_time=self.max_time,
                             stall_limit=self.stall_limit, spec=str(self.path)))
         return out
-
-
-def episode_name(map_name: str, start_set: str, planner: str, seed: int) -> str:
-    """``<map>__<startset>__<planner>__seed<N>``: the episode's folder name in ``OUT/episodes/``."""
-    return f"{map_name}__{start_set}__{planner}__seed{int(seed)}"
-
-
-EPISODE_NAME = re.compile(r"^(?P<map>.+?)__(?P<start_set>.+?)__(?P<planner>.+?)__seed(?P<seed>\d+)$")
 
 
 def _check_name(value, path, key) -> str:
@@ -519,18 +511,6 @@ def _die_with_parent(parent_pid: int) -> None:
                     os._exit(1)
 
         threading.Thread(target=watch, name="symexp-parent-watchdog", daemon=True).start()
-
-
-def is_complete(folder) -> bool:
-    """An episode folder is complete once its ``episode.json`` exists (the simulator writes it last) and does
-    not say ``"partial": true`` (an episode cut short by a wall budget or a signal is run again)."""
-    path = Path(folder) / "episode.json"
-    if not path.is_file():
-        return False
-    try:
-        return json.loads(path.read_text(encoding="utf-8")).get("partial") is not True
-    except (OSError, ValueError, AttributeError):
-        return False
 
 
 def run_episode_task(task: dict, episodes_dir: str) -> dict:
@@ -902,12 +882,6 @@ def _previous_workers(out: Path) -> dict:
     return {e["name"]: e["worker"] for e in data["episodes"] if isinstance(e, dict) and "worker" in e}
 
 
-def _versions() -> dict:
-    from . import __version__
-
-    return {"symexp": __version__, "python": sys.version.split()[0]}
-
-
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
@@ -990,7 +964,7 @@ def run_sweep(spec: SweepSpec, out, *, workers: int | None = None, scheduler: st
                 "maps": [{"name": m.name, "path": str(m.path), "digest": m.digest,
                           "start_sets": [s.name for s in m.start_sets]} for m in spec.maps],
                 "max_time_s": spec.max_time, "stall_limit_s": spec.stall_limit, "executor": where,
-                "started": started, "finished": finished, "counts": counts, "versions": _versions(),
+                "started": started, "finished": finished, "counts": counts, "versions": versions(),
                 "episodes": entries})
 
         write_state()
@@ -1044,17 +1018,8 @@ def run_sweep(spec: SweepSpec, out, *, workers: int | None = None, scheduler: st
 
 
 def write_summary(out: Path, folders) -> None:
-    """``out/summary.csv`` of the complete episodes (``report.summary_rows``, labels from ``sweep.json``)."""
-    from .report import load_episodes, write_summary_csv
+    """``out/summary.csv`` of the complete episodes (``results.summary_rows``, labels from ``sweep.json``)."""
+    from .results import load_episodes, write_summary_csv
 
     records = load_episodes([out], require=False) if list(folders) else []
     write_summary_csv(out / "summary.csv", records)
-
-
-def read_sweep(out) -> dict:
-    """The ``sweep.json`` of a sweep folder (``InputError`` when it is missing or not a sweep)."""
-    out = Path(out)
-    data = read_json(out / "sweep.json")
-    if data.get("format") != SWEEP_FORMAT or not isinstance(data.get("episodes"), list):
-        raise InputError(f"not a symexp sweep file (format {data.get('format')!r})", out / "sweep.json")
-    return data

@@ -19,7 +19,7 @@ import pytest
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
-from symexp_cli.report import IDENTITY_COLUMNS, collect
+from symexp_cli.results import IDENTITY_COLUMNS, collect
 from symexp_cli.sweep import load_sweep_spec, run_sweep
 
 REPO = Path(__file__).resolve().parents[1]

@@ -23,8 +23,8 @@ from click.testing import CliRunner
 
 from symexp_cli.cli import main
 from symexp_cli.maps import OccupancyMap, save_ros_map
-from symexp_cli.report import WALL_TIME_COLUMNS
-from symexp_cli.sweep import episode_name, load_sweep_spec, run_sweep
+from symexp_cli.results import WALL_TIME_COLUMNS, episode_name
+from symexp_cli.sweep import load_sweep_spec, run_sweep
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "sweeps" / "tiny.yaml"

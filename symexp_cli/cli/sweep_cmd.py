@@ -142,7 +142,8 @@ def report(inputs, output, as_json):
     Arenas are named by their map file (its folder for map_saver's default map.yaml) or by `simulate --name`
     and a sweep map's `name`; episodes of different maps are never averaged together.
     """
-    from ..report import collect, require_matplotlib, write_report
+    from ..report import require_matplotlib, write_report
+    from ..results import collect
 
     require_matplotlib()  # fail (exit 2) before reading anything
     records, missing = collect(inputs)
