@@ -493,11 +493,3 @@ def make_symbolic_planner(coordination: str = "reservations", **params):
         raise ValueError(f"unknown coordination {coordination!r}")
     return ReservationPlanner(**params)
 
-
-def _register() -> None:
-    from .simulation import register_planner
-
-    register_planner("symbolic", make_symbolic_planner)
-
-
-_register()

@@ -3,7 +3,7 @@
 ``run_live`` connects to a rosbridge v2 server (``roslibpy``, the ``ros`` extra; no ROS install on this
 side), subscribes to ``/map`` (``nav_msgs/OccupancyGrid``) and every robot's ``/<id>/odom``
 (``nav_msgs/Odometry``), and at every sampling instant hands the merged map and the poses to a planner
-(``simulation.get_planner``; the interface in ``simulation``'s docstring) and publishes each robot's input
+(``planners.get_planner``; the interface in ``simulation``'s docstring) and publishes each robot's input
 as ``geometry_msgs/Twist`` on ``/<id>/cmd_vel``, held by the robot for one sampling period.
 
 Conventions: a unicycle's input ``(v, omega)`` is ``linear.x``, ``angular.z``; an omni robot's ``(vx, vy)``
@@ -236,7 +236,9 @@ def run_live(url: str, team, planner_name: str, episode_dir, *, team_path=None, 
     ``episode.json``'s content. ``period``: wall seconds per sampling instant (default: the team's sampling
     time; shorter only against a simulator that steps on each command). A stop other than ``complete`` or
     ``max_time`` raises ``SymexpFailure`` after the folder is written."""
-    from .simulation import EPISODE_FORMAT, WorldInfo, _jsonable, _versions, get_planner, prepare_episode_dir
+    from .results import EPISODE_FORMAT, versions
+    from .planners import get_planner
+    from .simulation import WorldInfo, _jsonable, prepare_episode_dir
 
     episode_dir = prepare_episode_dir(episode_dir, overwrite=False)
     say = log or (lambda message: None)
@@ -404,7 +406,7 @@ def run_live(url: str, team, planner_name: str, episode_dir, *, team_path=None, 
             "seed": int(seed), "max_time_s": float(max_time), "sampling_time_s": tau, "period_s": period,
             "stale_s": stale_s, "hold_slack_s": hold_slack_s, "runtime": "rosbridge",
         },
-        "versions": _versions(),
+        "versions": versions(),
         "metrics": {
             "exploration_time_s": round(step * tau, 9), "steps": step, "termination": termination,
             "known_free_area_m2": None if merged is None else

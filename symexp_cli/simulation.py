@@ -38,9 +38,8 @@ it)::
                                  "type" defaults to "planner"), e.g. {"type": "synthesis_failure", ...}
 
 The simulator calls ``act`` once per sampling instant, so a planner that needs many steps per round (the
-symbolic one) plans when a round starts and replays its controller on later calls. Register a planner with
-``register_planner(name, factory)``; ``factory(**params)`` returns a fresh planner. ``get_planner`` imports
-the modules in ``PLANNER_MODULES`` first, so a module registering planners at import only needs adding there.
+symbolic one) plans when a round starts and replays its controller on later calls. The planners an episode
+can name are the table in ``planners`` (``planners.get_planner``).
 
 The step
 --------
@@ -99,14 +98,11 @@ from __future__ import annotations
 
 import contextlib
 import csv
-import importlib
 import io
 import json
 import math
-import platform
 import shutil
 import signal
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -119,15 +115,12 @@ import numpy as np
 from .errors import InputError
 from .maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap, merge_maps
 from .names import arena_name
+from .planners import get_planner
+from .results import EPISODE_FORMAT, versions
 from .sensing import obstacle_mask, scan
 
-# Modules that register planners when imported (``get_planner`` imports them lazily). The symbolic planner's
-# module goes here once it exists.
 DISTURBANCE_MODES = ("uniform", "extreme")
-PLANNER_MODULES: tuple[str, ...] = ("symexp_cli.baselines", "symexp_cli.exploration")
-PLANNERS: dict[str, Callable] = {}
 
-EPISODE_FORMAT = "symexp-episode-1"
 DEFAULT_MAX_TIME_S = 1800.0
 DEFAULT_STALL_LIMIT_S = 300.0
 STALL_MOVE_M = 0.25         # a robot "moved" when it got this far from where it was at the last progress
@@ -139,21 +132,7 @@ PARTIAL_TERMINATIONS = ("wall_budget", "interrupted")
 _BISECT_STEPS = 14          # 2**-14 of a step: a stopped robot is within ~15 micrometres of the contact
 
 
-# -------------------------------------------------------------------------------------------- planners
-def register_planner(name: str, factory: Callable) -> None:
-    """Make ``factory(**params) -> planner`` available as ``--planner name``."""
-    PLANNERS[name] = factory
-
-
-def get_planner(name: str, **params):
-    """A fresh planner registered as ``name``; ``InputError`` when no module registered it."""
-    for module in PLANNER_MODULES:
-        importlib.import_module(module)
-    if name not in PLANNERS:
-        raise InputError(f"planner {name!r} is not available (available: {sorted(PLANNERS) or 'none'})")
-    return PLANNERS[name](**params)
-
-
+# ----------------------------------------------------------------------------------------- the planner
 @dataclass(frozen=True)
 class WorldInfo:
     """What a planner may know about the world before exploring it: the map frame, not its contents."""
@@ -573,17 +552,6 @@ def _json_float(x: float):
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def _versions() -> dict:
-    from . import __version__
-
-    out = {"symexp": __version__, "numpy": np.__version__, "python": platform.python_version()}
-    for name in ("scipy", "numba"):
-        module = sys.modules.get(name)
-        if module is not None:
-            out[name] = getattr(module, "__version__", None)
-    return out
-
-
 class StopRequest:
     """A cooperative stop flag for ``run_episode``: set by ``stop_on_signals`` (or by hand), read between
     steps. ``signum`` is the signal that set it (None when set by hand); ``on_set`` callbacks run once."""
@@ -636,7 +604,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     """Run one closed-loop exploration episode and write its folder; returns the ``episode.json`` content.
 
     ``world``: the true map (unknown cells count as obstacles); ``team``: a ``team.Team``; ``planner``: a
-    planner object (see the module docstring) or a registered name; ``episode_dir``: the folder to write
+    planner object (see the module docstring) or a name in ``planners.PLANNERS``; ``episode_dir``: the folder to write
     (``prepare_episode_dir`` checks that it is new or empty). ``starts``: ``{id: (3,) pose}`` (default: the team's); they are validated
     (``InputError`` naming ``starts_path`` or the team file). Ends when the planner says done
     ("complete"), at ``max_time`` simulated seconds ("max_time") or when for ``stall_limit`` seconds no robot
@@ -833,7 +801,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
             "disturbance": disturbance,
             "sampling_time_s": tau,
         },
-        "versions": _versions(),
+        "versions": versions(),
         "metrics": metrics,
         "timing": {"wall_s": None, "planning_wall_s": round(planning_wall, 6)},
         "files": {"trajectory": "trajectory.csv", "events": "events.jsonl", "final_map": "final_map.yaml",

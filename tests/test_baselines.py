@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from symexp_cli.baselines import (Costmap, FrontierPlanner, RRTPlanner, RRTTree, cost_to_all, frontier_clusters,
-                                  information_gain, lookahead_point, mean_shift, plan_path, pure_pursuit)
+from symexp_cli.baselines.frontier import FrontierPlanner, frontier_clusters
+from symexp_cli.baselines.navigation import Costmap, cost_to_all, lookahead_point, plan_path, pure_pursuit
+from symexp_cli.baselines.rrt import RRTPlanner, RRTTree, information_gain, mean_shift
 from symexp_cli.cli import main
 from symexp_cli.maps import load_map
 

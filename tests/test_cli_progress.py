@@ -7,7 +7,7 @@ from pathlib import Path
 
 from click.testing import CliRunner
 
-from symexp_cli import simulation
+from symexp_cli import planners
 from symexp_cli.cli import main
 from symexp_cli.cli.common import verbosity
 
@@ -54,8 +54,8 @@ class _Narrating:
 
 
 def test_simulate_prints_the_planners_status_when_it_changes(tmp_path, monkeypatch):
-    real = simulation.get_planner
-    monkeypatch.setattr(simulation, "get_planner", lambda name, **kw: _Narrating(real) if name == "frontier"
+    real = planners.get_planner
+    monkeypatch.setattr(planners, "get_planner", lambda name, **kw: _Narrating(real) if name == "frontier"
                         else real(name, **kw))
     res = run("simulate", ROOMS, "--team", REPO / "configs/teams/duo.yaml", "--planner", "frontier",
               "--max-time", "6", "-o", tmp_path / "ep")

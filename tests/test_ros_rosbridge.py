@@ -19,7 +19,7 @@ from symexp_cli.cli import main  # noqa: E402
 from symexp_cli.maps import load_map  # noqa: E402
 from symexp_cli.errors import SymexpFailure  # noqa: E402
 from symexp_cli.rosbridge import run_live, twist_json  # noqa: E402
-from symexp_cli.simulation import get_planner, register_planner  # noqa: E402
+from symexp_cli.planners import PLANNERS, get_planner  # noqa: E402
 from symexp_cli.team import load_team  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -133,8 +133,8 @@ class SlowOrFailing:
         return self.inner.act(step, merged_map, poses)
 
 
-register_planner("test_slow", lambda: SlowOrFailing(sleep_s=1.0))
-register_planner("test_failing", lambda: SlowOrFailing(fail=True))
+PLANNERS["test_slow"] = lambda: SlowOrFailing(sleep_s=1.0)
+PLANNERS["test_failing"] = lambda: SlowOrFailing(fail=True)
 
 
 def test_planner_failure_stops_the_robots(tmp_path):

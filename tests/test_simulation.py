@@ -15,8 +15,9 @@ from click.testing import CliRunner
 from symexp_cli.cli import main
 from symexp_cli.errors import InputError
 from symexp_cli.maps import OccupancyMap, load_map
+from symexp_cli.planners import PLANNERS
 from symexp_cli.sensing import cast_rays, measure, obstacle_mask, update_map
-from symexp_cli.simulation import (PLANNERS, SafetyMonitor, Simulator, distance_to_obstacles,
+from symexp_cli.simulation import (SafetyMonitor, Simulator, distance_to_obstacles,
                                    prepare_episode_dir, run_episode, validate_starts)
 from symexp_cli.team import load_team, team_from_dict
 

@@ -58,7 +58,8 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     """
     from ..config import check_number
     from ..maps import load_map
-    from ..simulation import get_planner, prepare_episode_dir, run_episode, stop_on_signals, validate_starts
+    from ..planners import get_planner
+    from ..simulation import prepare_episode_dir, run_episode, stop_on_signals, validate_starts
     from ..starts import AUTO, auto_starts
     from ..team import load_poses, load_team
 
