@@ -43,10 +43,11 @@ def check_number(value, key, path=None, *, positive=False, nonnegative=False, mi
         raise InputError(f"must be >= 0, got {value!r}", path, key)
     if above is not None and not value > above:
         raise InputError(f"must be > {above:g}, got {value!r}", path, key)
+    whole = "a whole number " if integer else ""  # a seed or a count: say what kind of number is wanted
     if minimum is not None and value < minimum:
-        raise InputError(f"must be >= {minimum:g}, got {value!r}", path, key)
+        raise InputError(f"must be {whole}>= {minimum:g}, got {value!r}", path, key)
     if maximum is not None and value > maximum:
-        raise InputError(f"must be <= {maximum:g}, got {value!r}", path, key)
+        raise InputError(f"must be {whole}<= {maximum:g}, got {value!r}", path, key)
     return int(value) if integer else float(value)
 
 

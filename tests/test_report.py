@@ -20,7 +20,8 @@ from click.testing import CliRunner
 
 from symexp_cli.cli import main
 from symexp_cli.results import IDENTITY_COLUMNS, collect
-from symexp_cli.sweep import load_sweep_spec, run_sweep
+from symexp_cli.sweep import run_sweep
+from symexp_cli.sweep_spec import load_sweep_spec
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "sweeps" / "tiny.yaml"

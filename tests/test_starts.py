@@ -11,8 +11,7 @@ from click.testing import CliRunner
 
 from symexp_cli.cli import main
 from symexp_cli.maps import OccupancyMap, load_map
-from symexp_cli.starts import auto_starts, free_bounding_box
-from symexp_cli.sweep import check_start_set
+from symexp_cli.starts import auto_starts, check_start_set, free_bounding_box
 from symexp_cli.team import load_team
 
 REPO = Path(__file__).resolve().parents[1]

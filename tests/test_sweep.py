@@ -24,7 +24,8 @@ from click.testing import CliRunner
 from symexp_cli.cli import main
 from symexp_cli.maps import OccupancyMap, save_ros_map
 from symexp_cli.results import WALL_TIME_COLUMNS, episode_name
-from symexp_cli.sweep import load_sweep_spec, run_sweep
+from symexp_cli.sweep import run_sweep
+from symexp_cli.sweep_spec import load_sweep_spec
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "sweeps" / "tiny.yaml"
@@ -381,7 +382,7 @@ def test_a_malformed_scheduler_fails_at_once(tmp_path, address):
 
 def test_local_workers_share_the_memory_budget(monkeypatch):
     from symexp_cli import budget
-    from symexp_cli.sweep import _worker_environment
+    from symexp_cli.executors import _worker_environment
 
     monkeypatch.delenv("SYMEXP_MAX_MEMORY", raising=False)
     monkeypatch.setattr(budget, "_LIMIT", 8 * 1024 ** 3)

@@ -4,7 +4,7 @@
 # 3 arenas x 5 start sets x 3 planners x 1 seed = 45 episodes. (The paper reports "75 sets of exploration
 # runs on three maps with five starting points", which does not factor into 3 x 5 x 3; add seeds for
 # repeated runs from the same starts, e.g. seeds: 2.)
-# Paths are relative to this file. Format: symexp_cli/sweep.py (module docstring). Poses [x, y, theta]
+# Paths are relative to this file. Format: symexp_cli/sweep_spec.py (module docstring). Poses [x, y, theta]
 # (m, m, rad; R2 and R3 are omnidirectional, their heading means nothing); every start set is checked
 # against its map before anything runs (footprints free, d_ij = 0.326 m apart in the infinity norm,
 # mutually reachable).

@@ -1,7 +1,7 @@
 # A tiny sweep for tests and a first try: one small arena, two start sets (one explicit, one random),
 # the two baselines, one seed, 40 simulated seconds per episode: 4 episodes of about a second each.
 #   $ symexp sweep configs/sweeps/tiny.yaml -o out/tiny && symexp report out/tiny -o out/tiny/report
-# Paths are relative to this file. Format: symexp_cli/sweep.py (module docstring).
+# Paths are relative to this file. Format: symexp_cli/sweep_spec.py (module docstring).
 description: tiny sweep (tests)
 team: ../teams/duo.yaml        # R1 differential drive, R2 omnidirectional
 max_time: 40                   # simulated seconds per episode

@@ -99,7 +99,9 @@ def sweep(spec_path, output, workers, scheduler, security_path, as_json):
     filesystem every worker shares.
     """
     from ..errors import InputError, SymexpFailure
-    from ..sweep import check_scheduler, load_sweep_spec, run_sweep
+    from ..executors import check_scheduler
+    from ..sweep import run_sweep
+    from ..sweep_spec import load_sweep_spec
 
     if scheduler and workers is not None:
         raise InputError("--workers sets the local pool; a Dask cluster has its own workers", key="--workers")
