@@ -604,9 +604,10 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     """Run one closed-loop exploration episode and write its folder; returns the ``episode.json`` content.
 
     ``world``: the true map (unknown cells count as obstacles); ``team``: a ``team.Team``; ``planner``: a
-    planner object (see the module docstring) or a name in ``planners.PLANNERS``; ``episode_dir``: the folder to write
-    (``prepare_episode_dir`` checks that it is new or empty). ``starts``: ``{id: (3,) pose}`` (default: the team's); they are validated
-    (``InputError`` naming ``starts_path`` or the team file). Ends when the planner says done
+    planner object (see the module docstring) or a name in ``planners.PLANNERS``; ``episode_dir``: the folder
+    to write (``prepare_episode_dir`` checks that it is new or empty). ``starts``: ``{id: (3,) pose}``
+    (default: the team's); they are validated (``InputError`` naming ``starts_path`` or the team file).
+    Ends when the planner says done
     ("complete"), at ``max_time`` simulated seconds ("max_time") or when for ``stall_limit`` seconds no robot
     got ``STALL_MOVE_M`` away from where it was and the merged map did not grow ("stalled").
     ``disturbance``: ``uniform`` (within the bound) or ``extreme`` (every component at its bound, random sign).
@@ -637,156 +638,23 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     seeds = np.random.SeedSequence(int(seed)).spawn(3)
     dynamics_rng, sensing_rng, planner_rng = (np.random.default_rng(s) for s in seeds)
     sim = Simulator(world, team, poses0, dynamics_rng, sensing_rng, disturbance=disturbance)
-    tau = sim.tau
-    n = len(sim.ids)
-    max_steps = int(math.ceil(max_time / tau - 1e-9))
-    stall_steps = int(math.ceil(stall_limit / tau - 1e-9))
-    coverage_every = max(1, int(round(COVERAGE_EVERY_S / tau)))
-
-    true_free = np.asarray(world.occ) == FREE
-    n_true_free = int(true_free.sum())
-    reachable = _reachable_free(world, sim.poses, float(sim.radii.min()))
-    n_reachable = int(reachable.sum())
-    cell_area = world.resolution ** 2
-    from .metrics import ExploreBenchTracker
-
-    bench = ExploreBenchTracker(reachable)
-
-    rec = _Recorder(sim.ids, tau)
-    clear0, sep0, sep_inf0 = sim.snapshot_monitor()
-    min_clear = clear0.copy()
-    min_sep, min_sep_inf = sep0, sep_inf0
-    path_length = np.zeros(n)
-    obstacle_collisions = np.zeros(n, dtype=int)
-    pair_collisions: dict = {}
-
+    loop = _ClosedLoop(sim, planner, max_time, stall_limit, wall_deadline, stop, progress)
     sim.sense()
     world_info = WorldInfo(shape=tuple(world.shape), resolution=world.resolution, origin=tuple(world.origin),
-                           sampling_time=tau, max_time_s=float(max_time), ids=tuple(sim.ids))
+                           sampling_time=sim.tau, max_time_s=float(max_time), ids=tuple(sim.ids))
     planner.reset(team, world_info, planner_rng, episode_dir)
     if stop is not None and hasattr(planner, "deadline"):
         stop.on_set.append(lambda: setattr(planner, "deadline", time.monotonic()))
+    loop.run()
 
-    def out_of_time():
-        if stop:
-            return "interrupted"
-        if wall_deadline is not None and time.monotonic() >= wall_deadline:
-            return "wall_budget"
-        return None
-
-    step = 0
-    termination = None
-    termination_detail: dict = {}
-    last_progress = 0
-    anchor = sim.poses[:, :2].copy()
-    known_before = -1
-    planning_wall = 0.0
-    merged = sim.merged_map()
-    while True:
-        t = step * tau
-        known = int(np.count_nonzero(np.asarray(merged.occ) != UNKNOWN))
-        explored = int(np.count_nonzero(true_free & (np.asarray(merged.occ) == FREE)))
-        fraction = explored / n_true_free if n_true_free else 1.0
-        if known > known_before or np.any(np.hypot(*(sim.poses[:, :2] - anchor).T) > STALL_MOVE_M):
-            last_progress = step
-            anchor = sim.poses[:, :2].copy()
-        known_before = max(known, known_before)
-        bench.update(t, merged.occ)
-        if step % coverage_every == 0:
-            rec.coverage.append([round(t, 9), round(fraction, 6)])
-        if step >= max_steps:
-            termination = "max_time"
-            break
-        if step - last_progress >= stall_steps:
-            termination = "stalled"
-            break
-        termination = out_of_time()
-        if termination:
-            break
-
-        if hasattr(planner, "deadline"):
-            planner.deadline = time.monotonic() if stop else wall_deadline
-        t_plan = time.perf_counter()
-        inputs, done, info = planner.act(step, merged, [p.copy() for p in sim.poses])
-        dt_plan = time.perf_counter() - t_plan
-        planning_wall += dt_plan
-        rec.planner_info(step, t, info or {}, dt_plan)
-        if done:
-            termination = (info or {}).get("termination", "complete")
-            termination_detail = (info or {}).get("termination_detail", {})
-            break
-        termination = out_of_time()  # a planner cut short by its deadline: do not apply what it returned
-        if termination:
-            break
-        inputs, clipped = sim.saturate(inputs)
-        if clipped:
-            rec.event(step, t, {"type": "saturated", "robots": [sim.ids[i] for i in clipped]})
-        rec.trajectory(t, sim.poses, inputs, sim.robots)
-
-        outcome = sim.step(inputs)
-        path_length += outcome.displacement
-        min_clear = np.minimum(min_clear, outcome.min_clearance)
-        min_sep = min(min_sep, outcome.min_separation)
-        min_sep_inf = min(min_sep_inf, outcome.min_separation_inf)
-        for i in outcome.obstacle_events:
-            obstacle_collisions[i] += 1
-            rec.event(step + 1, t + tau, {"type": "collision", "kind": "robot_obstacle", "robot": sim.ids[i],
-                                          "x": round(float(sim.poses[i, 0]), 6), "y": round(float(sim.poses[i, 1]), 6)})
-        for a, b in outcome.pair_events:
-            key = f"{sim.ids[a]}-{sim.ids[b]}"
-            pair_collisions[key] = pair_collisions.get(key, 0) + 1
-            mid = 0.5 * (sim.poses[a, :2] + sim.poses[b, :2])
-            rec.event(step + 1, t + tau, {"type": "collision", "kind": "robot_robot",
-                                          "robots": [sim.ids[a], sim.ids[b]],
-                                          "x": round(float(mid[0]), 6), "y": round(float(mid[1]), 6)})
-        rec.collisions.extend((sim.poses[i, :2].copy(), "obstacle") for i in outcome.obstacle_events)
-        rec.collisions.extend((0.5 * (sim.poses[a, :2] + sim.poses[b, :2]), "robot") for a, b in outcome.pair_events)
-        sim.sense()
-        merged = sim.merged_map()
-        step += 1
-        if progress is not None:
-            progress({"t": step * tau, "step": step, "round": rec.current_round,
-                      "explored_fraction": np.count_nonzero(true_free & (np.asarray(merged.occ) == FREE))
-                      / max(1, n_true_free), "status": (info or {}).get("status")})
-
-    t_end = step * tau
-    rec.trajectory(t_end, sim.poses, [np.zeros(r.model.m) for r in sim.robots], sim.robots)
-    rec.event(step, t_end, {"type": "termination", "termination": termination})
-    if rec.coverage[-1][0] != round(t_end, 9):
-        rec.coverage.append([round(t_end, 9), round(fraction, 6)])
-    explored_reachable = int(np.count_nonzero(reachable & (np.asarray(merged.occ) == FREE)))
-
-    metrics = {
-        "exploration_time_s": round(t_end, 9),
-        "steps": step,
-        "explored_fraction": round(fraction, 6),
-        "explored_fraction_reachable": round(explored_reachable / n_reachable, 6) if n_reachable else 1.0,
-        "explored_area_m2": round(explored * cell_area, 6),
-        "coverage_over_time": rec.coverage,
-        "robot_obstacle_collisions": int(obstacle_collisions.sum()),
-        "robot_robot_collisions": int(sum(pair_collisions.values())),
-        "robot_obstacle_collisions_per_robot": {i: int(c) for i, c in zip(sim.ids, obstacle_collisions)},
-        "robot_robot_collisions_per_pair": pair_collisions,
-        "min_clearance_m": _json_float(float(min_clear.min())),
-        "min_clearance_per_robot_m": {i: _json_float(float(c)) for i, c in zip(sim.ids, min_clear)},
-        "min_separation_m": _json_float(min_sep),
-        "min_separation_inf_m": _json_float(min_sep_inf),
-        "path_length_m": {i: round(float(d), 6) for i, d in zip(sim.ids, path_length)},
-        "rounds": len(rec.rounds),
-        "synthesis_s": [round(r["synthesis_s"], 6) for r in rec.rounds.values()],
-        "planning_s": [round(r["planning_s"], 6) for r in rec.rounds.values()],
-        "termination": termination,
-        **termination_detail,
-    }
-    metrics.update(bench.result(sim.own_maps, sim.ids, metrics["path_length_m"]))
     episode = {
         "format": EPISODE_FORMAT,
-        "partial": termination in PARTIAL_TERMINATIONS,
+        "partial": loop.termination in PARTIAL_TERMINATIONS,
         "inputs": {
             "name": name or arena_name(world_path),
             "world": {"path": None if world_path is None else str(world_path), "digest": world.digest,
                       "shape": list(world.shape), "resolution": world.resolution, "origin": list(world.origin),
-                      "true_free_cells": n_true_free, "reachable_free_cells": n_reachable},
+                      "true_free_cells": loop.n_true_free, "reachable_free_cells": loop.n_reachable},
             "team": {"path": team.path, "contents": team.source,
                      "robots": {e.id: e.robot.source for e in team.robots},
                      "d_ij": {f"{a}-{b}": team.d_ij(a, b) for ai, a in enumerate(sim.ids) for b in sim.ids[ai + 1:]}},
@@ -799,22 +667,189 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
             "stall_limit_s": float(stall_limit),
             "max_wall_s": None if max_wall is None else float(max_wall),
             "disturbance": disturbance,
-            "sampling_time_s": tau,
+            "sampling_time_s": sim.tau,
         },
         "versions": versions(),
-        "metrics": metrics,
-        "timing": {"wall_s": None, "planning_wall_s": round(planning_wall, 6)},
+        "metrics": loop.metrics(),
+        "timing": {"wall_s": None, "planning_wall_s": round(loop.planning_wall, 6)},
         "files": {"trajectory": "trajectory.csv", "events": "events.jsonl", "final_map": "final_map.yaml",
                   "picture": "episode.png",
                   "decisions": "decisions/" if (episode_dir / "decisions").is_dir() else None,
                   "rounds": "rounds/" if (episode_dir / "rounds").is_dir() else None},
     }
-    _write_episode(episode_dir, episode, rec, world, merged, sim)
+    _write_episode(episode_dir, episode, loop.rec, world, loop.merged, sim)
     episode["timing"]["wall_s"] = round(time.perf_counter() - wall0, 6)
     from .fileio import write_json
 
     write_json(episode_dir / "episode.json", episode)  # last: the folder is complete once this exists
     return episode
+
+
+class _ClosedLoop:
+    """The sampling loop of one episode (module docstring, "The step" and the metrics): at each instant check
+    the limits, ask the planner, saturate and apply its inputs, sense; tally the safety monitor, collisions,
+    path lengths and coverage on the way. ``run`` ends with ``termination`` set."""
+
+    def __init__(self, sim: Simulator, planner, max_time: float, stall_limit: float, wall_deadline, stop,
+                 progress):
+        from .metrics import ExploreBenchTracker
+
+        world, tau, n = sim.world, sim.tau, len(sim.ids)
+        self.sim, self.planner, self.wall_deadline, self.stop, self.progress = (
+            sim, planner, wall_deadline, stop, progress)
+        self.max_steps = int(math.ceil(max_time / tau - 1e-9))
+        self.stall_steps = int(math.ceil(stall_limit / tau - 1e-9))
+        self.coverage_every = max(1, int(round(COVERAGE_EVERY_S / tau)))
+        self.true_free = np.asarray(world.occ) == FREE
+        self.n_true_free = int(self.true_free.sum())
+        self.reachable = _reachable_free(world, sim.poses, float(sim.radii.min()))
+        self.n_reachable = int(self.reachable.sum())
+        self.bench = ExploreBenchTracker(self.reachable)
+        self.rec = _Recorder(sim.ids, tau)
+        clear0, self.min_sep, self.min_sep_inf = sim.snapshot_monitor()
+        self.min_clear = clear0.copy()
+        self.path_length = np.zeros(n)
+        self.obstacle_collisions = np.zeros(n, dtype=int)
+        self.pair_collisions: dict = {}
+        self.step = 0
+        self.termination = None
+        self.termination_detail: dict = {}
+        self.planning_wall = 0.0
+        self.merged = None
+        self.explored = 0
+        self.fraction = 0.0
+
+    def run(self) -> None:
+        """Step until a limit is reached or the planner is done, then record the final row and event."""
+        sim = self.sim
+        last_progress, anchor, known_before = 0, sim.poses[:, :2].copy(), -1
+        self.merged = sim.merged_map()
+        while True:
+            t = self.step * sim.tau
+            known = int(np.count_nonzero(np.asarray(self.merged.occ) != UNKNOWN))
+            self.explored = int(np.count_nonzero(self.true_free & (np.asarray(self.merged.occ) == FREE)))
+            self.fraction = self.explored / self.n_true_free if self.n_true_free else 1.0
+            if known > known_before or np.any(np.hypot(*(sim.poses[:, :2] - anchor).T) > STALL_MOVE_M):
+                last_progress = self.step
+                anchor = sim.poses[:, :2].copy()
+            known_before = max(known, known_before)
+            self.bench.update(t, self.merged.occ)
+            if self.step % self.coverage_every == 0:
+                self.rec.coverage.append([round(t, 9), round(self.fraction, 6)])
+            self.termination = self._limit_reached(last_progress)
+            if self.termination:
+                break
+            inputs, info = self._plan(t)
+            if self.termination:
+                break
+            self._advance(t, inputs, info)
+        t_end = self.step * sim.tau
+        self.rec.trajectory(t_end, sim.poses, [np.zeros(r.model.m) for r in sim.robots], sim.robots)
+        self.rec.event(self.step, t_end, {"type": "termination", "termination": self.termination})
+        if self.rec.coverage[-1][0] != round(t_end, 9):
+            self.rec.coverage.append([round(t_end, 9), round(self.fraction, 6)])
+
+    def _out_of_time(self):
+        if self.stop:
+            return "interrupted"
+        if self.wall_deadline is not None and time.monotonic() >= self.wall_deadline:
+            return "wall_budget"
+        return None
+
+    def _limit_reached(self, last_progress: int):
+        """``max_time``, ``stalled``, ``interrupted`` or ``wall_budget`` when that ends the episode now."""
+        if self.step >= self.max_steps:
+            return "max_time"
+        if self.step - last_progress >= self.stall_steps:
+            return "stalled"
+        return self._out_of_time()
+
+    def _plan(self, t: float):
+        """The planner's ``(inputs, info)`` for this instant; sets ``termination`` when it is done or when
+        its deadline cut it short (then its inputs are not applied)."""
+        planner = self.planner
+        if hasattr(planner, "deadline"):
+            planner.deadline = time.monotonic() if self.stop else self.wall_deadline
+        t_plan = time.perf_counter()
+        inputs, done, info = planner.act(self.step, self.merged, [p.copy() for p in self.sim.poses])
+        dt_plan = time.perf_counter() - t_plan
+        self.planning_wall += dt_plan
+        info = info or {}
+        self.rec.planner_info(self.step, t, info, dt_plan)
+        if done:
+            self.termination = info.get("termination", "complete")
+            self.termination_detail = info.get("termination_detail", {})
+        else:
+            self.termination = self._out_of_time()
+        return inputs, info
+
+    def _advance(self, t: float, inputs, info: dict) -> None:
+        """Apply ``inputs`` for one period, tally what happened, sense, and report progress."""
+        sim, rec = self.sim, self.rec
+        inputs, clipped = sim.saturate(inputs)
+        if clipped:
+            rec.event(self.step, t, {"type": "saturated", "robots": [sim.ids[i] for i in clipped]})
+        rec.trajectory(t, sim.poses, inputs, sim.robots)
+        self._tally(sim.step(inputs), t)
+        sim.sense()
+        self.merged = sim.merged_map()
+        self.step += 1
+        if self.progress is not None:
+            explored = np.count_nonzero(self.true_free & (np.asarray(self.merged.occ) == FREE))
+            self.progress({"t": self.step * sim.tau, "step": self.step, "round": rec.current_round,
+                           "explored_fraction": explored / max(1, self.n_true_free), "status": info.get("status")})
+
+    def _tally(self, outcome: StepOutcome, t: float) -> None:
+        """Path lengths, the monitor's minima and the step's collision events (``events.jsonl``, picture)."""
+        sim, rec, tau, step = self.sim, self.rec, self.sim.tau, self.step
+        self.path_length += outcome.displacement
+        self.min_clear = np.minimum(self.min_clear, outcome.min_clearance)
+        self.min_sep = min(self.min_sep, outcome.min_separation)
+        self.min_sep_inf = min(self.min_sep_inf, outcome.min_separation_inf)
+        for i in outcome.obstacle_events:
+            self.obstacle_collisions[i] += 1
+            rec.event(step + 1, t + tau, {"type": "collision", "kind": "robot_obstacle", "robot": sim.ids[i],
+                                          "x": round(float(sim.poses[i, 0]), 6), "y": round(float(sim.poses[i, 1]), 6)})
+        for a, b in outcome.pair_events:
+            key = f"{sim.ids[a]}-{sim.ids[b]}"
+            self.pair_collisions[key] = self.pair_collisions.get(key, 0) + 1
+            mid = 0.5 * (sim.poses[a, :2] + sim.poses[b, :2])
+            rec.event(step + 1, t + tau, {"type": "collision", "kind": "robot_robot",
+                                          "robots": [sim.ids[a], sim.ids[b]],
+                                          "x": round(float(mid[0]), 6), "y": round(float(mid[1]), 6)})
+        rec.collisions.extend((sim.poses[i, :2].copy(), "obstacle") for i in outcome.obstacle_events)
+        rec.collisions.extend((0.5 * (sim.poses[a, :2] + sim.poses[b, :2]), "robot") for a, b in outcome.pair_events)
+
+    def metrics(self) -> dict:
+        """``episode.json``'s metrics (module docstring) after ``run``."""
+        sim, rec = self.sim, self.rec
+        t_end = self.step * sim.tau
+        explored_reachable = int(np.count_nonzero(self.reachable & (np.asarray(self.merged.occ) == FREE)))
+        metrics = {
+            "exploration_time_s": round(t_end, 9),
+            "steps": self.step,
+            "explored_fraction": round(self.fraction, 6),
+            "explored_fraction_reachable": (round(explored_reachable / self.n_reachable, 6) if self.n_reachable
+                                            else 1.0),
+            "explored_area_m2": round(self.explored * sim.world.resolution ** 2, 6),
+            "coverage_over_time": rec.coverage,
+            "robot_obstacle_collisions": int(self.obstacle_collisions.sum()),
+            "robot_robot_collisions": int(sum(self.pair_collisions.values())),
+            "robot_obstacle_collisions_per_robot": {i: int(c) for i, c in zip(sim.ids, self.obstacle_collisions)},
+            "robot_robot_collisions_per_pair": self.pair_collisions,
+            "min_clearance_m": _json_float(float(self.min_clear.min())),
+            "min_clearance_per_robot_m": {i: _json_float(float(c)) for i, c in zip(sim.ids, self.min_clear)},
+            "min_separation_m": _json_float(self.min_sep),
+            "min_separation_inf_m": _json_float(self.min_sep_inf),
+            "path_length_m": {i: round(float(d), 6) for i, d in zip(sim.ids, self.path_length)},
+            "rounds": len(rec.rounds),
+            "synthesis_s": [round(r["synthesis_s"], 6) for r in rec.rounds.values()],
+            "planning_s": [round(r["planning_s"], 6) for r in rec.rounds.values()],
+            "termination": self.termination,
+            **self.termination_detail,
+        }
+        metrics.update(self.bench.result(sim.own_maps, sim.ids, metrics["path_length_m"]))
+        return metrics
 
 
 def _jsonable(obj):
