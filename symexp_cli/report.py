@@ -386,22 +386,34 @@ def _write_report(records, out: Path, missing, sources, outputs) -> dict:
     write_summary_csv(out / "summary.csv", records, outputs)
     written.append("summary.csv")
     stats = group_stats(records)
+    outputs.write_text(out / "stats.csv", _stats_csv(stats))
+    written.append("stats.csv")
+    figures = {"fig2_comparison.png": figure_comparison(records), "coverage.png": figure_coverage(records),
+               "synthesis_per_round.png": figure_synthesis(records)}
+    for rel, png in figures.items():
+        if png is not None:
+            save(rel, png)
+    thumbs = _save_thumbnails(records, save)
+    blocks = (_summary_blocks(records, figures, stats, sources) + _missing_blocks(missing)
+              + _gallery_blocks(records, thumbs))
+    save("report.md", _render_md(blocks).encode("utf-8"))
+    save("report.html", _render_html(blocks).encode("utf-8"))
+    return {"files": written, "episodes": len(records)}
+
+
+def _stats_csv(stats) -> str:
+    """``stats.csv``: one row per (metric, map, planner) of ``group_stats``, numbers in full (``repr``)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["metric", "map", "planner", "n", "mean", "min", "max"])
     for s in stats:
         w.writerow([s["metric"], s["map"], s["planner"], s["n"], repr(s["mean"]), repr(s["min"]), repr(s["max"])])
-    outputs.write_text(out / "stats.csv", buf.getvalue())
-    written.append("stats.csv")
+    return buf.getvalue()
 
-    figures = {}
-    figures["fig2_comparison.png"] = figure_comparison(records)
-    figures["coverage.png"] = figure_coverage(records)
-    figures["synthesis_per_round.png"] = figure_synthesis(records)
-    for rel, png in figures.items():
-        if png is not None:
-            save(rel, png)
 
+def _save_thumbnails(records, save) -> dict:
+    """Save each episode's thumbnail (and its animation, copied beside it) under ``episodes/``; returns
+    ``{id(record): (thumbnail path, png bytes, animation path or None)}`` for the episodes with a picture."""
     thumbs = {}
     used = set()
     for r in records:
@@ -420,11 +432,16 @@ def _write_report(records, out: Path, missing, sources, outputs) -> dict:
             anim_rel = f"episodes/{stem}{anim.suffix}"
             save(anim_rel, anim.read_bytes())
         thumbs[id(r)] = (rel, png, anim_rel)
+    return thumbs
 
+
+# A document is a list of blocks: ("h1"|"h2"|"p", text) | ("img", rel, alt, png) | ("table", header, rows)
+# | ("gallery", items); ``_render_md`` and ``_render_html`` write it.
+def _summary_blocks(records, figures: dict, stats, sources) -> list:
+    """The title, the Fig. 2 comparison with its headline table, coverage, synthesis time per round and the
+    table of every metric."""
     maps, planners = _ordered(records, "map"), _ordered(records, "planner")
-    by = groups(records)
-    blocks = []  # ("h1"|"h2"|"p", text) | ("img", rel, alt, png) | ("table", header, rows) | ("gallery", items)
-    blocks.append(("h1", "symexp exploration report"))
+    blocks = [("h1", "symexp exploration report")]
     source_text = ", ".join(str(s) for s in sources) if sources else "the given folders"
     blocks.append(("p", f"{len(records)} episode(s) ({termination_counts(records)}) on {len(maps)} arena(s) "
                         f"({', '.join(maps)}) with "
@@ -433,21 +450,7 @@ def _write_report(records, out: Path, missing, sources, outputs) -> dict:
                         "the paper's comparison (section IV-B)."))
     blocks.append(("h2", "Comparison (the paper's Fig. 2)"))
     blocks.append(("img", "fig2_comparison.png", "Fig. 2 style comparison", figures["fig2_comparison.png"]))
-    header = ["arena", "planner", "n", "partial", "terminations"] + [f"{m} mean [min, max]" for m in HEADLINE_METRICS]
-    rows = []
-    for (m, p), members in by.items():
-        terms: dict = {}
-        for r in members:
-            t = str(r.metrics.get("termination"))
-            terms[t] = terms.get(t, 0) + 1
-        row = [m, p, len(members), sum(1 for r in members if r.partial),
-               ", ".join(f"{k} {v}" for k, v in terms.items())]
-        for metric in HEADLINE_METRICS:
-            values = [float(r.metrics[metric]) for r in members if _numeric(r.metrics.get(metric))]
-            row.append(f"{_fmt(sum(values) / len(values))} [{_fmt(min(values))}, {_fmt(max(values))}]"
-                       if values else "")
-        rows.append(row)
-    blocks.append(("table", header, rows))
+    blocks.append(_headline_table(records))
     blocks.append(("h2", "Coverage over time"))
     if figures["coverage.png"] is not None:
         blocks.append(("img", "coverage.png", "coverage over time", figures["coverage.png"]))
@@ -470,14 +473,43 @@ def _write_report(records, out: Path, missing, sources, outputs) -> dict:
     if n_partial:
         blocks.append(("p", f"{n_partial} of these episode(s) are partial: cut short by a wall-clock budget or a "
                             "signal (termination wall_budget or interrupted); their metrics stop at that moment."))
-    if missing:
-        blocks.append(("h2", "Episodes not complete"))
-        blocks.append(("p", "Missing: no usable episode.json (failed, not run, killed before it was written, or "
-                            "unreadable). They are not part of any figure or table above."))
-        blocks.append(("table", ["episode", "status", "error", "found in"],
-                       [[x.name, x.status, x.error or "", str(x.sweep)] for x in missing]))
-    blocks.append(("h2", "Episodes"))
-    for m in maps:
+    return blocks
+
+
+def _headline_table(records) -> tuple:
+    """Per (arena, planner): episodes, partial ones, terminations and mean [min, max] of HEADLINE_METRICS."""
+    header = ["arena", "planner", "n", "partial", "terminations"] + [f"{m} mean [min, max]" for m in HEADLINE_METRICS]
+    rows = []
+    for (m, p), members in groups(records).items():
+        terms: dict = {}
+        for r in members:
+            t = str(r.metrics.get("termination"))
+            terms[t] = terms.get(t, 0) + 1
+        row = [m, p, len(members), sum(1 for r in members if r.partial),
+               ", ".join(f"{k} {v}" for k, v in terms.items())]
+        for metric in HEADLINE_METRICS:
+            values = [float(r.metrics[metric]) for r in members if _numeric(r.metrics.get(metric))]
+            row.append(f"{_fmt(sum(values) / len(values))} [{_fmt(min(values))}, {_fmt(max(values))}]"
+                       if values else "")
+        rows.append(row)
+    return ("table", header, rows)
+
+
+def _missing_blocks(missing) -> list:
+    """The table of episodes without a usable episode.json, when there are any."""
+    if not missing:
+        return []
+    return [("h2", "Episodes not complete"),
+            ("p", "Missing: no usable episode.json (failed, not run, killed before it was written, or "
+                  "unreadable). They are not part of any figure or table above."),
+            ("table", ["episode", "status", "error", "found in"],
+             [[x.name, x.status, x.error or "", str(x.sweep)] for x in missing])]
+
+
+def _gallery_blocks(records, thumbs: dict) -> list:
+    """The episode thumbnails with their captions, one gallery per arena."""
+    blocks = [("h2", "Episodes")]
+    for m in _ordered(records, "map"):
         items = []
         for r in records:
             if r.map != m or id(r) not in thumbs:
@@ -494,10 +526,7 @@ def _write_report(records, out: Path, missing, sources, outputs) -> dict:
         if items:
             blocks.append(("h2", f"Episodes on {m}"))
             blocks.append(("gallery", items))
-
-    save("report.md", _render_md(blocks).encode("utf-8"))
-    save("report.html", _render_html(blocks).encode("utf-8"))
-    return {"files": written, "episodes": len(records)}
+    return blocks
 
 
 def _render_md(blocks) -> str:
