@@ -80,6 +80,14 @@ def versions() -> dict:
     return out
 
 
+def peak_rss_mb() -> float:
+    """This process's peak resident memory so far, in MiB (``ru_maxrss``, KiB on Linux), as result files
+    record it (a controller's ``stats.peak_rss_mb``)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
 # ----------------------------------------------------------------------------------------------- loading
 @dataclass(frozen=True)
 class EpisodeRecord:
