@@ -162,6 +162,19 @@ def _wait_for(predicate, what: str, procs, timeout: float = WAIT_S):
     raise TimeoutError(f"no {what} after {timeout} s")
 
 
+def stop_processes(procs) -> None:
+    """Terminate a test cluster's processes (newest first) and wait for each, killing one that hangs."""
+    for p in reversed(procs):
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=15)
+
+
 @pytest.fixture(scope="module")
 def dask_cluster(tmp_path_factory):
     """A Dask scheduler and two single-threaded workers, separate processes on 127.0.0.1; stopped by pid."""
@@ -194,15 +207,7 @@ def dask_cluster(tmp_path_factory):
             client.wait_for_workers(2, timeout=WAIT_S)
         yield address, {p.pid for p in procs[1:]}
     finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=15)
+        stop_processes(procs)
         for log in logs:
             log.close()
 
@@ -441,12 +446,4 @@ def test_a_sweep_runs_on_a_tls_cluster_with_a_security_file(tmp_path):
         refused = run("sweep", spec, "-o", tmp_path / "out2", "--scheduler", address.replace("tls://", "tcp://"))
         assert refused.exit_code == 2 and "cannot connect" in refused.stderr  # plain tcp:// is not let in
     finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=15)
+        stop_processes(procs)
