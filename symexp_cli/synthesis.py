@@ -16,7 +16,6 @@ contiguous memory.
 
 from __future__ import annotations
 
-import resource
 import time
 from dataclasses import dataclass, field
 
@@ -27,6 +26,7 @@ from . import budget
 from .abstraction import (Stencils, all_stencil_slots, box_sum, obstacle_mask, prune_stencils, successor_stencils,
                           target_mask)
 from .grid import Grid, grid_for_robot
+from .results import peak_rss_mb
 
 _SENTINEL = np.iinfo(np.uint16).max
 
@@ -148,10 +148,6 @@ def _predecessor_index(slot_k, succ, nk, periodic_k):
     return np.cumsum(ptr), slots, dmin, dmax
 
 
-def _peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
 def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bool = True, prune: bool = True,
                method: str | None = None, inputs: np.ndarray | None = None, progress=None,
                extra_obstacles: np.ndarray | None = None) -> ReachController:
@@ -228,7 +224,7 @@ def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bo
         "max_value": int(value.max()),
         "abstraction_s": round(t1 - t0, 4),
         "synthesis_s": round(t2 - t1, 4),
-        "peak_rss_mb": round(_peak_rss_mb(), 1),
+        "peak_rss_mb": round(peak_rss_mb(), 1),
     }
     return ReachController(robot=robot, grid=grid, target=tuple(float(t) for t in target), value=value,
                            best_input=best, inputs=inputs, intersample=intersample, method=method,

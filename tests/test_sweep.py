@@ -23,8 +23,9 @@ from click.testing import CliRunner
 
 from symexp_cli.cli import main
 from symexp_cli.maps import OccupancyMap, save_ros_map
-from symexp_cli.report import WALL_TIME_COLUMNS
-from symexp_cli.sweep import episode_name, load_sweep_spec, run_sweep
+from symexp_cli.results import WALL_TIME_COLUMNS, episode_name
+from symexp_cli.sweep import run_sweep
+from symexp_cli.sweep_spec import load_sweep_spec
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "sweeps" / "tiny.yaml"
@@ -161,6 +162,19 @@ def _wait_for(predicate, what: str, procs, timeout: float = WAIT_S):
     raise TimeoutError(f"no {what} after {timeout} s")
 
 
+def stop_processes(procs) -> None:
+    """Terminate a test cluster's processes (newest first) and wait for each, killing one that hangs."""
+    for p in reversed(procs):
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=15)
+
+
 @pytest.fixture(scope="module")
 def dask_cluster(tmp_path_factory):
     """A Dask scheduler and two single-threaded workers, separate processes on 127.0.0.1; stopped by pid."""
@@ -193,15 +207,7 @@ def dask_cluster(tmp_path_factory):
             client.wait_for_workers(2, timeout=WAIT_S)
         yield address, {p.pid for p in procs[1:]}
     finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=15)
+        stop_processes(procs)
         for log in logs:
             log.close()
 
@@ -381,7 +387,7 @@ def test_a_malformed_scheduler_fails_at_once(tmp_path, address):
 
 def test_local_workers_share_the_memory_budget(monkeypatch):
     from symexp_cli import budget
-    from symexp_cli.sweep import _worker_environment
+    from symexp_cli.executors import _worker_environment
 
     monkeypatch.delenv("SYMEXP_MAX_MEMORY", raising=False)
     monkeypatch.setattr(budget, "_LIMIT", 8 * 1024 ** 3)
@@ -440,12 +446,4 @@ def test_a_sweep_runs_on_a_tls_cluster_with_a_security_file(tmp_path):
         refused = run("sweep", spec, "-o", tmp_path / "out2", "--scheduler", address.replace("tls://", "tcp://"))
         assert refused.exit_code == 2 and "cannot connect" in refused.stderr  # plain tcp:// is not let in
     finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=15)
+        stop_processes(procs)

@@ -10,9 +10,10 @@ from pathlib import Path
 import click
 
 from ..errors import InputError, SymexpFailure
+from ..planners import PLANNERS
 from .common import emit_json, json_option, log
 
-PLANNER_CHOICES = ("symbolic", "frontier", "rrt")
+PLANNER_CHOICES = tuple(PLANNERS)
 
 
 @click.command("simulate")
@@ -58,7 +59,8 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     """
     from ..config import check_number
     from ..maps import load_map
-    from ..simulation import get_planner, prepare_episode_dir, run_episode, stop_on_signals, validate_starts
+    from ..planners import get_planner
+    from ..simulation import prepare_episode_dir, run_episode, stop_on_signals, validate_starts
     from ..starts import AUTO, auto_starts
     from ..team import load_poses, load_team
 
