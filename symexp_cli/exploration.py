@@ -39,6 +39,9 @@ import numpy as np
 from .errors import SymexpFailure
 
 REASONS = ("no_safe_target", "no_winning_controller", "no_joint_strategy")
+# Largest synthesis grid (cells, headings included) a widened or refined window may have: with the game on
+# it, about 250 MB, so three robots' decisions stay within the 1 GB an episode may use on a building map.
+MAX_WINDOW_CELLS = 1_500_000
 
 
 class ReservationPlanner:
@@ -48,13 +51,15 @@ class ReservationPlanner:
 
     def __init__(self, intersample: bool = True, decision_wall: float = 20.0, max_target_m: float = 5.0,
                  retry_s: float = 5.0, stuck_s: float = 30.0, candidates: int = 4, refine: bool = True,
-                 targets_per_robot: int = 20, gain_range_m: float = 5.0, decision_cost_s: float = 8.0):
+                 targets_per_robot: int = 20, gain_range_m: float = 5.0, decision_cost_s: float = 8.0,
+                 planning_resolution_m: float = 0.05):
         self.params = {"coordination": "reservations", "intersample": bool(intersample),
                        "decision_wall_s": float(decision_wall), "max_target_m": float(max_target_m),
                        "retry_s": float(retry_s), "stuck_s": float(stuck_s),
                        "candidates": int(candidates), "refine": bool(refine),
                        "targets_per_robot": int(targets_per_robot), "gain_range_m": float(gain_range_m),
-                       "decision_cost_s": float(decision_cost_s)}
+                       "decision_cost_s": float(decision_cost_s),
+                       "planning_resolution_m": float(planning_resolution_m)}
         self.deadline = None  # an episode's wall budget (time.monotonic()), set by the simulator
         self.trace = None     # a callable for debugging messages
 
@@ -134,14 +139,18 @@ class ReservationPlanner:
         chosen["F"] = None
 
     def _known_map(self, merged_map):
-        from .maps import OccupancyMap
+        """What the planner plans on: the merged map with exhausted cells marked occupied, coarsened
+        (``maps.coarsen``, conservative) to about ``planning_resolution_m`` when the map is finer: a 0.02 m
+        warehouse scan would otherwise make every target search, geodesic and obstacle mask 6 times dearer."""
+        from .maps import OccupancyMap, coarsen
 
         occ = np.asarray(merged_map.occ)
-        if not (self.exhausted & (occ == -1)).any():
-            return merged_map
-        marked = occ.copy()
-        marked[self.exhausted & (occ == -1)] = 1
-        return OccupancyMap(occ=marked, resolution=merged_map.resolution, origin=merged_map.origin)
+        known = merged_map
+        if (self.exhausted & (occ == -1)).any():
+            marked = occ.copy()
+            marked[self.exhausted & (occ == -1)] = 1
+            known = OccupancyMap(occ=marked, resolution=merged_map.resolution, origin=merged_map.origin)
+        return coarsen(known, max(1, int(round(self.params["planning_resolution_m"] / merged_map.resolution))))
 
     # ------------------------------------------------------------------------------------------ decisions
     def _others(self, rid, step, states, exclude=()):
@@ -182,7 +191,7 @@ class ReservationPlanner:
                 info["events"].append({"type": "decision_budget", "robot": rid, "reason": "wall budget spent"})
                 break
             info["status"] = f"{rid}: synthesizing target {cand['label']}"
-            base, eta_note = self._base(entry.robot, known, states[rid], cand["box"])
+            base, eta_note = self._base(entry.robot, known, states[rid], cand["box"], cand.get("refine", True))
             attempts.append({"target": cand["label"], "eta": eta_note})
             if base is None:
                 continue
@@ -290,9 +299,9 @@ class ReservationPlanner:
         if self.trace is not None:
             self.trace(message)
 
-    def _base(self, robot, known, state, box):
+    def _base(self, robot, known, state, box, refine: bool = True):
         """A reach controller for ``box`` on a local window holding ``state``: the window, once widened, then
-        at half the position quantization. Returns ``(controller or None, eta used)``."""
+        (``refine``) at half the position quantization. Returns ``(controller or None, eta used)``."""
         from .controller import value_at
         from .synthesis import synthesize
         from .windows import widen, window_for
@@ -306,15 +315,15 @@ class ReservationPlanner:
                 return ctrl, tried[-1]
             if attempt == 0:
                 wider = widen(window, known, robot, state, box)
-                if wider is not None and wider.grid.size * (1 if wider.grid.ndim == 2 else 1) <= 4_000_000:
+                if wider is not None and wider.grid.size <= MAX_WINDOW_CELLS:
                     window = wider
                     continue
-            if attempt <= 1 and self.params["refine"]:
+            if attempt <= 1 and refine and self.params["refine"]:
                 eta = np.asarray(robot.eta, dtype=float).copy()
                 eta[:2] = eta[:2] / 2.0
                 finer = robot.with_overrides(eta=eta)
                 w2 = window_for(known, finer, state, box, margin=0.4)  # finer cells: a tighter window
-                if w2.grid.size <= 1_500_000:
+                if w2.grid.size <= MAX_WINDOW_CELLS:
                     robot, window = finer, w2
                     continue
             break
@@ -365,8 +374,10 @@ class ReservationPlanner:
         for it in items[: self.params["candidates"]]:
             if it["geodesic_m"] <= self.params["max_target_m"]:
                 out.append(it)
-            elif sum(o.get("towards") is not None for o in out) < 2:
-                out.append(self._transit(entry, known, dist, it))
+            elif not any(o.get("towards") is not None for o in out):
+                # a long hop at the coarse quantization, else a short one that may refine (narrow passages)
+                out.append({**self._transit(entry, known, dist, it, 0.8), "refine": False})
+                out.append(self._transit(entry, known, dist, it, 0.4))
         if not out:
             # stand where the robot's whole cell is clear, not just its centre: a controller can hold there
             slack = min(float(np.max(entry.robot.eta[:2])), 0.05)  # half a coarse cell: refinement does the rest
@@ -383,16 +394,17 @@ class ReservationPlanner:
         cols = [q for q, name in enumerate(robot.model.input_names) if name.startswith("v")]
         return max(float(np.abs(inputs[:, cols]).max()) if cols else 0.0, 0.05)
 
-    def _transit(self, entry, known, dist, far) -> dict:
-        """A transit target on the footprint geodesic towards ``far``, about ``0.8 max_target_m`` along."""
+    def _transit(self, entry, known, dist, far, fraction: float) -> dict:
+        """A transit target on the footprint geodesic towards ``far``, ``fraction * max_target_m`` along: a box
+        two position cells wide each side of the path point (a waypoint needs no more precision)."""
         from .windows import path_to
 
         cells = path_to(dist, far["rc"])
         along = dist[cells[:, 0], cells[:, 1]]
-        q = int(np.searchsorted(along, 0.8 * self.params["max_target_m"]))
+        q = int(np.searchsorted(along, fraction * self.params["max_target_m"]))
         q = min(max(q, 1), len(cells) - 1)
         px, py = known.cell_center(cells[q, 0], cells[q, 1])
-        w = max(float(np.max(entry.robot.eta[:2])), 0.1)
+        w = max(2.0 * float(np.max(entry.robot.eta[:2])), 0.1)
         return {"label": f"transit towards {far['label']}", "rank": None,
                 "box": (float(px) - w, float(px) + w, float(py) - w, float(py) + w),
                 "T": [[float(px) - w, float(py) - w], [float(px) + w, float(py) + w]], "S": None, "F": None,

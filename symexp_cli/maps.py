@@ -867,6 +867,28 @@ def merge_maps(maps: Sequence[OccupancyMap], names: Sequence[str] | None = None)
     return OccupancyMap(out, first.resolution, first.origin)
 
 
+def coarsen(m: OccupancyMap, factor: int) -> OccupancyMap:
+    """The map at ``factor`` times its cell size, conservatively: a coarse cell is free only if every cell it
+    covers is free, occupied if any is occupied, unknown otherwise (so it holds an unknown cell). The last
+    rows and columns that do not fill a coarse cell are dropped (outside the map: an obstacle to planners);
+    the factor is at most the map's smaller side.
+    Whatever is clear of non-free coarse cells is clear of non-free fine cells, so plans made on the coarse
+    map are safe on the fine one; the origin is kept.
+
+    >>> fine = OccupancyMap(np.array([[0, 0, 0], [0, -1, 0], [1, 0, 0]], np.int8), 0.05, (0.0, 0.0))
+    >>> coarsen(fine, 2).occ.tolist(), coarsen(fine, 2).resolution
+    ([[-1]], 0.1)
+    """
+    occ = np.asarray(m.occ)
+    f = min(int(factor), *occ.shape)
+    if f <= 1:
+        return m
+    rows, cols = occ.shape[0] // f, occ.shape[1] // f
+    blocks = occ[: rows * f, : cols * f].reshape(rows, f, cols, f)
+    coarse = np.where((blocks == 1).any(axis=(1, 3)), 1, np.where((blocks == 0).all(axis=(1, 3)), 0, -1))
+    return OccupancyMap(occ=coarse.astype(np.int8), resolution=m.resolution * f, origin=m.origin)
+
+
 def map_summary(m: OccupancyMap) -> dict:
     """What ``symexp info`` prints: size in cells and metres, resolution, origin, class fractions, digest."""
     rows, cols = m.shape

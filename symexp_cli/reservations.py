@@ -589,8 +589,8 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
     static_act = np.where(vinf[cells] > 0, best[cells], PARK).astype(np.int64)
     h = cells % nk
     moving = static_act >= 0
-    static_succ = np.zeros((L, 6), dtype=np.int64)
-    static_check = np.zeros((L, 4), dtype=np.int64)
+    static_succ = np.zeros((L, 6), dtype=np.int32)
+    static_check = np.zeros((L, 4), dtype=np.int32)
     static_succ[moving] = succ_full[h[moving], static_act[moving]]
     static_check[moving] = check_full[h[moving], static_act[moving]]
     # per layer: obstacles + forbidden cells as a summed-area table; the full game only on reachable cells

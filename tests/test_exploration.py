@@ -201,3 +201,27 @@ def test_a_pillar_hall_with_0_6_m_gaps_is_explored(tmp_path):
     m = episode["metrics"]
     _check_safe(episode, team)
     assert m["termination"] == "complete" and m["explored_fraction_reachable"] >= 0.99
+
+
+def test_a_fine_map_is_planned_coarsened_and_the_plans_hold_on_the_fine_map(tmp_path):
+    """A 0.025 m scan (two rooms, 0.6 m door; each 0.05 m cell split in four): the planner works on the map
+    coarsened to 0.05 m (decisions' map.npz), the room behind the door is explored, and every decision's joint
+    file passes the independent verifier against the *fine* ground truth."""
+    coarse = _two_rooms(0.6)
+    fine = OccupancyMap(np.kron(coarse.occ, np.ones((2, 2), np.int8)), 0.025, (0.0, 0.0))
+    team = _team_file(tmp_path)
+    episode = run_episode(fine, team, "symbolic", tmp_path / "ep", seed=0, max_time=400,
+                          starts={"R2": np.array([0.6, 1.2, 0.0])})
+    m = episode["metrics"]
+    _check_safe(episode, team)
+    assert m["termination"] == "complete" and m["explored_fraction_reachable"] >= 0.99
+    from symexp_cli.plans import JointPlans
+    from symexp_cli.verify_plans import verify_plans
+
+    folders = sorted((tmp_path / "ep" / "decisions").iterdir())
+    assert folders
+    for folder in folders:
+        assert load_map(folder / "map.npz").resolution == pytest.approx(0.05)
+        with np.load(folder / "joint.npz") as arrays:
+            verdict = verify_plans(JointPlans(dict(arrays)), fine, team, check_digest=False)
+        assert verdict.ok, f"{folder.name}: {verdict.message}"

@@ -18,6 +18,7 @@ from symexp_cli.maps import (
     OCCUPIED,
     UNKNOWN,
     OccupancyMap,
+    coarsen,
     load_map,
     load_npz,
     load_ros_grid,
@@ -816,3 +817,29 @@ def test_fuzz_image_file_bytes(fuzz_dir, data, name):
         assert "\n" not in str(exc)
         return
     assert_valid_grid(m)
+
+
+@FUZZ
+@given(st.integers(1, 4), st.integers(1, 13), st.integers(1, 13), st.integers(0, 2 ** 32 - 1))
+def test_coarsening_never_frees_a_cell(factor, rows, cols, seed):
+    """``coarsen`` is conservative, checked cell by cell against the fine blocks: a coarse cell is free only
+    if its whole block is free, occupied if the block holds an occupied cell, unknown only if it holds an
+    unknown cell; partial blocks at the top and right are dropped, the origin stays, and the factor is at
+    most the map's smaller side."""
+    rng = np.random.default_rng(seed)
+    fine = OccupancyMap(rng.choice(np.array([FREE, FREE, FREE, OCCUPIED, UNKNOWN], np.int8), (rows, cols)), 0.05,
+                        (1.5, -2.0))
+    coarse = coarsen(fine, factor)
+    factor = min(factor, rows, cols)
+    assert coarse.shape == (rows // factor, cols // factor)
+    assert coarse.origin == fine.origin and coarse.resolution == pytest.approx(0.05 * factor)
+    for r in range(coarse.shape[0]):
+        for c in range(coarse.shape[1]):
+            block = fine.occ[r * factor:(r + 1) * factor, c * factor:(c + 1) * factor]
+            value = coarse.occ[r, c]
+            if value == FREE:
+                assert (block == FREE).all()
+            elif value == OCCUPIED:
+                assert (block == OCCUPIED).any()
+            else:
+                assert (block == UNKNOWN).any() and not (block == OCCUPIED).any()
