@@ -5,9 +5,12 @@ Every robot has a plan at all times (``reservations.Plan``; at the start, and wh
 it is parked where it stands). A robot whose plan has ended (it is parked in its target) gets a **decision**
 at once, while the others keep executing theirs:
 
-1. safe frontier targets on the merged map (``targets.detect_targets``; the paper's exhausted-window rule
-   below), ranked; targets farther than ``max_target_m`` along the footprint geodesic are reached through a
-   transit target on that path first, so every synthesis stays local;
+1. safe frontier targets on the merged map (``targets.detect_targets``, a pool of ``targets_per_robot``; the
+   paper's exhausted-window rule below), scored by information gain per time (``gain``: unknown cells a scan
+   from the target could reveal and no other robot's target claims, over the footprint-geodesic driving time
+   plus a cost per decision); targets farther than ``max_target_m`` are reached through a transit target on
+   that path first, so every synthesis stays local. The map is coarsened conservatively to about
+   ``planning_resolution_m`` first (``maps.coarsen``) when it is finer;
 2. for each candidate, a reach controller on a local window (``windows``), widened once and then refined to
    half the quantization when the robot's state is not winning;
 3. a plan against the other robots' current plans, re-based to now (``coordination.plan_robot``); if none
