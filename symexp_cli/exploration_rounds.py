@@ -89,7 +89,8 @@ class RoundPlanner:
     # ------------------------------------------------------------------------------------------ a round
     def _new_round(self, merged_map, states: dict):
         """Targets, synthesis and composition for one round; returns (exploration complete?, info)."""
-        from .composition import RobotController, compose
+        from .composition import compose
+        from .robot_moves import RobotController
         from .controller import controller_arrays
         from .fileio import write_json, write_npz
         from .maps import save_npz
@@ -159,7 +160,8 @@ class RoundPlanner:
         """
         import itertools
 
-        from .composition import RobotController, compose
+        from .composition import compose
+        from .robot_moves import RobotController
 
         from .controller import controller_arrays
         from .fileio import write_npz

@@ -1,7 +1,8 @@
 """Joint controller files: the composed controller C_B of ``composition`` as a ``.npz`` lookup table
 (paper section III-D; DESIGN section 2, "Joint controller").
 
-Like ``controller``, this module needs nothing but numpy, so a ROS node can copy it and run::
+Like ``controller``, this module needs nothing but numpy, so a ROS node can copy it (with ``coupling``,
+the one coupling-components rule) and run::
 
     from symexp_cli.joint import load_joint
     jc = load_joint("joint.npz")
@@ -42,6 +43,8 @@ import json
 import math
 
 import numpy as np
+
+from .coupling import components as coupling_components
 
 FORMAT = "symexp-joint/1"
 
@@ -162,22 +165,12 @@ class JointController:
     def components(self, robots, locals_) -> list[tuple[int, ...]]:
         """Coupling components of ``robots`` (columns) at universe cells ``locals_`` (indexed by column)."""
         robots = list(robots)
-        label = {q: q for q in robots}
-
-        def root(q):
-            while label[q] != q:
-                q = label[q]
-            return q
-
+        coupled = np.zeros((len(robots), len(robots)), dtype=bool)
         for x, qa in enumerate(robots):
-            for qb in robots[x + 1:]:
-                if root(qa) != root(qb) and self.coupled(qa, locals_[qa], qb, locals_[qb]):
-                    ra, rb = root(qa), root(qb)
-                    label[max(ra, rb)] = min(ra, rb)
-        comps: dict[int, list[int]] = {}
-        for q in robots:
-            comps.setdefault(root(q), []).append(q)
-        return [tuple(sorted(c)) for c in sorted(comps.values())]
+            for y in range(x + 1, len(robots)):
+                coupled[x, y] = self.coupled(qa, locals_[qa], robots[y], locals_[robots[y]])
+        comps = coupling_components(coupled, np.ones(len(robots), dtype=bool))
+        return sorted(tuple(sorted(robots[x] for x in comp)) for comp in comps)
 
     def key(self, robots, locals_) -> int:
         key = 0
@@ -254,6 +247,28 @@ class JointController:
         """``{id: bool}``: is the robot in its goal set (holding, or parked)?"""
         locals_ = self.locals_of(states)
         return {rid: bool(l >= 0 and part.goal[l]) for rid, part, l in zip(self.ids, self.robots, locals_)}
+
+
+def joint_arrays(ids, d, gamma: float, intersample: bool, map_digest: str, version: str, groups, key_strides,
+                 blocks: dict, robots: list[dict], tables: list[dict], stats: dict) -> dict:
+    """The arrays of a ``symexp-joint/1`` file (write them with ``fileio.write_npz``; see the module).
+
+    ``groups``: group label per robot; ``blocks``: ``block_lower``, ``block_size``, ``block_shape``;
+    ``robots[q]``: robot q's arrays by their names without the ``r{q}_`` prefix; ``tables[t]``: table t's
+    ``robots``, ``keys``, ``states``, ``value`` and ``input``.
+    """
+    groups = np.asarray(groups, dtype=np.int64)
+    out = {"format": np.array(FORMAT), "version": np.array(version), "ids": np.array(list(ids)),
+           "d": np.asarray(d, float), "gamma": np.array(float(gamma)), "intersample": np.array(bool(intersample)),
+           "map_digest": np.array(map_digest), "groups": groups,
+           "decoupled": np.array([int(np.sum(groups == g)) == 1 for g in groups], dtype=bool),
+           "key_strides": np.asarray(key_strides, np.int64).copy(), "n_tables": np.array(len(tables)),
+           "stats": np.array(json.dumps(stats)), **blocks}
+    for q, part in enumerate(robots):
+        out.update({f"r{q}_{name}": value for name, value in part.items()})
+    for t, table in enumerate(tables):
+        out.update({f"t{t}_{name}": value for name, value in table.items()})
+    return out
 
 
 def load_joint(path) -> JointController:

@@ -18,15 +18,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from symexp_cli import composition as C
-from symexp_cli.composition import (RobotController, box_distance, compose, compose_plans, dist, dist_hat,
-                                    match_controllers, paper_margin, prepare_robot, safety_condition,
-                                    sound_margin)
+from symexp_cli import future_masks as F
+from symexp_cli import robot_moves as M
+from symexp_cli.composition import compose, compose_plans, match_controllers
 from symexp_cli.controller import controller_arrays
+from symexp_cli.distance import EPS, box_distance, dist, dist_hat, paper_margin, safety_condition, sound_margin
 from symexp_cli.errors import InputError, SymexpFailure
 from symexp_cli.fileio import write_npz
 from symexp_cli.joint import JointController, load_joint
+from symexp_cli.joint_search import team_arrays
 from symexp_cli.maps import OccupancyMap, load_map
+from symexp_cli.robot_moves import RobotController, prepare_robot
 from symexp_cli.synthesis import synthesize
 from symexp_cli.team import team_from_dict
 from symexp_cli.verify_joint import verify_joint
@@ -159,9 +161,9 @@ def test_hold_sets_parking_universes_and_own_games(blocks):
         assert p.m_succ.min() >= 0 and p.m_succ.max() < p.size
         # progress moves decrease the potential, waits do not increase it, goal moves stay in the goal
         worst = np.maximum.reduceat(p.phi[p.m_succ], p.m_sp[:-1])
-        assert np.all(worst[p.m_kind == C.KIND_PROGRESS] < p.phi[cells[p.m_kind == C.KIND_PROGRESS]])
-        assert np.all(worst[p.m_kind == C.KIND_WAIT] <= p.phi[cells[p.m_kind == C.KIND_WAIT]])
-        assert np.all(worst[p.m_kind >= C.KIND_GOAL] == 0)
+        assert np.all(worst[p.m_kind == M.KIND_PROGRESS] < p.phi[cells[p.m_kind == M.KIND_PROGRESS]])
+        assert np.all(worst[p.m_kind == M.KIND_WAIT] <= p.phi[cells[p.m_kind == M.KIND_WAIT]])
+        assert np.all(worst[p.m_kind >= M.KIND_GOAL] == 0)
         # the own game is a ranking function on the universe
         for l in np.nonzero(p.single_value > 0)[0][:500]:
             m = p.single_move[l]
@@ -196,12 +198,12 @@ def _reference_value(plans, arrays, gamma):
         h_next = min(dist_hat(x, y, d, pa.grid.eta, pb.grid.eta) for x in ca for y in cb)
         ha, hb = pa.m_hull[ma], pb.m_hull[mb]
         hull = box_distance(ha[[0, 2]], ha[[1, 3]], hb[[0, 2]], hb[[1, 3]])
-        return safety_condition(h_now, h_next, gamma) and hull >= d + C.EPS
+        return safety_condition(h_now, h_next, gamma) and hull >= d + EPS
 
     @functools.lru_cache(maxsize=None)
     def value(state):
         present = [r for r in range(n) if state[r] >= 0]
-        comps = C.coupling_components([plans[r] for r in present], [state[r] for r in present],
+        comps = F.coupling_components([plans[r] for r in present], [state[r] for r in present],
                                       [[dilated[a][b] for b in present] for a in present],
                                       [masks[r] for r in present])
         if len(comps) > 1:
@@ -217,7 +219,7 @@ def _reference_value(plans, arrays, gamma):
         best = -1
         moves = [range(plans[r].mv_ptr[state[r]], plans[r].mv_ptr[state[r] + 1]) for r in present]
         for combo in itertools.product(*moves):
-            if not any(plans[r].m_kind[m] == C.KIND_PROGRESS for r, m in zip(present, combo)):
+            if not any(plans[r].m_kind[m] == M.KIND_PROGRESS for r, m in zip(present, combo)):
                 continue
             if not all(pair_ok(a, state[a], ma, b, state[b], mb)
                        for (a, ma), (b, mb) in itertools.combinations(zip(present, combo), 2)):
@@ -250,10 +252,10 @@ def test_joint_search_agrees_with_a_plain_fixed_point(max_progress, winnable):
     plans = [prepare_robot(rid, ctrls[rid], np.array(start), occ_map, max_progress=max_progress, max_wait=1)
              for rid, _, _, start in cases]
     d = np.array([[0.0, team.d_ij("R2", "R3")], [team.d_ij("R3", "R2"), 0.0]])
-    blocks = C.block_grid_for(plans)
+    blocks = F.block_grid_for(plans)
     for p in plans:
-        p.masks = C.future_masks(p, blocks)
-    reference = _reference_value(plans, C.team_arrays(plans, d, blocks), team.gamma)
+        p.masks = F.future_masks(p, blocks)
+    reference = _reference_value(plans, team_arrays(plans, d, blocks), team.gamma)
     assert (reference >= 0) == winnable
     for strategy in ("priority", "concurrent"):
         if winnable:
@@ -384,7 +386,7 @@ def test_the_loader_splits_groups_as_the_composition_does(triple):
                 m = tab.moves[row, q]
                 loc[q] = rng.choice(p.m_succ[p.m_sp[m]:p.m_sp[m + 1]])
             label = np.empty(len(loc), np.int64)
-            count = C._components(loc.astype(np.int64), arrays.off, arrays.dil, arrays.dil_off, arrays.masks, label)
+            count = F._components(loc.astype(np.int64), arrays.off, arrays.dil, arrays.dil_off, arrays.masks, label)
             ours = sorted(tuple(int(q) for q in np.nonzero(label == c)[0]) for c in range(count))
             assert jc.components(tab.robots, loc) == ours
 

@@ -12,9 +12,10 @@ import yaml
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
-from symexp_cli.composition import RobotController, compose
+from symexp_cli.composition import compose
 from symexp_cli.joint import JointController
 from symexp_cli.maps import OccupancyMap, load_map, save_npz
+from symexp_cli.robot_moves import RobotController
 from symexp_cli.synthesis import synthesize
 from symexp_cli.team import team_from_dict
 from symexp_cli.verify_joint import verify_joint
