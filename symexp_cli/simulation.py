@@ -900,7 +900,7 @@ class _Recorder:
     def trajectory(self, t, poses, inputs, robots) -> None:
         for i, (rid, robot) in enumerate(zip(self.ids, robots)):
             u = np.asarray(inputs[i], dtype=float)
-            if robot.model.name == "unicycle":
+            if robot.model.input_names == ("v", "omega"):  # unicycle models (exact arc or Euler)
                 v, omega = float(u[0]), float(u[1])
             else:  # omni: speed of the commanded velocity, no turn rate (documented in the episode format)
                 v, omega = float(np.hypot(*u[:2])), 0.0

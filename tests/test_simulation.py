@@ -317,3 +317,18 @@ def test_cli_refuses_a_missing_planner_and_a_used_folder(tmp_path):
     (used / "something").write_text("x")
     result = run_cli("simulate", ROOMS, "--team", PAPER3, "--planner", "frontier", "-o", used)
     assert result.exit_code == 2 and "not empty" in result.stderr
+
+
+@pytest.mark.parametrize("name, expected", [("unicycle", (0.2, -0.1)), ("unicycle_euler", (0.2, -0.1)),
+                                            ("omni", (math.hypot(0.2, -0.1), 0.0))])
+def test_trajectory_rows_record_speed_and_turn_rate_by_the_models_inputs(name, expected):
+    """Both unicycle models record their (v, omega); an omni robot its speed and no turn rate."""
+    from types import SimpleNamespace
+
+    from symexp_cli.models import MODELS
+    from symexp_cli.simulation import _Recorder
+
+    model = MODELS[name]()
+    recorder = _Recorder(["R1"], 0.5)
+    recorder.trajectory(0.0, np.zeros((1, model.n)), [np.array([0.2, -0.1])], [SimpleNamespace(model=model)])
+    assert recorder.rows[0][-2:] == pytest.approx(expected)
