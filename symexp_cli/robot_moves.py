@@ -36,6 +36,7 @@ from .abstraction import obstacle_mask, prune_stencils, successor_stencils, summ
 from .errors import SymexpFailure
 from .grid import Grid
 from .reservations import _expand as expand_successors
+from .reservations import hull_offsets
 
 KIND_PROGRESS, KIND_WAIT, KIND_GOAL, KIND_PARK = 0, 1, 2, 3
 
@@ -509,6 +510,17 @@ def _transitions(ctrl: RobotController, occ_map):
     return tr, stencils
 
 
+def _sweep_offsets(ctrl: RobotController, stencils) -> np.ndarray:
+    """Per (heading cell, input), int64 ``(nk, nu, 4)``: the cell offsets ``(x0, x1, y0, y1)`` of everything the
+    robot sweeps during a step: its cell, the successor box and the model's sweep box (the unicycle's arc
+    bulges beyond the hull of the other two when its heading crosses an axis). The stencils of a controller
+    made without inter-sample checks hold no sweep box, so it is computed here."""
+    if not ctrl.intersample:
+        stencils = successor_stencils(ctrl.robot, ctrl.grid, np.asarray(ctrl.inputs, dtype=float), intersample=True,
+                                      method=ctrl.method)
+    return hull_offsets(stencils)
+
+
 def _potential(robot_id: str, tr: Transitions, flat_value: np.ndarray, inputs: np.ndarray):
     """The goal set and the potential: ``(goal_kind, park_input, phi, hold)``.
 
@@ -574,10 +586,11 @@ def _move_order(ctrl, tr, centers, start_local, r_cell, r_kind, r_slot, r_smax, 
     return order[rank < limit]
 
 
-def _emit_moves(order, r_cell, r_kind, r_slot, cells, local_of, tr, stencils, shape3, park_input):
-    """CSR arrays of the moves in ``order`` (grouped by cell): ``(mv_ptr, kind, input, box, sp, succ)``, with
-    ``box`` the successor box ``(i0, i1, j0, j1)`` of each move (its own cell for a park move) and ``succ``
-    the successor local cells (``reservations``' expansion of the stencils)."""
+def _emit_moves(order, r_cell, r_kind, r_slot, cells, local_of, tr, stencils, sweep, shape3, park_input):
+    """CSR arrays of the moves in ``order`` (grouped by cell): ``(mv_ptr, kind, input, box, hull, sp, succ)``,
+    with ``box`` the successor box ``(i0, i1, j0, j1)`` of each move and ``hull`` the cells it sweeps
+    (``sweep`` offsets; both its own cell for a park move), and ``succ`` the successor local cells
+    (``reservations``' expansion of the stencils)."""
     nx, ny, nk = shape3
     m_cell = r_cell[order]
     slot = r_slot[order]
@@ -590,25 +603,24 @@ def _emit_moves(order, r_cell, r_kind, r_slot, cells, local_of, tr, stencils, sh
     j = (flat // nk) % ny
     off = tr.succ[np.maximum(slot, 0), :4].copy()
     off[park] = 0
+    swept = sweep[flat % nk, np.maximum(m_input, 0)]
+    swept[park] = 0
     box = np.stack([i + off[:, 0], i + off[:, 1], j + off[:, 2], j + off[:, 3]], axis=1)
+    hull = np.stack([i + swept[:, 0], i + swept[:, 1], j + swept[:, 2], j + swept[:, 3]], axis=1)
     actions = np.where(park, -1, m_input).astype(np.int64)
     sp, succ = expand_successors(flat, actions, stencils.succ.astype(np.int64), shape3, tr.periodic_k)
-    return mv_ptr, r_kind[order].astype(np.int8), m_input, box, sp, local_of[succ].astype(np.int32)
+    return mv_ptr, r_kind[order].astype(np.int8), m_input, box, hull, sp, local_of[succ].astype(np.int32)
 
 
-def _move_geometry(grid: Grid, cell_ij, mv_ptr, m_box):
-    """Per move: the hull ``(i0, i1, j0, j1)`` of its cell and successor box, the same box in metres, and the
-    box of its successor cells' centres (metres)."""
+def _move_geometry(grid: Grid, m_box, m_hull_ij):
+    """Per move, in metres: the closed box it sweeps (from its hull cells) and the box of its successor cells'
+    centres."""
     eta, lower = grid.eta, grid.lower
-    mcell = np.repeat(np.arange(len(cell_ij)), np.diff(mv_ptr))
-    hull_ij = np.stack([np.minimum(m_box[:, 0], cell_ij[mcell, 0]), np.maximum(m_box[:, 1], cell_ij[mcell, 0]),
-                        np.minimum(m_box[:, 2], cell_ij[mcell, 1]), np.maximum(m_box[:, 3], cell_ij[mcell, 1])],
-                       axis=1)
-    hull = np.stack([lower[0] + hull_ij[:, 0] * eta[0], lower[0] + (hull_ij[:, 1] + 1) * eta[0],
-                     lower[1] + hull_ij[:, 2] * eta[1], lower[1] + (hull_ij[:, 3] + 1) * eta[1]], axis=1)
+    hull = np.stack([lower[0] + m_hull_ij[:, 0] * eta[0], lower[0] + (m_hull_ij[:, 1] + 1) * eta[0],
+                     lower[1] + m_hull_ij[:, 2] * eta[1], lower[1] + (m_hull_ij[:, 3] + 1) * eta[1]], axis=1)
     crange = np.stack([lower[0] + (m_box[:, 0] + 0.5) * eta[0], lower[0] + (m_box[:, 1] + 0.5) * eta[0],
                        lower[1] + (m_box[:, 2] + 0.5) * eta[1], lower[1] + (m_box[:, 3] + 0.5) * eta[1]], axis=1)
-    return hull_ij, hull, crange
+    return hull, crange
 
 
 def prepare_robot(robot_id: str, ctrl: RobotController, state, occ_map=None, wait: bool = True,
@@ -631,6 +643,7 @@ def prepare_robot(robot_id: str, ctrl: RobotController, state, occ_map=None, wai
     state, start = _start_cell(robot_id, ctrl, state)
     flat_value = np.asarray(ctrl.value, dtype=np.int32).ravel()
     tr, stencils = _transitions(ctrl, occ_map)
+    sweep = _sweep_offsets(ctrl, stencils)
     goal_kind, park_input, phi, hold = _potential(robot_id, tr, flat_value, np.asarray(ctrl.inputs, dtype=float))
     if phi[start] < 0:
         raise SymexpFailure(f"robot {robot_id}: its cell is in the target but cannot reach the target's hold set")
@@ -641,8 +654,9 @@ def prepare_robot(robot_id: str, ctrl: RobotController, state, occ_map=None, wai
     cell_ij, centers = _cell_centers(grid, cells)
     order = _move_order(ctrl, tr, centers, int(local_of[start]), r_cell, r_kind, r_slot, r_smax, r_cnt,
                         max_progress, max_wait)
-    moves = _emit_moves(order, r_cell, r_kind, r_slot, cells, local_of, tr, stencils, shape3, park_input)
-    reach = _closure(int(local_of[start]), moves[0], moves[4], moves[5])
+    moves = _emit_moves(order, r_cell, r_kind, r_slot, cells, local_of, tr, stencils, sweep, shape3,
+                        park_input)
+    reach = _closure(int(local_of[start]), moves[0], moves[5], moves[6])
     if not reach.all():  # the universe shrinks to what the kept moves reach
         keep_cells = np.nonzero(reach)[0]
         cells = cells[keep_cells]
@@ -650,10 +664,11 @@ def prepare_robot(robot_id: str, ctrl: RobotController, state, occ_map=None, wai
         local_of[cells] = np.arange(len(cells), dtype=np.int32)
         order = order[reach[r_cell[order]]]
         r_cell = np.searchsorted(keep_cells, r_cell)
-        moves = _emit_moves(order, r_cell, r_kind, r_slot, cells, local_of, tr, stencils, shape3, park_input)
+        moves = _emit_moves(order, r_cell, r_kind, r_slot, cells, local_of, tr, stencils, sweep, shape3,
+                            park_input)
         cell_ij, centers = _cell_centers(grid, cells)
-    mv_ptr, m_kind, m_input, m_box, m_sp, m_succ = moves
-    m_hull_ij, m_hull, m_crange = _move_geometry(grid, cell_ij, mv_ptr, m_box)
+    mv_ptr, m_kind, m_input, m_box, m_hull_ij, m_sp, m_succ = moves
+    m_hull, m_crange = _move_geometry(grid, m_box, m_hull_ij)
     lphi = phi[cells]
     goal = lphi == 0
     single_value, single_move = _single_game(np.argsort(lphi, kind="stable"), goal, mv_ptr, m_kind, m_sp, m_succ)

@@ -10,10 +10,9 @@ sweep boxes (``verify_reach``), the grid cell rule and the map (``verify.obstacl
 * every move any table can make (cell, input) is admissible: the input lies in the robot's input bounds, the
   successor box (recomputed cell by cell from the reach box) stays in the grid, and neither the cell nor the
   successor box nor, with the robot's inter-sample flag, the hull of them and the sweep box (every position
-  between the samples, the arc included) meets an obstacle. (The masks and the pairwise separation between
-  samples below still use the hull of the cell and the successor box, as ``composition`` builds them; for
-  the arc model the sweep box exceeds that hull by up to ``R (1 - cos a)``, about 3 mm for R1.); every successor cell
-  is in the robot's universe. A ``park`` move is the zero input at a cell of the target, under which the
+  between the samples, the arc included) meets an obstacle; every successor cell is in the robot's universe.
+  What a move sweeps (its *hull* below) is the cell, the successor box and the sweep box, whatever the flag
+  (the robot drives the arc either way). A ``park`` move is the zero input at a cell of the target, under which the
   model's nominal motion is zero (the robot is assumed to stay put);
 * each robot's own table: value 0 exactly on its goal cells, which lie wholly in its target box; a hold
   input keeps every successor in the goal; elsewhere every successor has a smaller value;
@@ -82,7 +81,8 @@ class _Robot:
 
 def _pair_successors(rb: _Robot, loc: np.ndarray, inp: np.ndarray):
     """Recompute every (cell, input) pair's successors from the model: returns ``(ok, reason, sp, succ,
-    hull)``; ``succ`` local cells in CSR ``sp``; ``hull`` the closed world box (x0, x1, y0, y1)."""
+    hull)``; ``succ`` local cells in CSR ``sp``; ``hull`` the closed world box (x0, x1, y0, y1) of every
+    position between the samples."""
     part, grid = rb.part, rb.grid
     n = len(loc)
     ok = np.ones(n, dtype=bool)
@@ -127,14 +127,13 @@ def _pair_successors(rb: _Robot, loc: np.ndarray, inp: np.ndarray):
         outside |= (first[:, 2] < 0) | (last[:, 2] >= rb.nk)
     reason[ok & outside] = 2
     ok &= ~outside
-    hx0 = np.minimum(first[:, 0], idx[:, 0])
-    hx1 = np.maximum(last[:, 0], idx[:, 0])
-    hy0 = np.minimum(first[:, 1], idx[:, 1])
-    hy1 = np.maximum(last[:, 1], idx[:, 1])
-    if part.intersample:
-        # obstacles: every position between the samples, the hull and the sweep box (the arc's bulge)
-        box = np.stack([np.minimum(hx0, s_first[:, 0]), np.maximum(hx1, s_last[:, 0]),
-                        np.minimum(hy0, s_first[:, 1]), np.maximum(hy1, s_last[:, 1])], axis=1)
+    # every position between the samples: the cell, the successor box and the sweep box (the arc's bulge)
+    hx0 = np.minimum(np.minimum(first[:, 0], idx[:, 0]), s_first[:, 0])
+    hx1 = np.maximum(np.maximum(last[:, 0], idx[:, 0]), s_last[:, 0])
+    hy0 = np.minimum(np.minimum(first[:, 1], idx[:, 1]), s_first[:, 1])
+    hy1 = np.maximum(np.maximum(last[:, 1], idx[:, 1]), s_last[:, 1])
+    if part.intersample:  # obstacles too between the samples
+        box = np.stack([hx0, hx1, hy0, hy1], axis=1)
     else:
         box = np.stack([first[:, 0], last[:, 0], first[:, 1], last[:, 1]], axis=1)
     sp, succ, code = _enumerate(first, last, box, idx[:, :2], cell_k, ok, rb.obstacles, rb.local_of,

@@ -28,6 +28,7 @@ from symexp_cli.fileio import write_npz
 from symexp_cli.joint import JointController, load_joint
 from symexp_cli.joint_search import team_arrays
 from symexp_cli.maps import OccupancyMap, load_map
+from symexp_cli.models import robot_config_from_dict
 from symexp_cli.robot_moves import RobotController, prepare_robot
 from symexp_cli.synthesis import synthesize
 from symexp_cli.team import team_from_dict
@@ -142,6 +143,38 @@ def test_definition_3_10_needs_every_successor():
 
 
 # -------------------------------------------------------------------------------------- per-robot plans
+def test_move_hulls_cover_the_arc_between_samples():
+    """Between samples the unicycle drives an arc; turning through the heading 0 it dips below both its start
+    and its end point (by ``R (1 - cos a)``), so the hull of the cell and the successor box is not enough.
+    Checked against the model's exact motion, sampled densely along the step, from every corner of the cell
+    (no disturbance, so no reach box rounds a neighbour cell in)."""
+    import yaml
+
+    config = yaml.safe_load((ROBOTS / "r1_unicycle.yaml").read_text())
+    config["disturbance"] = [0.0, 0.0, 0.0]
+    robot = robot_config_from_dict(config)
+    occ_map = room(3.0, 2.0)
+    ctrl = RobotController.from_synthesis(synthesize(occ_map, robot, (2.3, 2.7, 0.8, 1.2)))
+    plan = prepare_robot("R1", ctrl, np.array([0.62, 0.97, -0.045]), occ_map)
+    grid, model, tau = ctrl.grid, robot.model, robot.sampling_time
+    fractions = np.linspace(0.0, 1.0, 201)
+    cell_of_move = np.repeat(np.arange(plan.size), np.diff(plan.mv_ptr))
+    worst, checked = -np.inf, 0
+    for m in np.nonzero(plan.m_kind != M.KIND_PARK)[0]:
+        idx = np.array(np.unravel_index(plan.cells[cell_of_move[m]], grid.shape))
+        lo = grid.lower + idx * grid.eta
+        if not lo[2] <= 0.0 < lo[2] + grid.eta[2]:  # the heading cell around 0, where the arc dips
+            continue
+        x0, x1, y0, y1 = plan.m_hull[m]
+        u = ctrl.inputs[plan.m_input[m]]
+        for corner in itertools.product(*[(a, a + e * (1 - 1e-9)) for a, e in zip(lo, grid.eta)]):
+            p = model.motion(np.array(corner), u, tau, np.zeros(3), fractions)
+            worst = max(worst, x0 - p[:, 0].min(), p[:, 0].max() - x1, y0 - p[:, 1].min(), p[:, 1].max() - y1)
+            checked += 1
+    assert checked > 100
+    assert worst <= 0.0, f"the arc leaves a move's hull by {worst * 1000:.2f} mm"
+
+
 def test_hold_sets_parking_universes_and_own_games(blocks):
     robots = {name: team_from_dict({"robots": [{"id": "X", "robot": str(ROBOTS / f"{name}.yaml"),
                                                 "start": [0, 0]}]}).entry("X").robot
