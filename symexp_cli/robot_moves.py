@@ -19,7 +19,7 @@ allowed moves, which are
   within one cell of where progress alone would take the robot, so it can yield at a crossing.
 
 Cells are flat indices in C order over ``grid.shape3`` (``(i * ny + j) * nk + k``; see ``grid``). The kernels
-read the abstraction as ``Transitions`` (one row per pruned stencil, a *slot*), the same existence rule as
+read the abstraction as ``transitions.Transitions`` (one row per pruned stencil, a *slot*), the same rule as
 ``synthesis``: successor box in the grid, checked box obstacle-free.
 """
 
@@ -27,16 +27,17 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
-from .abstraction import obstacle_mask, prune_stencils, successor_stencils, summed_area_table
+from .abstraction import obstacle_mask, successor_stencils
 from .errors import SymexpFailure
 from .grid import Grid
 from .reservations import _expand as expand_successors
 from .reservations import hull_offsets
+from .transitions import (Transitions, cell_ijk, pruned_transitions, successor_buffer, successors,
+                          transition_range)
 
 KIND_PROGRESS, KIND_WAIT, KIND_GOAL, KIND_PARK = 0, 1, 2, 3
 
@@ -125,111 +126,6 @@ class RobotPlan:
         return self.ctrl.robot
 
 
-class Transitions(NamedTuple):
-    """A robot's abstraction as the move kernels read it. A *slot* is one pruned (heading cell, input)
-    stencil; the slots of heading cell ``k`` are ``k_ptr[k]:k_ptr[k+1]``."""
-
-    k_ptr: np.ndarray
-    """int64 ``(nk + 1,)``: CSR of the slots per heading cell."""
-    succ: np.ndarray
-    """int64 ``(S, 6)``: successor offsets of each slot, ``Stencils.succ``."""
-    check: np.ndarray
-    """int64 ``(S, 4)``: position offsets that must be obstacle-free, ``Stencils.check``."""
-    input: np.ndarray
-    """int64 ``(S,)``: the input (row of the controller's ``inputs``) of each slot."""
-    sat: np.ndarray
-    """int64 ``(nx + 1, ny + 1)``: summed-area table of ``obstacles``."""
-    obstacles: np.ndarray
-    """bool ``(nx, ny)``: blocked position cells."""
-    ny: int
-    nk: int
-    periodic_k: bool
-
-
-@nb.njit(cache=True, inline="always")
-def _cell_ijk(c, ny, nk):
-    """Grid indices ``(i, j, k)`` of flat cell ``c``."""
-    return c // (nk * ny), (c // nk) % ny, c % nk
-
-
-@nb.njit(cache=True, inline="always")
-def _successor_count(tr, s):
-    """How many successor cells slot ``s`` has."""
-    span = min(tr.succ[s, 5] - tr.succ[s, 4] + 1, tr.nk)
-    return (tr.succ[s, 1] - tr.succ[s, 0] + 1) * (tr.succ[s, 3] - tr.succ[s, 2] + 1) * span
-
-
-@nb.njit(cache=True, inline="always")
-def _successors(tr, i, j, k, s, out):
-    """Write the flat successor cells of (cell ``(i, j, k)``, slot ``s``) to ``out``; returns their count."""
-    span = min(tr.succ[s, 5] - tr.succ[s, 4] + 1, tr.nk)
-    q = 0
-    for a in range(i + tr.succ[s, 0], i + tr.succ[s, 1] + 1):
-        for b in range(j + tr.succ[s, 2], j + tr.succ[s, 3] + 1):
-            for t in range(span):
-                kk = k + tr.succ[s, 4] + t
-                if tr.periodic_k:
-                    kk %= tr.nk
-                out[q] = (a * tr.ny + b) * tr.nk + kk
-                q += 1
-    return q
-
-
-@nb.njit(cache=True, inline="always")
-def _exists(tr, i, j, k, s):
-    """Does the transition (cell ``(i, j, k)``, slot ``s``) exist (successors in the grid, checked box
-    obstacle-free)?"""
-    nx, ny = tr.obstacles.shape
-    if tr.obstacles[i, j]:
-        return False
-    x0 = i + tr.check[s, 0]
-    x1 = i + tr.check[s, 1]
-    y0 = j + tr.check[s, 2]
-    y1 = j + tr.check[s, 3]
-    if x0 < 0 or y0 < 0 or x1 >= nx or y1 >= ny:
-        return False
-    if i + tr.succ[s, 0] < 0 or i + tr.succ[s, 1] >= nx or j + tr.succ[s, 2] < 0 or j + tr.succ[s, 3] >= ny:
-        return False
-    if not tr.periodic_k and (k + tr.succ[s, 4] < 0 or k + tr.succ[s, 5] >= tr.nk):
-        return False
-    return tr.sat[x1 + 1, y1 + 1] - tr.sat[x0, y1 + 1] - tr.sat[x1 + 1, y0] + tr.sat[x0, y0] == 0
-
-
-@nb.njit(cache=True, inline="always")
-def _transition(tr, i, j, k, s, values, lo_hi):
-    """The lead-in of every per-cell kernel: does (cell ``(i, j, k)``, slot ``s``) exist? If so, ``lo_hi`` is
-    the min and max of ``values`` (a flat grid array) over its successors and the result their count (else 0).
-    A kernel decodes its cell once (``_cell_ijk``) and calls this for each slot of its heading cell."""
-    if not _exists(tr, i, j, k, s):
-        return 0
-    span = min(tr.succ[s, 5] - tr.succ[s, 4] + 1, tr.nk)
-    lo = np.int64(2 ** 40)
-    hi = np.int64(-(2 ** 40))
-    for a in range(i + tr.succ[s, 0], i + tr.succ[s, 1] + 1):
-        for b in range(j + tr.succ[s, 2], j + tr.succ[s, 3] + 1):
-            for t in range(span):
-                kk = k + tr.succ[s, 4] + t
-                if tr.periodic_k:
-                    kk %= tr.nk
-                v = values[(a * tr.ny + b) * tr.nk + kk]
-                if v < lo:
-                    lo = v
-                if v > hi:
-                    hi = v
-    lo_hi[0] = lo
-    lo_hi[1] = hi
-    return _successor_count(tr, s)
-
-
-@nb.njit(cache=True)
-def _buffer(tr):
-    """Room for the successors of any slot."""
-    most = 1
-    for s in range(tr.succ.shape[0]):
-        most = max(most, _successor_count(tr, s))
-    return np.empty(most, dtype=np.int64)
-
-
 @nb.njit(cache=True)
 def _hold_set(tr, cand):
     """Greatest fixed point inside ``cand`` (flat bool): cells with a slot whose successors all stay inside."""
@@ -241,10 +137,10 @@ def _hold_set(tr, cand):
         for c in range(inside.shape[0]):
             if inside[c] == 0:
                 continue
-            i, j, k = _cell_ijk(c, tr.ny, tr.nk)
+            i, j, k = cell_ijk(c, tr.ny, tr.nk)
             keep = False
             for s in range(tr.k_ptr[k], tr.k_ptr[k + 1]):
-                if _transition(tr, i, j, k, s, inside, lo_hi) > 0 and lo_hi[0] == 1:
+                if transition_range(tr, i, j, k, s, inside, lo_hi) > 0 and lo_hi[0] == 1:
                     keep = True
                     break
             if not keep:
@@ -275,9 +171,9 @@ def _inner_potential(tr, target, hold):
         for c in range(n):
             if not target[c] or w[c] >= 0:
                 continue
-            i, j, k = _cell_ijk(c, tr.ny, tr.nk)
+            i, j, k = cell_ijk(c, tr.ny, tr.nk)
             for s in range(tr.k_ptr[k], tr.k_ptr[k + 1]):
-                if _transition(tr, i, j, k, s, rank, lo_hi) > 0 and lo_hi[1] < level:
+                if transition_range(tr, i, j, k, s, rank, lo_hi) > 0 and lo_hi[1] < level:
                     newly[count] = c
                     count += 1
                     break
@@ -296,7 +192,7 @@ def _universe(tr, start, phi, goal_moves, wait_within):
     Returns a flat bool mask."""
     seen = np.zeros(phi.shape[0], dtype=np.bool_)
     stack = np.empty(phi.shape[0], dtype=np.int64)
-    buf = _buffer(tr)
+    buf = successor_buffer(tr)
     lo_hi = np.zeros(2, dtype=np.int64)
     top = 0
     seen[start] = True
@@ -305,23 +201,23 @@ def _universe(tr, start, phi, goal_moves, wait_within):
     while top > 0:
         top -= 1
         c = stack[top]
-        i, j, k = _cell_ijk(c, tr.ny, tr.nk)
+        i, j, k = cell_ijk(c, tr.ny, tr.nk)
         p = phi[c]
         for s in range(tr.k_ptr[k], tr.k_ptr[k + 1]):
-            count = _transition(tr, i, j, k, s, phi, lo_hi)
+            count = transition_range(tr, i, j, k, s, phi, lo_hi)
             if count == 0 or lo_hi[0] < 0:
                 continue
             if not (lo_hi[1] < p or (goal_moves and p == 0 and lo_hi[1] == 0)):
                 if p == 0 or lo_hi[1] > p:
                     continue
-                _successors(tr, i, j, k, s, buf)
+                successors(tr, i, j, k, s, buf)
                 inside = True
                 for q in range(count):
                     if not wait_within[buf[q]]:
                         inside = False
                 if not inside:
                     continue
-            _successors(tr, i, j, k, s, buf)
+            successors(tr, i, j, k, s, buf)
             for q in range(count):
                 cc = buf[q]
                 if not seen[cc]:
@@ -347,7 +243,7 @@ def _collect_moves(tr, cells, local_of, phi, wait, park_input):
     nm = 0
     for l in range(n):
         c = cells[l]
-        i, j, k = _cell_ijk(c, tr.ny, tr.nk)
+        i, j, k = cell_ijk(c, tr.ny, tr.nk)
         p = phi[c]
         for s in range(tr.k_ptr[k], tr.k_ptr[k + 1] + 1):
             if s == tr.k_ptr[k + 1]:  # after the slots: the park move, in the goal set of a parker
@@ -355,7 +251,7 @@ def _collect_moves(tr, cells, local_of, phi, wait, park_input):
                     continue
                 kind, slot, smax, count = KIND_PARK, -1, 0, 1
             else:
-                count = _transition(tr, i, j, k, s, phi, lo_hi)
+                count = transition_range(tr, i, j, k, s, phi, lo_hi)
                 if count == 0 or lo_hi[0] < 0:
                     continue
                 kind = -1
@@ -366,7 +262,7 @@ def _collect_moves(tr, cells, local_of, phi, wait, park_input):
                     if park_input < 0 and lo_hi[1] == 0:
                         kind = KIND_GOAL
                 elif wait and lo_hi[1] <= p:
-                    _transition(tr, i, j, k, s, local_of, local_hi)
+                    transition_range(tr, i, j, k, s, local_of, local_hi)
                     if local_hi[0] >= 0:
                         kind = KIND_WAIT
                 if kind < 0:
@@ -493,21 +389,13 @@ def _transitions(ctrl: RobotController, occ_map):
 
     ``occ_map`` gives the obstacles; without it, a position cell counts as free only if some cell above it is
     in the controller's winning domain (which synthesis made obstacle-free)."""
-    robot, grid = ctrl.robot, ctrl.grid
-    nx, ny, nk = grid.shape3
+    nx, ny, nk = ctrl.grid.shape3
     if occ_map is not None:
-        obstacles = obstacle_mask(occ_map, grid, robot.radius)
+        obstacles = obstacle_mask(occ_map, ctrl.grid, ctrl.robot.radius)
     else:
         obstacles = ~(np.asarray(ctrl.value).reshape(nx, ny, nk) >= 0).any(axis=2)
-    inputs = np.asarray(ctrl.inputs, dtype=float)
-    stencils = successor_stencils(robot, grid, inputs, intersample=ctrl.intersample, method=ctrl.method)
-    ptr, kept = prune_stencils(stencils, nk)
-    slot_k = np.repeat(np.arange(nk), np.diff(ptr))
-    tr = Transitions(k_ptr=ptr, succ=stencils.succ[slot_k, kept].astype(np.int64),
-                     check=stencils.check[slot_k, kept].astype(np.int64), input=kept.astype(np.int64),
-                     sat=summed_area_table(obstacles), obstacles=obstacles, ny=int(ny), nk=int(nk),
-                     periodic_k=bool(grid.ndim > 2 and grid.periodic[2]))
-    return tr, stencils
+    return pruned_transitions(ctrl.robot, ctrl.grid, np.asarray(ctrl.inputs, dtype=float), obstacles,
+                              ctrl.intersample, ctrl.method)
 
 
 def _sweep_offsets(ctrl: RobotController, stencils) -> np.ndarray:

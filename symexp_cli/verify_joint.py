@@ -2,7 +2,8 @@
 
 Shares no code with ``composition`` or ``models``: it reads the file through the numpy-only loader ``joint``
 (whose lookup rule is what a robot executes) and recomputes everything else with the verifier's own reach and
-sweep boxes (``verify_reach``), the grid cell rule and the map (``verify.obstacle_cells_direct``). A joint controller passes iff
+sweep boxes (``verify_reach``), the grid cell rule and the map (``verify.obstacle_cells_direct``; the moves
+in ``verify_moves``). A joint controller passes iff
 
 * the map digest matches; with a team file, every robot's configuration matches the team's, the file's
   ``d_ij`` (what the loader splits components with, so what runs) is at least the team's for every pair, and
@@ -43,11 +44,9 @@ import numba as nb
 import numpy as np
 
 from .coupling import component_labels
-from .grid import Grid
 from .joint import FORMAT, JointController
-from .models import robot_config_from_dict
-from . import verify_reach
-from .verify import Verdict, obstacle_cells_direct, sweep_cells
+from .verify import Verdict
+from .verify_moves import PAIR_REASONS, RobotMoves, pair_successors
 
 
 _component_labels = nb.njit(cache=True)(component_labels)
@@ -57,141 +56,6 @@ def _same_robot(a: dict, b: dict) -> bool:
     strip = ("eta", "reach")
     return (json.dumps({k: v for k, v in a.items() if k not in strip}, sort_keys=True)
             == json.dumps({k: v for k, v in b.items() if k not in strip}, sort_keys=True))
-
-
-class _Robot:
-    """The verifier's view of one robot: grid, obstacles, universe cells and the moves used on them."""
-
-    def __init__(self, part, occ_map):
-        self.part = part
-        self.robot = robot_config_from_dict(part.model)
-        self.grid = Grid(lower=part.lower, eta=part.eta, shape=part.shape, periodic=part.periodic)
-        self.nx, self.ny, self.nk = self.grid.shape3
-        self.periodic_k = bool(self.grid.ndim > 2 and self.grid.periodic[2])
-        self.obstacles = obstacle_cells_direct(occ_map, self.grid, self.robot.radius)
-        flat = part.cells
-        self.k = flat % self.nk
-        self.j = (flat // self.nk) % self.ny
-        self.i = flat // (self.nk * self.ny)
-        self.local_of = np.full(self.nx * self.ny * self.nk, -1, dtype=np.int64)
-        self.local_of[flat] = np.arange(len(flat))
-        self.center = np.stack([self.grid.lower[0] + (self.i + 0.5) * self.grid.eta[0],
-                                self.grid.lower[1] + (self.j + 0.5) * self.grid.eta[1]], axis=1)
-
-
-def _pair_successors(rb: _Robot, loc: np.ndarray, inp: np.ndarray):
-    """Recompute every (cell, input) pair's successors from the model: returns ``(ok, reason, sp, succ,
-    hull)``; ``succ`` local cells in CSR ``sp``; ``hull`` the closed world box (x0, x1, y0, y1) of every
-    position between the samples."""
-    part, grid = rb.part, rb.grid
-    n = len(loc)
-    ok = np.ones(n, dtype=bool)
-    reason = np.zeros(n, dtype=np.int64)
-    idx = np.stack([rb.i[loc], rb.j[loc]] + ([rb.k[loc]] if grid.ndim > 2 else []), axis=1)
-    park = (part.goal_kind == "park") & part.goal[loc] & (inp == part.park_input)
-    u = part.inputs[np.maximum(inp, 0)]
-    bounds = np.ones(n, dtype=bool)
-    for q, axis in enumerate(rb.robot.input_axes):
-        bounds &= (u[:, q] >= axis.min() - 1e-9) & (u[:, q] <= axis.max() + 1e-9)
-    bad = (inp < 0) | (inp >= len(part.inputs)) | ~bounds
-    ok &= ~bad
-    reason[bad] = 1
-    lo, hi = grid.cell_box(idx)
-    name, tau, w = rb.robot.model.name, rb.robot.sampling_time, rb.robot.disturbance
-    rlo, rhi = verify_reach.reach_box(name, lo, hi, u, tau, w)
-    s_first, s_last = sweep_cells(name, grid, idx, lo, hi, u, tau, w)
-    first = np.floor((rlo - grid.lower) / grid.eta).astype(np.int64)
-    last = np.maximum(np.ceil((rhi - grid.lower) / grid.eta).astype(np.int64) - 1, first)
-    if park.any():
-        zero = np.all(np.abs(part.inputs[part.park_input]) < 1e-12)
-        centre = rb.grid.cell_center(idx[park])
-        # the nominal end point of the zero input, without disturbance: all three models' flows are constant
-        # under it, so "stays put" at the sample means at every time of the step
-        still_lo, still_hi = verify_reach.reach_box(name, centre, centre, np.zeros((len(centre), 2)), tau, 0.0)
-        moved = np.maximum(np.abs(still_lo - centre), np.abs(still_hi - centre))[:, :2] - verify_reach.ROUND_OUT
-        if not zero or np.abs(moved).max(initial=0.0) > 1e-12:
-            ok[park] = False
-            reason[park] = 6
-        first[park] = idx[park]
-        last[park] = idx[park]
-        s_first[park] = idx[park, :2]
-        s_last[park] = idx[park, :2]
-    if grid.ndim == 2:
-        first = np.concatenate([first, np.zeros((n, 1), np.int64)], axis=1)
-        last = np.concatenate([last, np.zeros((n, 1), np.int64)], axis=1)
-        cell_k = np.zeros(n, np.int64)
-    else:
-        cell_k = idx[:, 2]
-    outside = (first[:, 0] < 0) | (last[:, 0] >= rb.nx) | (first[:, 1] < 0) | (last[:, 1] >= rb.ny)
-    if not rb.periodic_k:
-        outside |= (first[:, 2] < 0) | (last[:, 2] >= rb.nk)
-    reason[ok & outside] = 2
-    ok &= ~outside
-    # every position between the samples: the cell, the successor box and the sweep box (the arc's bulge)
-    hx0 = np.minimum(np.minimum(first[:, 0], idx[:, 0]), s_first[:, 0])
-    hx1 = np.maximum(np.maximum(last[:, 0], idx[:, 0]), s_last[:, 0])
-    hy0 = np.minimum(np.minimum(first[:, 1], idx[:, 1]), s_first[:, 1])
-    hy1 = np.maximum(np.maximum(last[:, 1], idx[:, 1]), s_last[:, 1])
-    if part.intersample:  # obstacles too between the samples
-        box = np.stack([hx0, hx1, hy0, hy1], axis=1)
-    else:
-        box = np.stack([first[:, 0], last[:, 0], first[:, 1], last[:, 1]], axis=1)
-    sp, succ, code = _enumerate(first, last, box, idx[:, :2], cell_k, ok, rb.obstacles, rb.local_of,
-                                rb.nx, rb.ny, rb.nk, rb.periodic_k)
-    bad = (code > 0) & ok
-    reason[bad] = code[bad]
-    ok &= code == 0
-    eta = grid.eta
-    hull = np.stack([grid.lower[0] + hx0 * eta[0], grid.lower[0] + (hx1 + 1) * eta[0],
-                     grid.lower[1] + hy0 * eta[1], grid.lower[1] + (hy1 + 1) * eta[1]], axis=1)
-    return ok, reason, sp, succ, hull
-
-
-@nb.njit(cache=True)
-def _enumerate(first, last, box, cell, cell_k, ok, obstacles, local_of, nx, ny, nk, periodic_k):
-    """Successor local cells of each pair (CSR) and a code: 3 obstacle, 4 successor outside the universe."""
-    n = first.shape[0]
-    sp = np.zeros(n + 1, dtype=np.int64)
-    code = np.zeros(n, dtype=np.int64)
-    for p in range(n):
-        count = 0
-        if ok[p]:
-            span = last[p, 2] - first[p, 2] + 1
-            if span > nk:
-                span = nk
-            count = (last[p, 0] - first[p, 0] + 1) * (last[p, 1] - first[p, 1] + 1) * span
-        sp[p + 1] = sp[p] + count
-    succ = np.full(sp[n], -1, dtype=np.int64)
-    for p in range(n):
-        if not ok[p]:
-            continue
-        if obstacles[cell[p, 0], cell[p, 1]]:
-            code[p] = 3
-            continue
-        blocked = False
-        for a in range(box[p, 0], box[p, 1] + 1):
-            for b in range(box[p, 2], box[p, 3] + 1):
-                if a < 0 or b < 0 or a >= nx or b >= ny or obstacles[a, b]:
-                    blocked = True
-        if blocked:
-            code[p] = 3
-            continue
-        span = last[p, 2] - first[p, 2] + 1
-        if span > nk:
-            span = nk
-        t = sp[p]
-        for a in range(first[p, 0], last[p, 0] + 1):
-            for b in range(first[p, 1], last[p, 1] + 1):
-                for s in range(span):
-                    kk = first[p, 2] + s
-                    if periodic_k:
-                        kk %= nk
-                    loc = local_of[(a * ny + b) * nk + kk]
-                    if loc < 0:
-                        code[p] = 4
-                    succ[t] = loc
-                    t += 1
-    return sp, succ, code
 
 
 def _unpack(jc: JointController, q: int) -> np.ndarray:
@@ -423,11 +287,6 @@ def _check_rows(lk, rows_loc, rows_pair, rows_value, centers, pair_sp, pair_succ
     return -1, 0
 
 
-_PAIR_REASONS = {1: "the input is not one of the robot's inputs or outside its bounds",
-                 2: "its successor box leaves the grid",
-                 3: "the cell, its successor box or their hull meets an obstacle",
-                 4: "a successor cell is outside the robot's universe (no table there)",
-                 6: "a park input must be the zero input of a model that stays put under it"}
 _ROW_REASONS = {1: "a joint state outside the target has a value below 1",
                 2: "a robot's stored input is not admissible there",
                 3: "two robots are already closer than d_ij + (eta_i + eta_j)/2 (Lemma 3.8, corrected)",
@@ -452,7 +311,7 @@ def verify_joint(jc: JointController, occ_map, team=None, check_digest: bool = T
         return Verdict(False, 0, f"not a joint controller (format {jc.format!r})")
     try:
         d, gamma = _team_parameters(jc, occ_map, team, check_digest)
-        robots = [_Robot(part, occ_map) for part in jc.robots]
+        robots = [RobotMoves(part, occ_map) for part in jc.robots]
         pairs = _used_pairs(jc, robots)
         _check_own_tables(jc, robots, pairs)
         _check_moves(jc, robots, pairs)
@@ -497,7 +356,7 @@ def _team_parameters(jc: JointController, occ_map, team, check_digest: bool):
 
 def _used_pairs(jc: JointController, robots) -> list:
     """Per robot, every (cell, input) pair any table uses, recomputed: ``(pairs, ok, reason, sp, succ, hull)``
-    with ``pairs`` sorted ``(m, 2)`` (local cell, input), the rest from ``_pair_successors``."""
+    with ``pairs`` sorted ``(m, 2)`` (local cell, input), the rest from ``verify_moves.pair_successors``."""
     used = [[] for _ in robots]
     for q, rb in enumerate(robots):
         part = rb.part
@@ -516,7 +375,7 @@ def _used_pairs(jc: JointController, robots) -> list:
     pairs = []
     for q, rb in enumerate(robots):
         allp = np.unique(np.concatenate(used[q]), axis=0)
-        pairs.append((allp,) + _pair_successors(rb, allp[:, 0], allp[:, 1]))
+        pairs.append((allp,) + pair_successors(rb, allp[:, 0], allp[:, 1]))
     return pairs
 
 
@@ -541,7 +400,7 @@ def _check_own_tables(jc: JointController, robots, pairs) -> None:
         if np.any(~ok[pid]):
             bad = int(np.argmax(~ok[pid]))
             raise _Failure(f"robot {jc.ids[q]}, cell {int(part.cells[dom[bad]])} (own table): "
-                           f"{_PAIR_REASONS.get(int(reason[pid[bad]]), 'inadmissible')}")
+                           f"{PAIR_REASONS.get(int(reason[pid[bad]]), 'inadmissible')}")
         zero = dom[part.value[dom] == 0]
         lo = np.stack([rb.center[zero, 0] - part.eta[0] / 2, rb.center[zero, 1] - part.eta[1] / 2], axis=1)
         hi = lo + part.eta[:2]
@@ -569,7 +428,7 @@ def _check_moves(jc: JointController, robots, pairs) -> None:
         if not ok.all():
             bad = int(np.argmax(~ok))
             raise _Failure(f"robot {jc.ids[q]}, cell {int(robots[q].part.cells[allp[bad, 0]])}, input "
-                           f"{int(allp[bad, 1])}: {_PAIR_REASONS.get(int(reason[bad]), 'inadmissible')}")
+                           f"{int(allp[bad, 1])}: {PAIR_REASONS.get(int(reason[bad]), 'inadmissible')}")
 
 
 def _check_future_masks(jc: JointController, robots, pairs) -> list:
