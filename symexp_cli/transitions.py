@@ -91,7 +91,9 @@ def transition_exists(tr, i, j, k, s):
 def transition_range(tr, i, j, k, s, values, lo_hi):
     """The lead-in of every per-cell kernel: does (cell ``(i, j, k)``, slot ``s``) exist? If so, ``lo_hi`` is
     the min and max of ``values`` (a flat grid array) over its successors and the result their count (else 0).
-    A kernel decodes its cell once (``cell_ijk``) and calls this for each slot of its heading cell."""
+    A kernel decodes its cell once (``cell_ijk``) and calls this for each slot of its heading cell. (The
+    successor loop is ``successors``' own, without its buffer: this is the hottest loop of ``robot_moves``,
+    about 15% faster so.)"""
     if not transition_exists(tr, i, j, k, s):
         return 0
     span = min(tr.succ[s, 5] - tr.succ[s, 4] + 1, tr.nk)
