@@ -5,8 +5,15 @@ Lemma 3.8 and Definition 3.10; DESIGN section 3, "Composition and distance, corr
 centre ``c_i`` (half-width ``eta_i / 2``) and ``p_j`` in a cell of centre ``c_j``,
 ``|| (p_i - p_j) - (c_i - c_j) || <= (eta_i + eta_j) / 2``: dist is 2-Lipschitz in the stacked state, not
 1-Lipschitz, so the sound symbolic distance is ``dist_hat = dist(c_ij) - (eta_i + eta_j) / 2``
-(``sound_margin``), not the paper's ``dist(c_ij) - max(eta_i, eta_j) / 2`` (``paper_margin``). Definition 3.10
-must hold for *every* successor, since the disturbance picks the one reached (``safety_condition``).
+(``sound_margin``), not the paper's ``dist(c_ij) - max(eta_i, eta_j) / 2`` (``paper_margin``). Counterexample
+to Lemma 3.8 as printed: eta 0.1 for both robots, d = 0.3, centres 0.35 apart: ``0.35 - 0.3 - 0.05 = 0`` meets
+the paper's condition, but the points ``c_i + 0.05`` and ``c_j - 0.05`` of the two cells are 0.25 < d apart.
+
+Definition 3.10 keeps an input if the *max* over successors of the change of dist is at least
+``-gamma * dist_hat``; the proof of Lemma 3.11 uses the inequality for the successor actually reached, which
+the disturbance chooses. So it must hold for *every* successor: ``min_{x' in F(x, u)} dist_hat(x') >=
+(1 - gamma) * dist_hat(x)`` (``safety_condition``), which with ``gamma in (0, 1]`` and ``dist_hat(x) >= 0``
+gives ``dist_hat(x') >= 0`` for every successor, hence ``dist >= 0`` for every concrete state in it.
 
 Positions are metres, boxes ``(x0, x1, y0, y1)`` closed. The ``njit`` functions here are what the joint search
 kernels call, so the documented condition is the one that runs.
