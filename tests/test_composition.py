@@ -18,15 +18,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from symexp_cli import composition as C
-from symexp_cli.composition import (RobotController, box_distance, compose, compose_plans, dist, dist_hat,
-                                    match_controllers, paper_margin, prepare_robot, safety_condition,
-                                    sound_margin)
+from symexp_cli import future_masks as F
+from symexp_cli import robot_moves as M
+from symexp_cli.composition import compose, compose_plans, match_controllers
 from symexp_cli.controller import controller_arrays
+from symexp_cli.distance import EPS, box_distance, dist, dist_hat, paper_margin, safety_condition, sound_margin
 from symexp_cli.errors import InputError, SymexpFailure
 from symexp_cli.fileio import write_npz
 from symexp_cli.joint import JointController, load_joint
+from symexp_cli.joint_search import team_arrays
 from symexp_cli.maps import OccupancyMap, load_map
+from symexp_cli.models import robot_config_from_dict
+from symexp_cli.robot_moves import RobotController, prepare_robot
 from symexp_cli.synthesis import synthesize
 from symexp_cli.team import team_from_dict
 from symexp_cli.verify_joint import verify_joint
@@ -140,6 +143,38 @@ def test_definition_3_10_needs_every_successor():
 
 
 # -------------------------------------------------------------------------------------- per-robot plans
+def test_move_hulls_cover_the_arc_between_samples():
+    """Between samples the unicycle drives an arc; turning through the heading 0 it dips below both its start
+    and its end point (by ``R (1 - cos a)``), so the hull of the cell and the successor box is not enough.
+    Checked against the model's exact motion, sampled densely along the step, from every corner of the cell
+    (no disturbance, so no reach box rounds a neighbour cell in)."""
+    import yaml
+
+    config = yaml.safe_load((ROBOTS / "r1_unicycle.yaml").read_text())
+    config["disturbance"] = [0.0, 0.0, 0.0]
+    robot = robot_config_from_dict(config)
+    occ_map = room(3.0, 2.0)
+    ctrl = RobotController.from_synthesis(synthesize(occ_map, robot, (2.3, 2.7, 0.8, 1.2)))
+    plan = prepare_robot("R1", ctrl, np.array([0.62, 0.97, -0.045]), occ_map)
+    grid, model, tau = ctrl.grid, robot.model, robot.sampling_time
+    fractions = np.linspace(0.0, 1.0, 201)
+    cell_of_move = np.repeat(np.arange(plan.size), np.diff(plan.mv_ptr))
+    worst, checked = -np.inf, 0
+    for m in np.nonzero(plan.m_kind != M.KIND_PARK)[0]:
+        idx = np.array(np.unravel_index(plan.cells[cell_of_move[m]], grid.shape))
+        lo = grid.lower + idx * grid.eta
+        if not lo[2] <= 0.0 < lo[2] + grid.eta[2]:  # the heading cell around 0, where the arc dips
+            continue
+        x0, x1, y0, y1 = plan.m_hull[m]
+        u = ctrl.inputs[plan.m_input[m]]
+        for corner in itertools.product(*[(a, a + e * (1 - 1e-9)) for a, e in zip(lo, grid.eta)]):
+            p = model.motion(np.array(corner), u, tau, np.zeros(3), fractions)
+            worst = max(worst, x0 - p[:, 0].min(), p[:, 0].max() - x1, y0 - p[:, 1].min(), p[:, 1].max() - y1)
+            checked += 1
+    assert checked > 100
+    assert worst <= 0.0, f"the arc leaves a move's hull by {worst * 1000:.2f} mm"
+
+
 def test_hold_sets_parking_universes_and_own_games(blocks):
     robots = {name: team_from_dict({"robots": [{"id": "X", "robot": str(ROBOTS / f"{name}.yaml"),
                                                 "start": [0, 0]}]}).entry("X").robot
@@ -159,9 +194,9 @@ def test_hold_sets_parking_universes_and_own_games(blocks):
         assert p.m_succ.min() >= 0 and p.m_succ.max() < p.size
         # progress moves decrease the potential, waits do not increase it, goal moves stay in the goal
         worst = np.maximum.reduceat(p.phi[p.m_succ], p.m_sp[:-1])
-        assert np.all(worst[p.m_kind == C.KIND_PROGRESS] < p.phi[cells[p.m_kind == C.KIND_PROGRESS]])
-        assert np.all(worst[p.m_kind == C.KIND_WAIT] <= p.phi[cells[p.m_kind == C.KIND_WAIT]])
-        assert np.all(worst[p.m_kind >= C.KIND_GOAL] == 0)
+        assert np.all(worst[p.m_kind == M.KIND_PROGRESS] < p.phi[cells[p.m_kind == M.KIND_PROGRESS]])
+        assert np.all(worst[p.m_kind == M.KIND_WAIT] <= p.phi[cells[p.m_kind == M.KIND_WAIT]])
+        assert np.all(worst[p.m_kind >= M.KIND_GOAL] == 0)
         # the own game is a ranking function on the universe
         for l in np.nonzero(p.single_value > 0)[0][:500]:
             m = p.single_move[l]
@@ -196,12 +231,12 @@ def _reference_value(plans, arrays, gamma):
         h_next = min(dist_hat(x, y, d, pa.grid.eta, pb.grid.eta) for x in ca for y in cb)
         ha, hb = pa.m_hull[ma], pb.m_hull[mb]
         hull = box_distance(ha[[0, 2]], ha[[1, 3]], hb[[0, 2]], hb[[1, 3]])
-        return safety_condition(h_now, h_next, gamma) and hull >= d + C.EPS
+        return safety_condition(h_now, h_next, gamma) and hull >= d + EPS
 
     @functools.lru_cache(maxsize=None)
     def value(state):
         present = [r for r in range(n) if state[r] >= 0]
-        comps = C.coupling_components([plans[r] for r in present], [state[r] for r in present],
+        comps = F.coupling_components([plans[r] for r in present], [state[r] for r in present],
                                       [[dilated[a][b] for b in present] for a in present],
                                       [masks[r] for r in present])
         if len(comps) > 1:
@@ -217,7 +252,7 @@ def _reference_value(plans, arrays, gamma):
         best = -1
         moves = [range(plans[r].mv_ptr[state[r]], plans[r].mv_ptr[state[r] + 1]) for r in present]
         for combo in itertools.product(*moves):
-            if not any(plans[r].m_kind[m] == C.KIND_PROGRESS for r, m in zip(present, combo)):
+            if not any(plans[r].m_kind[m] == M.KIND_PROGRESS for r, m in zip(present, combo)):
                 continue
             if not all(pair_ok(a, state[a], ma, b, state[b], mb)
                        for (a, ma), (b, mb) in itertools.combinations(zip(present, combo), 2)):
@@ -250,10 +285,10 @@ def test_joint_search_agrees_with_a_plain_fixed_point(max_progress, winnable):
     plans = [prepare_robot(rid, ctrls[rid], np.array(start), occ_map, max_progress=max_progress, max_wait=1)
              for rid, _, _, start in cases]
     d = np.array([[0.0, team.d_ij("R2", "R3")], [team.d_ij("R3", "R2"), 0.0]])
-    blocks = C.block_grid_for(plans)
+    blocks = F.block_grid_for(plans)
     for p in plans:
-        p.masks = C.future_masks(p, blocks)
-    reference = _reference_value(plans, C.team_arrays(plans, d, blocks), team.gamma)
+        p.masks = F.future_masks(p, blocks)
+    reference = _reference_value(plans, team_arrays(plans, d, blocks), team.gamma)
     assert (reference >= 0) == winnable
     for strategy in ("priority", "concurrent"):
         if winnable:
@@ -384,7 +419,7 @@ def test_the_loader_splits_groups_as_the_composition_does(triple):
                 m = tab.moves[row, q]
                 loc[q] = rng.choice(p.m_succ[p.m_sp[m]:p.m_sp[m + 1]])
             label = np.empty(len(loc), np.int64)
-            count = C._components(loc.astype(np.int64), arrays.off, arrays.dil, arrays.dil_off, arrays.masks, label)
+            count = F._components(loc.astype(np.int64), arrays.off, arrays.dil, arrays.dil_off, arrays.masks, label)
             ours = sorted(tuple(int(q) for q in np.nonzero(label == c)[0]) for c in range(count))
             assert jc.components(tab.robots, loc) == ours
 
