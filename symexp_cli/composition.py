@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import resource
 import time
 from dataclasses import dataclass, field
 
@@ -36,11 +35,8 @@ from .errors import InputError, SymexpFailure
 from .future_masks import BlockGrid, block_grid_for, future_masks
 from .joint_game import decoupled_groups, solve_groups
 from .joint_search import TeamArrays, team_arrays
+from .results import peak_rss_mb
 from .robot_moves import RobotController, prepare_robot
-
-
-def _peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 @dataclass
@@ -118,7 +114,7 @@ def compose_plans(plans, d, gamma: float, intersample: bool = True, max_states: 
     stats.update({"robots": {p.id: p.stats for p in plans}, "decoupling": [[plans[r].id for r in g] for g in groups],
                   "start_value": int(max(values)), "block_shape": list(blocks.shape),
                   "block_size": [float(s) for s in blocks.size], "masks_s": round(t1 - t0, 4),
-                  "joint_s": round(t2 - t1, 4), "peak_rss_mb": round(_peak_rss_mb(), 1)})
+                  "joint_s": round(t2 - t1, 4), "peak_rss_mb": round(peak_rss_mb(), 1)})
     return Composition(plans=plans, groups=groups, tables=tables, d=np.asarray(d, float), gamma=float(gamma),
                        intersample=bool(intersample), wait=bool(wait), blocks=blocks, arrays=arrays,
                        map_digest=map_digest, stats=stats)
@@ -325,7 +321,7 @@ def compose(controllers: dict, team, poses: dict, occ_map=None, targets: dict | 
             attempts.append({"ranks": ranks, "moves": level, "result": "ok"})
             comp.stats.update({"ranks": ranks, "moves": level, "attempts": attempts, "gamma": float(team.gamma),
                                "compose_s": round(time.perf_counter() - t0, 4),
-                               "peak_rss_mb": round(_peak_rss_mb(), 1)})
+                               "peak_rss_mb": round(peak_rss_mb(), 1)})
             return comp
     tried = len({json.dumps(a["ranks"], sort_keys=True) for a in attempts})
     reasons = "; ".join(f"{a['ranks']} {'with' if a['moves']['wait'] else 'without'} waiting: {a['result']}"

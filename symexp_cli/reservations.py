@@ -159,7 +159,7 @@ def row_hulls(grid: Grid, cells: np.ndarray, actions: np.ndarray, hoff: np.ndarr
 
 
 @nb.njit(cache=True)
-def _expand(cells, actions, succ, shape3, periodic_k):
+def expand_successors(cells, actions, succ, shape3, periodic_k):
     """Successor cells of every row: CSR ``(ptr, out)``; a parked row's only successor is its own cell."""
     nx, ny, nk = shape3
     n = cells.shape[0]
@@ -217,7 +217,7 @@ def _forward(grid: Grid, stencils: Stencils, start_cell: int, policy, max_steps:
         acts.append(actions.astype(np.int32))
         if np.all(values == 0):
             break
-        ptr, out = _expand(cur, actions.astype(np.int64), stencils.succ.astype(np.int64), grid.shape3, periodic_k)
+        ptr, out = expand_successors(cur, actions.astype(np.int64), stencils.succ.astype(np.int64), grid.shape3, periodic_k)
         if np.any(out < 0):
             raise ValueError("a successor leaves the grid")
         cur = np.unique(out)
@@ -512,13 +512,13 @@ def funnel(setup: GameSetup, vinf, best, start_cell: int) -> np.ndarray:
     ptr0, inp0, _, _ = setup.first_slots
     h0 = start_cell % nk
     for s in range(ptr0[h0], ptr0[h0 + 1]):
-        _, out = _expand(np.array([start_cell]), np.array([inp0[s]]), succ_full, grid.shape3, periodic_k)
+        _, out = expand_successors(np.array([start_cell]), np.array([inp0[s]]), succ_full, grid.shape3, periodic_k)
         seeds.extend(int(o) for o in out if o >= 0)
     seen = set(seeds)
     frontier = np.unique(np.array(seeds, dtype=np.int64))
     while len(frontier):
         acts = np.where(vinf[frontier] > 0, best[frontier], PARK).astype(np.int64)
-        _, out = _expand(frontier, acts, succ_full, grid.shape3, periodic_k)
+        _, out = expand_successors(frontier, acts, succ_full, grid.shape3, periodic_k)
         new = [int(o) for o in np.unique(out) if o >= 0 and int(o) not in seen]
         seen.update(new)
         frontier = np.array(new, dtype=np.int64)
@@ -695,6 +695,6 @@ def compact_policy(setup: GameSetup, static, starts, obstacles_sat, max_steps: i
                                periodic_k)
         best[cur] = choice
         done[cur] = True
-        _, out = _expand(cur, choice.astype(np.int64), succ_full, grid.shape3, periodic_k)
+        _, out = expand_successors(cur, choice.astype(np.int64), succ_full, grid.shape3, periodic_k)
         cur = np.unique(out[out >= 0])
     return best

@@ -34,7 +34,7 @@ import numpy as np
 from .abstraction import obstacle_mask, successor_stencils
 from .errors import SymexpFailure
 from .grid import Grid
-from .reservations import _expand as expand_successors
+from .reservations import expand_successors
 from .reservations import hull_offsets
 from .transitions import (Transitions, cell_ijk, pruned_transitions, successor_buffer, successors,
                           transition_range)

@@ -65,10 +65,6 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
           --poses poses.json --map map.npz -o joint.npz --json
       $ symexp verify joint.npz --map map.npz --team configs/teams/paper3.yaml
     """
-    from .. import target_file
-    from ..compose_stage import composition_summary
-    from ..composition import compose as compose_team
-    from ..composition import match_controllers
     from ..config import check_number
     from ..errors import InputError
     from ..fileio import write_npz
@@ -91,6 +87,11 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
         _compose_reservations(controllers, team, poses, map_path, reserved_path, order, max_wall, first_speed, output,
                               as_json)
         return
+    from .. import target_file
+    from ..compose_stage import composition_summary
+    from ..composition import compose as compose_team
+    from ..composition import match_controllers
+
     occ_map = load_map(map_path) if map_path else None
     targets = target_file.read(targets_path) if targets_path else None
     if targets is not None and occ_map is not None:
