@@ -217,7 +217,8 @@ def _forward(grid: Grid, stencils: Stencils, start_cell: int, policy, max_steps:
         acts.append(actions.astype(np.int32))
         if np.all(values == 0):
             break
-        ptr, out = expand_successors(cur, actions.astype(np.int64), stencils.succ.astype(np.int64), grid.shape3, periodic_k)
+        ptr, out = expand_successors(cur, actions.astype(np.int64), stencils.succ.astype(np.int64), grid.shape3,
+                                     periodic_k)
         if np.any(out < 0):
             raise ValueError("a successor leaves the grid")
         cur = np.unique(out)
