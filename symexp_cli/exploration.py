@@ -133,13 +133,17 @@ class ReservationPlanner:
         chosen = self.chosen.get(rid)
         if not chosen or chosen.get("F") is None:
             return
-        (x0, y0), (x1, y1) = chosen["F"]
+        self._exhaust(chosen["F"], merged_map)
+        chosen["F"] = None
+
+    def _exhaust(self, box, merged_map) -> None:
+        """Mark the unknown cells of the world box ``[[x0, y0], [x1, y1]]`` exhausted."""
+        (x0, y0), (x1, y1) = box
         res, (ox, oy) = merged_map.resolution, merged_map.origin
         c0, c1 = max(int(np.floor((x0 - ox) / res)), 0), max(int(np.ceil((x1 - ox) / res)), 0)
         r0, r1 = max(int(np.floor((y0 - oy) / res)), 0), max(int(np.ceil((y1 - oy) / res)), 0)
         occ = np.asarray(merged_map.occ)
         self.exhausted[r0:r1, c0:c1] |= occ[r0:r1, c0:c1] == -1
-        chosen["F"] = None
 
     def _known_map(self, merged_map):
         """What the planner plans on: the merged map with exhausted cells marked occupied, coarsened
@@ -177,12 +181,17 @@ class ReservationPlanner:
         deadline = time.monotonic() + self.params["decision_wall_s"]
         if self.deadline is not None:
             deadline = min(deadline, self.deadline)
-        known = self._known_map(merged_map)
         entry = self.team.entry(rid)
-        found = detect_targets(known, self.team, {k: np.r_[v, [0.0] * (3 - len(v))] for k, v in states.items()},
-                               targets_per_robot=self.params["targets_per_robot"])
-        document = found.to_json()
-        candidates = self._candidates(rid, known, states[rid], document)
+        poses = {k: np.r_[v, [0.0] * (3 - len(v))] for k, v in states.items()}
+        for _ in range(3):  # targets from which nothing could be seen are exhausted: look again without them
+            known = self._known_map(merged_map)
+            found = detect_targets(known, self.team, poses, targets_per_robot=self.params["targets_per_robot"])
+            document = found.to_json()
+            candidates, blind = self._candidates(rid, known, states[rid], document)
+            for box in blind:
+                self._exhaust(box, merged_map)
+            if candidates or not blind:
+                break
         reason = "no_safe_target" if not candidates else "no_winning_controller"
         others = self._others(rid, step, states)
         d = {o: self.team.d_ij(rid, o) for o in others}
@@ -315,6 +324,7 @@ class ReservationPlanner:
             ctrl = synthesize(known, robot, box, grid=window.grid, intersample=self.params["intersample"])
             tried.append([float(e) for e in robot.eta[:2]])
             if value_at(ctrl.grid, ctrl.value, state) >= 0:
+                ctrl.stats["window_margin"] = window.margin
                 return ctrl, tried[-1]
             if attempt == 0:
                 wider = widen(window, known, robot, state, box)
@@ -332,12 +342,16 @@ class ReservationPlanner:
             break
         return None, tried[-1] if tried else None
 
-    def _candidates(self, rid, known, state, document) -> list:
-        """Targets to try, best first, by information gain per time: the unknown cells a scan from the target
-        could reveal (``gain``; cells other robots' targets will reveal do not count, so robots spread out),
+    def _candidates(self, rid, known, state, document) -> tuple[list, list]:
+        """``(targets to try, blind)``: targets best first, by information gain per time: the unknown cells a
+        scan from the target could reveal (``gain``; cells other robots' targets will reveal do not count, so
+        robots spread out),
         over the time to drive there along the footprint geodesic plus a fixed cost per decision. A target
         farther than ``max_target_m`` is reached through a transit target on its path, so every synthesis
-        stays local; the robot keeps heading for it while it stays nearly the best (no dithering)."""
+        stays local; the robot keeps heading for it while it stays nearly the best (no dithering). ``blind``:
+        the frontier windows of targets from which no ray reaches any unknown cell (every line of sight is
+        blocked by known obstacles: grazing corners, the inside of walls); driving there would reveal
+        nothing, so their unknown cells are exhausted, as if a robot had stood there."""
         from .gain import visible_mask, visible_unknown
         from .windows import geodesic_from
 
@@ -345,7 +359,7 @@ class ReservationPlanner:
         targets = document["robots"].get(rid, [])
         dist = geodesic_from(known, entry.radius, np.asarray(state)[None, :2])
         res, (ox, oy) = known.resolution, known.origin
-        items = []
+        items, blind = [], []
         for t in targets:
             cx, cy = t["center"]
             r, c = int(np.floor((cy - oy) / res)), int(np.floor((cx - ox) / res))
@@ -362,9 +376,13 @@ class ReservationPlanner:
             reach = min(float(entry.robot.sensor.range), self.params["gain_range_m"])
             others = [0.5 * np.array([c["target"][0] + c["target"][1], c["target"][2] + c["target"][3]])
                       for o, c in self.chosen.items() if o != rid and c]
+            centers = np.array([it["center"] for it in items])
+            seen = visible_unknown(occ, res, known.origin, centers, reach)
+            blind = [it["F"] for it, g in zip(items, seen) if g == 0]
+            items = [it for it, g in zip(items, seen) if g > 0]
+            centers = centers[seen > 0]
             claimed = visible_mask(occ, res, known.origin, np.array(others).reshape(-1, 2), reach)
-            gains = visible_unknown(occ, res, known.origin, np.array([it["center"] for it in items]), reach,
-                                    claimed=claimed)
+            gains = visible_unknown(occ, res, known.origin, centers.reshape(-1, 2), reach, claimed=claimed)
             speed = self._speed(entry.robot)
             goal = self.goals.get(rid)
             for it, g in zip(items, gains):
@@ -387,8 +405,14 @@ class ReservationPlanner:
             visit = self._visit(entry, known, geodesic_from(known, entry.radius + slack, np.asarray(state)[None, :2]),
                                 slack)
             if visit is not None:
-                out.append(visit)
-        return out
+                reach = min(float(entry.robot.sensor.range), self.params["gain_range_m"])
+                x0, x1, y0, y1 = visit["box"]
+                centre = np.array([[0.5 * (x0 + x1), 0.5 * (y0 + y1)]])
+                if visible_unknown(np.asarray(known.occ), res, known.origin, centre, reach)[0] > 0:
+                    out.append(visit)
+                else:
+                    blind.append(visit["F"])
+        return out, blind
 
     @staticmethod
     def _speed(robot) -> float:
@@ -490,7 +514,8 @@ class ReservationPlanner:
                   "modes": {r: self.plans[r].mode for r in order},
                   "horizons": {r: self.plans[r].horizon for r in order}, "planning_s": round(planning_s, 4),
                   "first_speed": plan.first_speed, "geodesic_m": cand.get("geodesic_m"), "gain": cand.get("gain"),
-                  "targets_per_robot": self.params["targets_per_robot"]}
+                  "targets_per_robot": self.params["targets_per_robot"],
+                  "window_margin": base.stats.get("window_margin")}
         write_json(folder / "decision.json", record)
         info["synthesis_s"] += planning_s
         info["events"].append({"type": "decision", "decision": self.decisions, "robot": rid, "target": cand["label"],

@@ -91,7 +91,7 @@ def test_a_decision_replays_stage_by_stage_through_the_cli(tmp_path, world, team
     robot = team.entry(rid).path
     eta = ",".join(repr(e) for e in record["eta"]) + (",0.09973310011396169" if len(pose) == 3 else "")
     cli("synth", folder / "map.npz", "--robot", robot, f"--target={box}", "--start", ",".join(map(repr, pose)),
-        "--eta", eta, "-o", tmp_path / f"{rid}.npz")
+        "--eta", eta, "--window-margin", record["window_margin"], "-o", tmp_path / f"{rid}.npz")
     with np.load(tmp_path / f"{rid}.npz") as new, np.load(folder / f"{rid}.npz") as old:
         np.testing.assert_array_equal(new["value"], old["value"])
     speed = [] if record["first_speed"] is None else ["--first-speed", record["first_speed"]]

@@ -49,10 +49,13 @@ def _check_synthesis_budget(occ_map, robot, grid, option, path) -> None:
 @click.option("--window/--no-window", default=True, show_default=True,
               help="With --start: synthesize on a local window (start, target and the footprint path between "
                    "them, plus 1 m); outside it counts as obstacle. --no-window: the whole known free space.")
+@click.option("--window-margin", type=click.FloatRange(min=0.0, max=1000.0), default=1.0, show_default=True,
+              metavar="METRES", help="Margin of the local window around start, target and path (an exploration "
+                                     "decision records the one it used: decision.json window_margin).")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Controller .npz to write.")
 @json_option
-def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta, reach, intersample, window, output,
-          as_json):
+def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta, reach, intersample, window,
+          window_margin, output, as_json):
     """Synthesize a correct-by-construction reach controller for one robot.
 
     The controller brings the robot from every state of its winning domain into the target box without
@@ -103,7 +106,7 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
         from ..windows import window_for
 
         padded = np.asarray(start_state + [0.0] * (robot.model.n - len(start_state)))[: robot.model.n]
-        grid = window_for(occ_map, robot, padded, box).grid
+        grid = window_for(occ_map, robot, padded, box, margin=window_margin).grid
     _check_synthesis_budget(occ_map, robot, grid, "--eta" if eta else None, None if eta else robot_path)
     log(f"symexp synth: {robot.model.name} on {map_path}, target {box}", level=1)
     with progress_callback("fixed point") as report:
