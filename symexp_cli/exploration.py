@@ -74,6 +74,7 @@ class ReservationPlanner:
         self.plans, self.t0, self.bases, self.chosen, self.goals = {}, {}, {}, {}, {}
         self.last_try: dict = {}
         self.failure: dict = {}
+        self.failures: dict = {}  # consecutive decisions without a plan, per robot
         self.decisions = 0
         self.exhausted = np.zeros(world.shape, dtype=bool)
         self.idle_since = None
@@ -183,9 +184,13 @@ class ReservationPlanner:
             deadline = min(deadline, self.deadline)
         entry = self.team.entry(rid)
         poses = {k: np.r_[v, [0.0] * (3 - len(v))] for k, v in states.items()}
+        # robots that failed their last decisions and stand still own no submap: the others explore for them
+        absent = tuple(o for o in self.team.ids if o != rid and self.failures.get(o, 0) >= 2
+                       and self._finished(o, step))
         for _ in range(3):  # targets from which nothing could be seen are exhausted: look again without them
             known = self._known_map(merged_map)
-            found = detect_targets(known, self.team, poses, targets_per_robot=self.params["targets_per_robot"])
+            found = detect_targets(known, self.team, poses, targets_per_robot=self.params["targets_per_robot"],
+                                   absent=absent)
             document = found.to_json()
             candidates, blind = self._candidates(rid, known, states[rid], document)
             for box in blind:
@@ -220,9 +225,10 @@ class ReservationPlanner:
                 attempts[-1]["result"] = pinfo.get("result")
                 continue
             self._commit(rid, plan, base, cand, step, known, states, document, others, replanned, info,
-                         time.perf_counter() - t0, eta_note)
+                         time.perf_counter() - t0, eta_note, absent)
             return
         self.failure[rid] = reason
+        self.failures[rid] = self.failures.get(rid, 0) + 1
         self.chosen[rid] = None
         info["events"].append({"type": "no_plan", "robot": rid, "reason": reason, "attempts": attempts[:6]})
 
@@ -313,25 +319,29 @@ class ReservationPlanner:
 
     def _base(self, robot, known, state, box, refine: bool = True):
         """A reach controller for ``box`` on a local window holding ``state``: the window, once widened, then
-        (``refine``) at half the position quantization. Returns ``(controller or None, eta used)``."""
+        (``refine``) at half and a quarter of the position quantization on a tighter window. Returns
+        ``(controller or None, eta used)``."""
         from .controller import value_at
         from .synthesis import synthesize
         from .windows import widen, window_for
 
         window = window_for(known, robot, state, box)
-        tried = []
-        for attempt in range(3):
+        tried, widened, halvings = [], False, 0
+        while True:
             ctrl = synthesize(known, robot, box, grid=window.grid, intersample=self.params["intersample"])
             tried.append([float(e) for e in robot.eta[:2]])
             if value_at(ctrl.grid, ctrl.value, state) >= 0:
                 ctrl.stats["window_margin"] = window.margin
                 return ctrl, tried[-1]
-            if attempt == 0:
+            if not widened:
+                widened = True
                 wider = widen(window, known, robot, state, box)
                 if wider is not None and wider.grid.size <= MAX_WINDOW_CELLS:
                     window = wider
                     continue
-            if attempt <= 1 and refine and self.params["refine"]:
+            if refine and self.params["refine"] and halvings < 2:
+                # between point obstacles (chair legs) only finer cells fit the inter-sample hulls
+                halvings += 1
                 eta = np.asarray(robot.eta, dtype=float).copy()
                 eta[:2] = eta[:2] / 2.0
                 finer = robot.with_overrides(eta=eta)
@@ -339,8 +349,7 @@ class ReservationPlanner:
                 if w2.grid.size <= MAX_WINDOW_CELLS:
                     robot, window = finer, w2
                     continue
-            break
-        return None, tried[-1] if tried else None
+            return None, tried[-1]
 
     def _candidates(self, rid, known, state, document) -> tuple[list, list]:
         """``(targets to try, blind)``: targets best first, by information gain per time: the unknown cells a
@@ -479,7 +488,7 @@ class ReservationPlanner:
                 "geodesic_m": float(score[fr, fc])}
 
     def _commit(self, rid, plan, base, cand, step, known, states, document, others, replanned, info, planning_s,
-                eta_note) -> None:
+                eta_note, absent) -> None:
         from .controller import controller_arrays
         from .fileio import write_json, write_npz
         from .maps import save_npz
@@ -492,6 +501,7 @@ class ReservationPlanner:
                             "F": cand["F"]}
         self.goals[rid] = cand.get("towards")
         self.failure.pop(rid, None)
+        self.failures.pop(rid, None)
         self.version += 1
         self.decisions += 1
         ids = list(self.team.ids)
@@ -515,7 +525,7 @@ class ReservationPlanner:
                   "horizons": {r: self.plans[r].horizon for r in order}, "planning_s": round(planning_s, 4),
                   "first_speed": plan.first_speed, "geodesic_m": cand.get("geodesic_m"), "gain": cand.get("gain"),
                   "targets_per_robot": self.params["targets_per_robot"],
-                  "window_margin": base.stats.get("window_margin")}
+                  "window_margin": base.stats.get("window_margin"), "absent": list(absent)}
         write_json(folder / "decision.json", record)
         info["synthesis_s"] += planning_s
         info["events"].append({"type": "decision", "decision": self.decisions, "robot": rid, "target": cand["label"],

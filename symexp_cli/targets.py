@@ -395,13 +395,15 @@ _TEAM = object()
 
 
 def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = None,
-                   first_speed=_TEAM) -> SFTDResult:
+                   first_speed=_TEAM, absent=()) -> SFTDResult:
     """The SFTD (paper section III-A): ranked safe frontier targets for every robot of ``team``.
 
     ``occ_map``: a ``maps.OccupancyMap``; ``team``: a ``team.Team``; ``poses``: id -> ``(3,)`` pose (metres,
     radians), already checked with ``check_poses``. ``targets_per_robot`` defaults to the team's.
     ``first_speed``: the speed bound of a plan's first step (``first_step_inputs_of``; default: the team's
-    ``first_step_speed``, None: every input); ``S`` is computed for those inputs. Where no target of half-width ``tau_win`` fits, smaller ones are tried
+    ``first_step_speed``, None: every input); ``S`` is computed for those inputs. ``absent``: ids of robots
+    that take no part (an explorer's robots that cannot move): they own no submap, so the others' submaps
+    cover what would have been theirs. Where no target of half-width ``tau_win`` fits, smaller ones are tried
     (``target_windows``). Submaps and geodesic distances are taken through footprint cells
     (``windows.footprint_cells``: centres whose box footprint is on free cells), so every target is
     reachable by the robot's footprint on the known map.
@@ -420,7 +422,7 @@ def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = N
     sources = []
     for entry in team.robots:
         r, c = occ_map.cell_of(poses[entry.id][0], poses[entry.id][1])
-        sources.append((int(r), int(c)))
+        sources.append((-1, -1) if entry.id in absent else (int(r), int(c)))  # off the map: owns nothing
     radius = min(e.radius for e in team.robots)
     passable = footprint_cells(occ, res, radius)
     for r, c in sources:  # a robot's own cell always belongs to it (its start was checked)

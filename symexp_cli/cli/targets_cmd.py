@@ -20,8 +20,11 @@ from .common import emit_json, json_option, log
 @click.option("--per-robot", "per_robot", type=click.IntRange(min=1),
               help="Targets kept per robot (default: the team's targets_per_robot; the explorer keeps more, "
                    "see decision.json).")
+@click.option("--absent", "absent", multiple=True, metavar="ID",
+              help="A robot that takes no part (owns no submap), e.g. one an exploration decision found stuck "
+                   "(decision.json absent); repeatable.")
 @json_option
-def targets(map_path, team_path, poses_path, output, png_path, per_robot, as_json):
+def targets(map_path, team_path, poses_path, output, png_path, per_robot, absent, as_json):
     """Find ranked safe frontier targets for every robot of a team.
 
     A target window T lies in known free space with the robot's radius to spare, and so does every state
@@ -51,7 +54,10 @@ def targets(map_path, team_path, poses_path, output, png_path, per_robot, as_jso
     check_poses(occ_map, team, poses, source)
     check_separation(team, poses, source)
 
-    result = detect_targets(occ_map, team, poses, targets_per_robot=per_robot)
+    unknown = [rid for rid in absent if rid not in team.ids]
+    if unknown:
+        raise click.BadParameter(f"robot id(s) {unknown} not in the team {team.ids}", param_hint="--absent")
+    result = detect_targets(occ_map, team, poses, targets_per_robot=per_robot, absent=tuple(absent))
     with all_or_nothing() as outputs:  # targets.json and the picture, both or neither
         outputs.write_json(output, result.to_json())
         if png_path:
