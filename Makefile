@@ -9,7 +9,7 @@ export MPLCONFIGDIR ?= $(CURDIR)/.numba_cache/mpl
 OUT ?= out
 SYMEXP ?= $(VPY) -m symexp_cli
 
-.PHONY: install test bench demo clean
+.PHONY: install test check-long bench demo clean
 
 $(VPY):
 	$(PYTHON) -m venv $(VENV) || { echo "make: '$(PYTHON) -m venv' failed: install venv (Debian/Ubuntu: apt install python3-venv) or set PYTHON=/path/to/python3.10+" >&2; exit 1; }
@@ -22,6 +22,10 @@ install: $(VENV)/.install.stamp
 
 test: $(VENV)/.install.stamp
 	$(VPY) -m pytest -q
+
+# The long statistical runs that `make test` deselects (pyproject.toml's `long` marker).
+check-long: $(VENV)/.install.stamp
+	$(VPY) -m pytest -q -m long
 
 bench: $(VENV)/.install.stamp
 	for b in bench/bench_*.py; do $(VPY) $$b || exit 1; done
