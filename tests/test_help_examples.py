@@ -3,6 +3,11 @@ bundled maps and configs, in a fresh working folder per help text that holds the
 (map.npz = maps/arena_rooms/partial.yaml, targets.json, poses.yaml/json, ctrl/R*.npz, R1.npz, R2.npz, joint.npz, an
 episode folder live/ and its rosbag2 export slam_run/).
 
+A line that is one plain `symexp` command (no pipe, redirection, loop, `&&` or glob) runs in this process through
+click with the same argv, in the same working folder: the shell and the process add nothing to check there (the
+installed `symexp` entry point is run as a process in test_targets.py), and each process would load numba's
+kernels again. Every other line runs through bash, where the installed `symexp` is first on PATH.
+
 Only what needs a ROS installation or a live robot is not run, and it is named here: the parts of a line
 (split at `&&`) that start with one of ``EXTERNAL`` and the `symexp run --rosbridge` lines (they need a
 rosbridge server; live/ stands for what they write). The test checks that nothing else is left out."""
@@ -11,12 +16,14 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from click.testing import CliRunner
 
 from symexp_cli.cli import main
 
@@ -24,6 +31,7 @@ REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 EXTERNAL = ("ros2", "foxglove-studio")
 NEEDS_SERVER = "symexp run --rosbridge "
+SHELL_SYNTAX = re.compile(r"[|&;<>()$`*?\[\]{}~]|\bfor\b")  # what only a shell can run
 POSES = {"R1": [1.0, 1.0, 0.0], "R2": [3.0, 1.0], "R3": [3.0, 3.0]}  # configs/teams/paper3.yaml's starts
 
 
@@ -66,9 +74,18 @@ def _env() -> dict:
     return env
 
 
-def sh(cwd: Path, command: str) -> subprocess.CompletedProcess:
-    return subprocess.run(["bash", "-c", "set -eo pipefail; " + command], cwd=cwd, env=_env(),
-                          capture_output=True, text=True, timeout=600)
+def sh(cwd: Path, command: str) -> tuple[int, str, str]:
+    """Run one example line in ``cwd`` (module docstring): ``(exit code, stdout, stderr)``."""
+    argv = None if SHELL_SYNTAX.search(command) else shlex.split(command, comments=True)
+    if argv and argv[0] == "symexp":
+        with pytest.MonkeyPatch.context() as mp:
+            mp.chdir(cwd)
+            res = CliRunner().invoke(main, argv[1:])
+        error = "" if res.exception is None or isinstance(res.exception, SystemExit) else repr(res.exception)
+        return res.exit_code, res.stdout, res.stderr + error
+    res = subprocess.run(["bash", "-c", "set -eo pipefail; " + command], cwd=cwd, env=_env(),
+                         capture_output=True, text=True, timeout=600)
+    return res.returncode, res.stdout, res.stderr
 
 
 @pytest.fixture(scope="module")
@@ -98,8 +115,8 @@ def inputs(tmp_path_factory):
         "symexp export live -o slam_run/ -q",
     ]
     for command in setup:
-        res = sh(d, command)
-        assert res.returncode == 0, f"{command}\n{res.stderr}"
+        code, _, stderr = sh(d, command)
+        assert code == 0, f"{command}\n{stderr}"
     return d
 
 
@@ -133,9 +150,8 @@ def _run_all(commands, inputs: Path, work: Path) -> None:
         command, _ = runnable(command)
         if command is None:
             continue
-        res = sh(work, command)
-        assert res.returncode == 0, f"example failed: $ {command}\nstdout: {res.stdout[-2000:]}\n" \
-                                    f"stderr: {res.stderr[-2000:]}"
+        code, stdout, stderr = sh(work, command)
+        assert code == 0, f"example failed: $ {command}\nstdout: {stdout[-2000:]}\nstderr: {stderr[-2000:]}"
 
 
 def test_examples_are_found():
