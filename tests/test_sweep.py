@@ -161,6 +161,21 @@ def _wait_for(predicate, what: str, procs, timeout: float = WAIT_S):
     raise TimeoutError(f"no {what} after {timeout} s")
 
 
+def _stop(procs: list[subprocess.Popen], grace_s: float = 10.0) -> None:
+    """Stop Dask processes started in order scheduler, workers: each worker while its scheduler still answers
+    (stopped together, a loaded machine can leave both waiting on each other), then the scheduler; SIGKILL
+    whatever has not exited ``grace_s`` after its SIGTERM."""
+    for p in reversed(procs):
+        T0 = time.monotonic()
+        if p.poll() is None:
+            p.terminate()
+        try:
+            p.wait(timeout=grace_s); print("stopped", p.args[2], time.monotonic()-T0)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=grace_s)
+
+
 @pytest.fixture(scope="module")
 def dask_cluster(tmp_path_factory):
     """A Dask scheduler and two single-threaded workers, separate processes on 127.0.0.1; stopped by pid."""
@@ -193,15 +208,7 @@ def dask_cluster(tmp_path_factory):
             client.wait_for_workers(2, timeout=WAIT_S)
         yield address, {p.pid for p in procs[1:]}
     finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=15)
+        _stop(procs)
         for log in logs:
             log.close()
 
@@ -440,12 +447,4 @@ def test_a_sweep_runs_on_a_tls_cluster_with_a_security_file(tmp_path):
         refused = run("sweep", spec, "-o", tmp_path / "out2", "--scheduler", address.replace("tls://", "tcp://"))
         assert refused.exit_code == 2 and "cannot connect" in refused.stderr  # plain tcp:// is not let in
     finally:
-        for p in reversed(procs):
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=15)
+        _stop(procs)
