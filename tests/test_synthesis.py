@@ -39,6 +39,14 @@ def _fine(robot):
     return robot.with_overrides(eta=[0.1, 0.1] + list(robot.eta[2:]))
 
 
+def corner(occ_map, x0, y0, size):
+    """The ``size`` x ``size`` m window of ``occ_map`` whose lower-left corner is ``(x0, y0)`` (on cell edges)."""
+    res = occ_map.resolution
+    c0, r0, n = (int(round((v - o) / res)) for v, o in ((x0, occ_map.origin[0]), (y0, occ_map.origin[1]),
+                                                        (size, 0.0)))
+    return OccupancyMap(np.asarray(occ_map.occ)[r0:r0 + n, c0:c0 + n], res, (x0, y0))
+
+
 def open_target(occ_map, half=0.3):
     """A target box of side 2*half around the most open known-free point of a map (deterministic)."""
     free = np.asarray(occ_map.occ) == 0
@@ -53,12 +61,16 @@ def open_target(occ_map, half=0.3):
 @pytest.mark.parametrize("robot_path", [R1, R2])
 @pytest.mark.parametrize("method", ["interval", "growth_bound"])
 def test_pruning_keeps_values_exactly(blocks_map, robot_path, method):
+    """On the 3 m south-east corner of arena_blocks (two walls and the foot of a block): the unpruned game
+    over all 529 inputs of R1 is what makes this test slow, and it grows with the map."""
     robot = _fine(load_robot(robot_path))
     if method == "interval":
         robot = _coarse(robot)  # the growth bound is too coarse for 0.2 m cells: every box holds its own cell
+    occ_map = corner(blocks_map, 3.0, 0.0, 3.0)
+    assert np.any(np.asarray(occ_map.occ)[20:-1, 10:20] == 1)  # the block, not only walls
     target = (4.4, 5.6, 0.4, 1.6)
-    pruned = synthesize(blocks_map, robot, target, method=method)
-    full = synthesize(blocks_map, robot, target, method=method, prune=False)
+    pruned = synthesize(occ_map, robot, target, method=method)
+    full = synthesize(occ_map, robot, target, method=method, prune=False)
     assert pruned.stats["inputs_after_pruning"] < full.stats["inputs_after_pruning"]
     assert pruned.winning_cells > pruned.stats["target_cells"] > 0
     np.testing.assert_array_equal(pruned.value, full.value)
