@@ -145,12 +145,15 @@ def _final_free_is_true_free(world, episode_dir):
     return not np.any((final == 0) & (np.asarray(world.occ) != 0))
 
 
-def test_twenty_frontier_episodes_with_noisy_lidar_never_touch_an_obstacle(rooms, tmp_path):
-    """The frontier baseline with lidar noise 0.02 m, 20 seeds: no robot-obstacle contact, the footprint never
-    enters an obstacle, and no merged map ever calls a true obstacle cell free. (Robot-robot contacts are
-    the baseline's own: it has no separation guarantee, with or without noise.)"""
+@pytest.mark.parametrize("seeds", [range(3), pytest.param(range(3, 20), marks=pytest.mark.long)],
+                         ids=["seeds0-2", "seeds3-19"])
+def test_twenty_frontier_episodes_with_noisy_lidar_never_touch_an_obstacle(rooms, tmp_path, seeds):
+    """The frontier baseline with lidar noise 0.02 m, 20 seeds (3 in `make test`, the other 17 in `make
+    check-long`): no robot-obstacle contact, the footprint never enters an obstacle, and no merged map ever
+    calls a true obstacle cell free. (Robot-robot contacts are the baseline's own: it has no separation
+    guarantee, with or without noise.)"""
     team = noisy_team(tmp_path, 0.02)
-    for seed in range(20):
+    for seed in seeds:
         out = tmp_path / f"frontier{seed}"
         metrics = run_episode(rooms, team, "frontier", out, seed=seed, max_time=600.0)["metrics"]
         assert metrics["robot_obstacle_collisions"] == 0, seed
