@@ -92,12 +92,14 @@ def test_exact_arcs_never_escape_the_reach_boxes(method):
     assert np.all(cell >= first[:, :2]) and np.all(cell <= last[:, :2])
 
 
+@pytest.mark.parametrize("count", [SAMPLES // 10, pytest.param(SAMPLES, marks=pytest.mark.long)])
 @pytest.mark.parametrize("wide_omega", [False, True])
-def test_intermediate_arc_points_lie_in_the_sweep_box(wide_omega):
+def test_intermediate_arc_points_lie_in_the_sweep_box(wide_omega, count):
     """States along the arc, s uniform in [0, tau], disturbance (s / tau) w: 0 escapes from the model's and
-    the verifier's sweep boxes; the verifier's reach box holds the end points too."""
+    the verifier's sweep boxes; the verifier's reach box holds the end points too. 10^5 samples in `make
+    test`, 10^6 in `make check-long` (the two sweep boxes cost about 30 s per 10^6 on one core)."""
     robot = load_robot(R1)
-    _, lo, hi, x, u, w, s = samples(robot, SAMPLES, 11, wide_omega)
+    _, lo, hi, x, u, w, s = samples(robot, count, 11, wide_omega)
     tau = robot.sampling_time
     xs = true_arc(x, u, s, w, tau)
     slo, shi = robot.model.sweep_box(lo, hi, u, tau, robot.disturbance)
