@@ -4,9 +4,9 @@ bundled maps and configs, in a fresh working folder per help text that holds the
 episode folder live/ and its rosbag2 export slam_run/).
 
 A line that is one plain `symexp` command (no pipe, redirection, loop, `&&` or glob) runs in this process through
-click with the same argv, in the same working folder: the shell and the process add nothing to check there (the
-installed `symexp` entry point is run as a process in test_targets.py), and each process would load numba's
-kernels again. Every other line runs through bash, where the installed `symexp` is first on PATH.
+click with the same argv, in the same working folder: the shell and a process add nothing to check there, and
+each process would load numba's kernels again. Every other line runs through bash, where the installed `symexp`
+entry point is first on PATH (the pipes and loops run it as a process).
 
 Only what needs a ROS installation or a live robot is not run, and it is named here: the parts of a line
 (split at `&&`) that start with one of ``EXTERNAL`` and the `symexp run --rosbridge` lines (they need a
