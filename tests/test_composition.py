@@ -193,7 +193,11 @@ def _reference_value(plans, arrays, gamma):
         d = arrays.d[a, b]
         h_now = dist_hat(pa.centers[la], pb.centers[lb], d, pa.grid.eta, pb.grid.eta)
         ca, cb = pa.centers[pa.m_succ[pa.m_sp[ma]:pa.m_sp[ma + 1]]], pb.centers[pb.m_succ[pb.m_sp[mb]:pb.m_sp[mb + 1]]]
-        h_next = min(dist_hat(x, y, d, pa.grid.eta, pb.grid.eta) for x in ca for y in cb)
+        # dist_hat is the inf-norm gap less constants, so its minimum over all successor pairs is at the pair
+        # of smallest gap (found with numpy: the scalar loop over every pair dominated this test's time)
+        gaps = np.abs(ca[:, None, :2] - cb[None, :, :2]).max(axis=2)
+        near_a, near_b = np.unravel_index(np.argmin(gaps), gaps.shape)
+        h_next = dist_hat(ca[near_a], cb[near_b], d, pa.grid.eta, pb.grid.eta)
         ha, hb = pa.m_hull[ma], pb.m_hull[mb]
         hull = box_distance(ha[[0, 2]], ha[[1, 3]], hb[[0, 2]], hb[[1, 3]])
         return safety_condition(h_now, h_next, gamma) and hull >= d + C.EPS
