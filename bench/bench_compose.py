@@ -24,6 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from timed import timed_run
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 BLOCKS = ROOT / "maps/arena_blocks/arena_blocks.yaml"
@@ -76,17 +78,6 @@ def corridor_map(path: Path, hall: bool) -> Path:
 REPEATS = 2
 
 
-def run(cmd):
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    stdout, stderr = proc.stdout.read(), proc.stderr.read()
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"benchmark run failed: {' '.join(cmd)}\n{stderr}")
-    return wall, usage.ru_maxrss / 1024.0, json.loads(stdout.strip().splitlines()[-1])
-
-
 def main():
     import yaml
 
@@ -108,10 +99,10 @@ def main():
                 case["map"] = corridor_map(folder / "map.npz", case["map"] == HALL)
             for rid, (box, start) in case["robots"].items():
                 out = folder / f"{rid}.npz"
-                wall, _, stats = run([sys.executable, "-m", "symexp_cli", "synth", str(case["map"]), "--robot",
-                                      str(ROOT / "configs/robots" / f"{ROBOTS[rid]}.yaml"), "--target",
-                                      ",".join(str(b) for b in box), "--start", ",".join(str(v) for v in start),
-                                      "-o", str(out), "--json"])
+                robot = str(ROOT / "configs/robots" / f"{ROBOTS[rid]}.yaml")
+                wall, _, stats = timed_run([sys.executable, "-m", "symexp_cli", "synth", str(case["map"]), "--robot",
+                                            robot, "--target", ",".join(str(b) for b in box), "--start",
+                                            ",".join(str(v) for v in start), "-o", str(out), "--json"])
                 synth_s += stats["abstraction_s"] + stats["synthesis_s"]
                 synth_wall += wall
                 ctrls.append(str(out))
@@ -119,19 +110,19 @@ def main():
                    "--poses", str(folder / "poses.json"), "--map", str(case["map"]), "-o", str(folder / "joint.npz"),
                    "--json"]
             try:
-                run(cmd)  # warm numba's cache
+                timed_run(cmd)  # warm numba's cache
             except SystemExit as exc:  # no joint strategy: recorded, not hidden
                 results.append({"case": case["name"], "robots": list(case["robots"]), "meets_target": False,
                                 "failed": str(exc).strip().splitlines()[-1][:400]})
                 print(json.dumps(results[-1]), file=sys.stderr)
                 continue
-            runs = [run(cmd) for _ in range(REPEATS)]
+            runs = [timed_run(cmd) for _ in range(REPEATS)]
             wall = min(r[0] for r in runs)
             rss = max(r[1] for r in runs)
             stats = runs[0][2]
-            verify_wall, _, verdict = run([sys.executable, "-m", "symexp_cli", "verify", str(folder / "joint.npz"),
-                                           "--map", str(case["map"]), "--team", str(folder / "team.yaml"),
-                                           "--json"])
+            verify_wall, _, verdict = timed_run([sys.executable, "-m", "symexp_cli", "verify",
+                                                 str(folder / "joint.npz"), "--map", str(case["map"]), "--team",
+                                                 str(folder / "team.yaml"), "--json"])
             meets = wall <= case["target_s"] and rss <= case["target_mb"] and verdict["ok"]
             entry = {"case": case["name"], "map": Path(case["map"]).parent.name if case["map"] != folder / "map.npz"
                      else "generated corridor", "robots": list(case["robots"]), "coordination": "reservations",

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from timed import timed_run
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = [
@@ -28,14 +28,7 @@ def run_once(case, out):
     cmd = [sys.executable, "-m", "symexp_cli", "synth", str(ROOT / "maps/arena_blocks/arena_blocks.yaml"),
            "--robot", str(ROOT / "bench/r1_reference.yaml"), "--target", "5.0,5.6,0.4,1.0",
            "--eta", case["eta"], "-o", out, "--json"]
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    stdout, stderr = proc.stdout.read(), proc.stderr.read()
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise SystemExit(f"benchmark run failed: {stderr}")
-    return wall, usage.ru_maxrss / 1024.0, json.loads(stdout.strip().splitlines()[-1])
+    return timed_run(cmd)
 
 
 def main():

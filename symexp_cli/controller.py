@@ -146,6 +146,21 @@ def value_at(grid, value: np.ndarray, state) -> int:
     return -1 if cell is None else int(np.asarray(value).reshape(tuple(int(n) for n in grid.shape))[cell])
 
 
+def read_robot_fields(obj, data: dict, prefix: str = "") -> None:
+    """Set on ``obj`` what every symexp lookup table stores about a robot, under ``prefix`` (``""`` in a
+    controller file, ``"r{q}_"`` per robot of a joint file): ``model`` (JSON), the grid ``lower``, ``eta``,
+    ``shape``, ``periodic``, the ``target`` box, ``inputs``, ``intersample`` and ``reach``."""
+    obj.model = json.loads(str(data[prefix + "model"]))
+    obj.lower = np.asarray(data[prefix + "lower"], dtype=float)
+    obj.eta = np.asarray(data[prefix + "eta"], dtype=float)
+    obj.shape = tuple(int(s) for s in data[prefix + "shape"])
+    obj.periodic = tuple(bool(v) for v in data[prefix + "periodic"])
+    obj.target = tuple(float(t) for t in data[prefix + "target"])
+    obj.inputs = np.asarray(data[prefix + "inputs"], dtype=float)
+    obj.intersample = bool(data[prefix + "intersample"])
+    obj.reach = str(data[prefix + "reach"])
+
+
 class Controller:
     """A loaded reach controller: lookups by concrete state. ``ValueError`` naming ``path`` and the key
     when ``data`` is not a valid controller file (``validate``)."""
@@ -153,18 +168,10 @@ class Controller:
     def __init__(self, data: dict, path=None):
         validate(data, path)
         self.format = str(data["format"])
-        self.model = json.loads(str(data["model"]))
-        self.lower = np.asarray(data["lower"], dtype=float)
-        self.eta = np.asarray(data["eta"], dtype=float)
-        self.shape = tuple(int(s) for s in data["shape"])
-        self.periodic = tuple(bool(p) for p in data["periodic"])
+        read_robot_fields(self, data)
         self.map_digest = str(data["map_digest"])
-        self.target = tuple(float(t) for t in data["target"])
         self.values = np.asarray(data["value"], dtype=np.int32)
-        self.inputs = np.asarray(data["inputs"], dtype=float)
         self.best_input = np.asarray(data["best_input"], dtype=np.int32)
-        self.intersample = bool(data["intersample"])
-        self.reach = str(data["reach"])
         upper = self.lower + self.eta * np.asarray(self.shape)
         default = [self.lower[0], upper[0], self.lower[1], upper[1]]
         self.window = tuple(float(w) for w in data.get("window", default))

@@ -2,7 +2,8 @@
 (paper section III-D; DESIGN section 2, "Joint controller").
 
 Like ``controller``, this module needs nothing but numpy, so a ROS node can copy it (with ``coupling``,
-the one coupling-components rule) and run::
+the one coupling-components rule, and ``controller``, whose ``read_robot_fields`` reads each robot's grid)
+and run::
 
     from symexp_cli.joint import load_joint
     jc = load_joint("joint.npz")
@@ -44,6 +45,7 @@ import math
 
 import numpy as np
 
+from .controller import read_robot_fields
 from .coupling import components as coupling_components
 
 FORMAT = "symexp-joint/1"
@@ -54,15 +56,7 @@ class RobotPart:
 
     def __init__(self, data: dict, q: int):
         p = f"r{q}_"
-        self.model = json.loads(str(data[p + "model"]))
-        self.lower = np.asarray(data[p + "lower"], dtype=float)
-        self.eta = np.asarray(data[p + "eta"], dtype=float)
-        self.shape = tuple(int(s) for s in data[p + "shape"])
-        self.periodic = tuple(bool(v) for v in data[p + "periodic"])
-        self.target = tuple(float(t) for t in data[p + "target"])
-        self.inputs = np.asarray(data[p + "inputs"], dtype=float)
-        self.intersample = bool(data[p + "intersample"])
-        self.reach = str(data[p + "reach"])
+        read_robot_fields(self, data, p)
         self.goal_kind = str(data[p + "goal_kind"])
         self.park_input = int(data[p + "park_input"])
         self.cells = np.asarray(data[p + "cells"], dtype=np.int64)

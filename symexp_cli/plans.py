@@ -1,6 +1,7 @@
 """Joint controller files of the reservation coordination, format ``symexp-joint/2`` (numpy only).
 
-A ROS node can copy this module (it imports only numpy and the standard library) and run::
+A ROS node can copy this module with ``controller`` (both import only numpy and the standard library; the robot
+grid fields are read by ``controller.read_robot_fields``) and run::
 
     from symexp_cli.plans import load_plans
     jp = load_plans("joint.npz")
@@ -27,6 +28,8 @@ import math
 
 import numpy as np
 
+from .controller import read_robot_fields
+
 FORMAT = "symexp-joint/2"
 PARK = -1
 ROW_KEYS = ("k", "cell", "value", "action", "hull")
@@ -37,15 +40,7 @@ class PlanTable:
 
     def __init__(self, data: dict, q: int):
         p = f"r{q}_"
-        self.model = json.loads(str(data[p + "model"]))
-        self.lower = np.asarray(data[p + "lower"], dtype=float)
-        self.eta = np.asarray(data[p + "eta"], dtype=float)
-        self.shape = tuple(int(s) for s in data[p + "shape"])
-        self.periodic = tuple(bool(v) for v in data[p + "periodic"])
-        self.target = tuple(float(t) for t in data[p + "target"])
-        self.inputs = np.asarray(data[p + "inputs"], dtype=float)
-        self.intersample = bool(data[p + "intersample"])
-        self.reach = str(data[p + "reach"])
+        read_robot_fields(self, data, p)
         self.start = np.asarray(data[p + "start"], dtype=float)
         self.mode = str(data[p + "mode"])
         fs = float(data[p + "first_speed"])

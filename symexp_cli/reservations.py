@@ -143,15 +143,22 @@ def hull_offsets(stencils: Stencils) -> np.ndarray:
                     axis=-1)
 
 
-def row_hulls(grid: Grid, cells: np.ndarray, actions: np.ndarray, hoff: np.ndarray) -> np.ndarray:
-    """World hull boxes ``(R, 4)`` of rows: the cell box when parked, else the cell plus its move's hull."""
-    nx, ny, nk = grid.shape3
+def hull_cells(shape3, cells: np.ndarray, actions: np.ndarray, hoff: np.ndarray):
+    """``(i, j, off)``: the position cell of each row and its move's hull offsets (``hull_offsets``; zero when
+    parked), ``off`` ``(R, 4)`` = ``[di_lo, di_hi, dj_lo, dj_hi]``."""
+    nx, ny, nk = shape3
     h = cells % nk
     j = (cells // nk) % ny
     i = cells // (nk * ny)
     off = np.zeros((len(cells), 4), dtype=np.int64)
     moving = actions >= 0
     off[moving] = hoff[h[moving], actions[moving]]
+    return i, j, off
+
+
+def row_hulls(grid: Grid, cells: np.ndarray, actions: np.ndarray, hoff: np.ndarray) -> np.ndarray:
+    """World hull boxes ``(R, 4)`` of rows: the cell box when parked, else the cell plus its move's hull."""
+    i, j, off = hull_cells(grid.shape3, cells, actions, hoff)
     ex, ey = grid.eta[0], grid.eta[1]
     lx, ly = grid.lower[0], grid.lower[1]
     return np.stack([lx + (i + off[:, 0]) * ex, lx + (i + off[:, 1] + 1) * ex,
@@ -534,13 +541,7 @@ def funnel_clear(setup: GameSetup, cells: np.ndarray, vinf, best, forb_inf) -> b
     if not forb_inf.any():
         return True
     acts = np.where(vinf[cells] > 0, best[cells], PARK).astype(np.int64)
-    hoff = hull_offsets(setup.stencils)
-    h = cells % nk
-    j = (cells // nk) % ny
-    i = cells // (nk * ny)
-    off = np.zeros((len(cells), 4), dtype=np.int64)
-    moving = acts >= 0
-    off[moving] = hoff[h[moving], acts[moving]]
+    i, j, off = hull_cells(grid.shape3, cells, acts, hull_offsets(setup.stencils))
     sat = np.zeros((nx + 1, ny + 1), dtype=np.int64)
     np.cumsum(np.cumsum(forb_inf, axis=0, dtype=np.int64), axis=1, out=sat[1:, 1:])
     x0, x1 = np.clip(i + off[:, 0], 0, nx - 1), np.clip(i + off[:, 1], 0, nx - 1)

@@ -47,6 +47,17 @@ def _first_step(g, d):
     return 0, np.inf, np.inf
 
 
+@nb.njit(cache=True, inline="always")
+def _ray_start(gx, gy, angle):
+    """DDA set-up of one beam from grid point ``(gx, gy)``: its cell ``(c, r)`` and, per axis, the step, the
+    distance to the first boundary and the distance between boundaries (``_first_step``)."""
+    dx = math.cos(angle)
+    dy = math.sin(angle)
+    sx, tx, ddx = _first_step(gx, dx)
+    sy, ty, ddy = _first_step(gy, dy)
+    return int(math.floor(gx)), int(math.floor(gy)), sx, tx, ddx, sy, ty, ddy
+
+
 @nb.njit(cache=True)
 def _cast(obstacle, gx, gy, angles, max_cells):
     """True hit distance in cells for each ray from grid point ``(gx, gy)``; ``inf`` for no hit.
@@ -56,12 +67,7 @@ def _cast(obstacle, gx, gy, angles, max_cells):
     rows, cols = obstacle.shape
     out = np.full(angles.shape[0], np.inf)
     for k in range(angles.shape[0]):
-        dx = math.cos(angles[k])
-        dy = math.sin(angles[k])
-        c = int(math.floor(gx))
-        r = int(math.floor(gy))
-        sx, tx, ddx = _first_step(gx, dx)
-        sy, ty, ddy = _first_step(gy, dy)
+        c, r, sx, tx, ddx, sy, ty, ddy = _ray_start(gx, gy, angles[k])
         t = 0.0
         while t < max_cells:
             if r < 0 or r >= rows or c < 0 or c >= cols:
@@ -95,12 +101,7 @@ def _update(occ, gx, gy, angles, ranges, hits, bound):
     changed = 0
     tol = 1e-9  # ranges went m -> cells; never free a cell entered within rounding of the certain range
     for k in range(angles.shape[0]):
-        dx = math.cos(angles[k])
-        dy = math.sin(angles[k])
-        c = int(math.floor(gx))
-        r = int(math.floor(gy))
-        sx, tx, ddx = _first_step(gx, dx)
-        sy, ty, ddy = _first_step(gy, dy)
+        c, r, sx, tx, ddx, sy, ty, ddy = _ray_start(gx, gy, angles[k])
         certain = ranges[k] - bound - tol
         band_end = ranges[k] + bound + tol
         t_enter = 0.0
