@@ -139,6 +139,13 @@ def cell_index(grid, state) -> tuple | None:
     return tuple(out)
 
 
+def flat_index(grid, state) -> int:
+    """The C-order flat index of ``cell_index(grid, state)`` over ``grid.shape``, -1 outside the grid (how
+    plan and joint files number their cells)."""
+    cell = cell_index(grid, state)
+    return -1 if cell is None else int(np.ravel_multi_index(cell, tuple(int(n) for n in grid.shape)))
+
+
 def value_at(grid, value: np.ndarray, state) -> int:
     """The value (worst-case steps to the target; 0 in it) at a concrete ``state`` of a value function
     ``value`` over ``grid`` (see ``cell_index``); -1 outside the grid or the winning domain."""

@@ -45,7 +45,7 @@ import math
 
 import numpy as np
 
-from .controller import read_robot_fields
+from .controller import flat_index, read_robot_fields
 from .coupling import components as coupling_components
 
 FORMAT = "symexp-joint/1"
@@ -73,18 +73,7 @@ class RobotPart:
 
     def flat_cell(self, state) -> int:
         """Flat cell index of a concrete state (half-open cells, heading wrapped), -1 outside the grid."""
-        state = np.asarray(state, dtype=float)[: len(self.shape)]
-        flat = 0
-        for x, lo, eta, n, wrap in zip(state, self.lower, self.eta, self.shape, self.periodic):
-            if wrap:
-                x = (x - lo) % (eta * n) + lo
-            i = math.floor((x - lo) / eta)
-            if wrap:
-                i %= n
-            elif i < 0 or i >= n:
-                return -1
-            flat = flat * n + i
-        return flat
+        return flat_index(self, state)
 
     def local(self, flat: int) -> int:
         """Index of a flat cell in the universe, -1 if the robot can never be there."""

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from .controller import read_robot_fields
+from .controller import flat_index, read_robot_fields
 
 FORMAT = "symexp-joint/2"
 PARK = -1
@@ -59,18 +59,7 @@ class PlanTable:
 
     def flat_cell(self, state) -> int:
         """Flat cell of a concrete state (half-open cells, heading wrapped), -1 outside the grid."""
-        state = np.asarray(state, dtype=float)[: len(self.shape)]
-        flat = 0
-        for x, lo, eta, n, wrap in zip(state, self.lower, self.eta, self.shape, self.periodic):
-            if wrap:
-                x = (x - lo) % (eta * n) + lo
-            i = math.floor((x - lo) / eta)
-            if wrap:
-                i %= n
-            elif i < 0 or i >= n:
-                return -1
-            flat = flat * n + i
-        return flat
+        return flat_index(self, state)
 
     def row(self, k: int, state) -> int:
         """Row of the state at step ``k`` (the last step when beyond it), -1 outside the tube."""
