@@ -1,4 +1,4 @@
-"""Shared test fixtures: where the bundled and the shared real maps live.
+"""Shared test fixtures: where the bundled maps, the ROS format fixtures and ``../shared/maps`` live.
 
 NUMBA_CACHE_DIR is pointed at a writable temporary folder before anything imports numba, so ``cache=True``
 kernels work on read-only checkouts and CI runners.
@@ -17,19 +17,31 @@ os.makedirs(os.environ["NUMBA_CACHE_DIR"], exist_ok=True)
 import pytest  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_MAPS = REPO.parent / "shared" / "maps"  # CI checks ../shared out beside the clone
 BUNDLED_MAPS = REPO / "maps"
+FORMAT_SAMPLES = REPO / "tests" / "fixtures" / "format_samples"  # ROS map_server / nav2 fixtures, not maps
+SHARED_MAPS = REPO.parent / "shared" / "maps"  # CI checks ../shared out beside the clone; a user's clone has none
 
 
-@pytest.fixture(scope="session")
-def shared_maps_dir() -> Path:
-    """``../shared/maps`` (real ROS maps and format fixtures); tests using it skip when it is absent."""
-    if not SHARED_MAPS.is_dir():
-        pytest.skip(f"shared maps not found at {SHARED_MAPS}")
-    return SHARED_MAPS
+def real_map_dirs() -> list[Path]:
+    """The bundled maps copied from other repositories (their SOURCE.txt names a ``source_repo``), sorted."""
+    return sorted(d.parent for d in BUNDLED_MAPS.glob("*/SOURCE.txt") if "source_repo:" in d.read_text())
 
 
 @pytest.fixture(scope="session")
 def bundled_maps_dir() -> Path:
     """The maps shipped with symexp (``maps/`` in the checkout)."""
     return BUNDLED_MAPS
+
+
+@pytest.fixture(scope="session")
+def format_samples_dir() -> Path:
+    """The ROS format fixtures (negate, yaw, ``mode: scale``) under ``tests/fixtures/format_samples``."""
+    return FORMAT_SAMPLES
+
+
+@pytest.fixture(scope="session")
+def shared_maps_dir() -> Path:
+    """``../shared/maps``, the originals the bundled real maps were copied from; skips when it is absent."""
+    if not SHARED_MAPS.is_dir():
+        pytest.skip(f"no {SHARED_MAPS} beside this clone to compare the bundled real maps with (CI has one)")
+    return SHARED_MAPS

@@ -16,10 +16,12 @@ from click.testing import CliRunner
 from symexp_cli.cli import main
 from symexp_cli.maps import OccupancyMap, load_map, save_npz
 
+from conftest import FORMAT_SAMPLES
+
 REPO = Path(__file__).resolve().parents[1]
 ARENA = REPO / "maps" / "arena_blocks" / "arena_blocks.yaml"
 ROOMS = REPO / "maps" / "arena_rooms" / "arena_rooms.yaml"
-YAW_SAMPLE = REPO.parent / "shared" / "maps" / "_format_samples" / "ros1_testmap_png_yaw" / "testmap.yaml"
+YAW_SAMPLE = FORMAT_SAMPLES / "ros1_testmap_png_yaw" / "testmap.yaml"
 
 
 def run(*args, cwd=None):
@@ -67,8 +69,6 @@ def test_ingest_needs_an_output(tmp_path):
 
 
 def test_ingest_threshold_rule_and_ignore_yaw(tmp_path):
-    if not YAW_SAMPLE.exists():
-        pytest.skip("shared format samples not found")
     refused = run("ingest", YAW_SAMPLE, "-o", tmp_path / "m.npz")
     assert refused.exit_code == 2 and "--ignore-yaw" in refused.stderr
     assert not (tmp_path / "m.npz").exists()

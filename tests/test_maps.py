@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import filecmp
 import importlib.util
 import re
 from pathlib import Path
@@ -33,9 +34,7 @@ from symexp_cli.maps import (
     ternary_from_ros,
 )
 
-REPO = Path(__file__).resolve().parents[1]
-SHARED_MAPS = REPO.parent / "shared" / "maps"
-BUNDLED_MAPS = REPO / "maps"
+from conftest import BUNDLED_MAPS, FORMAT_SAMPLES, REPO, real_map_dirs
 
 FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -45,20 +44,16 @@ FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCh
 # ----------------------------------------------------------------------------------------------------------------
 
 
-def map_dirs(root: Path) -> list:
-    """Every folder under ``root`` holding a map YAML and a SOURCE.txt (format samples excluded)."""
-    if not root.is_dir():
-        return [pytest.param(None, marks=pytest.mark.skip(reason=f"{root} not found"))]
-    dirs = sorted(d for d in root.iterdir() if d.is_dir() and (d / "SOURCE.txt").exists() and list(d.glob("*.yaml")))
+def bundled_map_dirs() -> list:
+    """Every folder under ``maps/`` holding a map YAML and a SOURCE.txt: our arenas and the real maps."""
+    dirs = sorted(d for d in BUNDLED_MAPS.iterdir()
+                  if d.is_dir() and (d / "SOURCE.txt").exists() and list(d.glob("*.yaml")))
     return [pytest.param(d, id=d.name) for d in dirs]
 
 
 def format_sample_dirs(keep) -> list:
-    """The ROS format fixtures under ``../shared/maps/_format_samples`` whose SOURCE.txt satisfies ``keep``."""
-    root = SHARED_MAPS / "_format_samples"
-    if not root.is_dir():
-        return [pytest.param(None, marks=pytest.mark.skip(reason=f"{root} not found"))]
-    dirs = [d for d in sorted(root.iterdir()) if d.is_dir() and keep((d / "SOURCE.txt").read_text())]
+    """The ROS format fixtures under ``tests/fixtures/format_samples`` whose SOURCE.txt satisfies ``keep``."""
+    dirs = [d for d in sorted(FORMAT_SAMPLES.iterdir()) if d.is_dir() and keep((d / "SOURCE.txt").read_text())]
     return [pytest.param(d, id=d.name) for d in dirs]
 
 
@@ -143,7 +138,7 @@ def assert_valid_grid(m: OccupancyMap, shape=None):
 
 @pytest.mark.parametrize("folder", format_sample_dirs(lambda source: "expected_grid:" in source))
 @pytest.mark.parametrize("rule", ["ros1", "nav2"])
-def test_format_samples_match_expected_grid(folder, rule, shared_maps_dir):
+def test_format_samples_match_expected_grid(folder, rule):
     expected = expected_grid((folder / "SOURCE.txt").read_text())
     values, meta = load_ros_grid(the_yaml(folder), threshold_rule=rule)
     np.testing.assert_array_equal(values, expected)
@@ -154,7 +149,7 @@ def test_format_samples_match_expected_grid(folder, rule, shared_maps_dir):
 
 
 @pytest.mark.parametrize("folder", format_sample_dirs(lambda source: "yaw" in source))
-def test_format_samples_with_yaw_are_refused(folder, shared_maps_dir):
+def test_format_samples_with_yaw_are_refused(folder):
     assert read_ros_map_yaml(the_yaml(folder)).origin[2] != 0.0
     with pytest.raises(InputError, match=r"origin: origin yaw .* rad is not supported.*--ignore-yaw") as err:
         load_ros_map(the_yaml(folder))
@@ -169,8 +164,8 @@ def test_format_samples_with_yaw_are_refused(folder, shared_maps_dir):
         ("nav2", {254: 0, 205: 20, 191: 25, 127: 50, 0: 100}),
     ],
 )
-def test_scale_mode_fixture(shared_maps_dir, rule, published):
-    folder = shared_maps_dir / "_format_samples" / "nav2_depot_speed_scale"
+def test_scale_mode_fixture(format_samples_dir, rule, published):
+    folder = format_samples_dir / "nav2_depot_speed_scale"
     from symexp_cli.maps import read_image
 
     meta = read_ros_map_yaml(the_yaml(folder))
@@ -187,21 +182,12 @@ def test_scale_mode_fixture(shared_maps_dir, rule, published):
 
 
 # ----------------------------------------------------------------------------------------------------------------
-# Real maps: shared and bundled
+# Real maps and our arenas, all bundled
 # ----------------------------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("folder", map_dirs(SHARED_MAPS))
-def test_shared_map_loads_with_stated_fractions(folder, shared_maps_dir):
-    check_fractions(folder)
-
-
-@pytest.mark.parametrize("folder", map_dirs(BUNDLED_MAPS))
-def test_bundled_map_loads_with_stated_fractions(folder, bundled_maps_dir):
-    check_fractions(folder)
-
-
-def check_fractions(folder: Path):
+@pytest.mark.parametrize("folder", bundled_map_dirs())
+def test_bundled_map_loads_with_stated_fractions(folder):
     m = load_ros_map(the_yaml(folder))
     assert_valid_grid(m)
     f = m.fractions()
@@ -212,7 +198,7 @@ def check_fractions(folder: Path):
     assert load_ros_map(the_yaml(folder), threshold_rule="nav2") == m
 
 
-@pytest.mark.parametrize("folder", map_dirs(SHARED_MAPS) + map_dirs(BUNDLED_MAPS))
+@pytest.mark.parametrize("folder", bundled_map_dirs())
 def test_ros_round_trip_is_lossless(folder, tmp_path):
     m = load_ros_map(the_yaml(folder))
     out = tmp_path / "back.yaml"
@@ -225,8 +211,8 @@ def test_ros_round_trip_is_lossless(folder, tmp_path):
     assert set(np.unique(pixels)) <= {0, 205, 254}
 
 
-def test_nav2_depot_205_is_free_as_in_ros(shared_maps_dir):
-    folder = shared_maps_dir / "nav2_depot"
+def test_nav2_depot_205_is_free_as_in_ros(bundled_maps_dir):
+    folder = bundled_maps_dir / "nav2_depot"
     m = load_ros_map(folder / "depot.yaml")
     pixels, _ = parse_pnm((folder / "depot.pgm").read_bytes())
     assert np.count_nonzero(pixels == 205) > 0
@@ -234,14 +220,28 @@ def test_nav2_depot_205_is_free_as_in_ros(shared_maps_dir):
     assert m.fractions()["unknown"] == 0.0
 
 
-def test_aws_warehouse_005_trailing_comment_and_origin(shared_maps_dir):
-    m = load_ros_map(shared_maps_dir / "aws_warehouse_005" / "map.yaml")
+def test_aws_warehouse_005_trailing_comment_and_origin(bundled_maps_dir):
+    m = load_ros_map(bundled_maps_dir / "aws_warehouse_005" / "map.yaml")
     assert m.origin == (-7.0, -10.5) and m.shape == (423, 286)
 
 
-def test_willow_full_generated_yaml_with_comments(shared_maps_dir):
-    m = load_ros_map(shared_maps_dir / "willow_full" / "willow-full-0.05.yaml")
+def test_willow_full_generated_yaml_with_comments(bundled_maps_dir):
+    m = load_ros_map(bundled_maps_dir / "willow_full" / "willow-full-0.05.yaml")
     assert m.shape == (945, 1165) and m.resolution == 0.05
+
+
+def test_bundled_copies_are_byte_identical_to_shared(shared_maps_dir):
+    """Every map and format fixture of ``../shared/maps`` is bundled, byte for byte (a LICENSE.txt may be added)."""
+    bundled = {d.name: d for d in real_map_dirs()}
+    shared = {d.name: d for d in shared_maps_dir.iterdir() if d.is_dir() and d.name != "_format_samples"}
+    assert sorted(bundled) == sorted(shared)
+    pairs = [(bundled[name], shared[name]) for name in shared]
+    pairs += [(FORMAT_SAMPLES / d.name, d) for d in (shared_maps_dir / "_format_samples").iterdir()]
+    for ours, theirs in pairs:
+        names = sorted(p.name for p in theirs.iterdir())
+        assert sorted(p.name for p in ours.iterdir() if p.name != "LICENSE.txt") == names, ours
+        _, mismatch, errors = filecmp.cmpfiles(ours, theirs, names, shallow=False)
+        assert (mismatch, errors) == ([], []), ours
 
 
 def test_image_is_flipped_row0_lowest_y(tmp_path):
@@ -309,8 +309,17 @@ def test_make_arenas_is_deterministic(bundled_maps_dir):
 
 
 def test_bundled_maps_are_small(bundled_maps_dir):
-    total = sum(p.stat().st_size for p in bundled_maps_dir.rglob("*") if p.is_file())
-    assert total < 2_000_000
+    """The large-map benchmark's three maps make up most of it (2.3, 1.7 and 1.1 MB)."""
+    sizes = [p.stat().st_size for p in bundled_maps_dir.rglob("*") if p.is_file()]
+    assert sum(sizes) < 6_500_000 and max(sizes) < 2_400_000
+
+
+def test_every_bundled_map_file_is_package_data(bundled_maps_dir):
+    """An installed `symexp` has every map: each file under maps/*/ matches a package-data pattern."""
+    line = re.search(r'^"symexp_cli\.bundled\.maps" = \[(.*)\]$', (REPO / "pyproject.toml").read_text(), re.M)
+    suffixes = {pattern.strip(' "').removeprefix("**/*") for pattern in line.group(1).split(",")}
+    for path in bundled_maps_dir.glob("*/**/*"):
+        assert path.is_dir() or path.suffix in suffixes, path
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -1,5 +1,5 @@
 """The SFTD (paper III-A): Theorem 3.1 by sampling with code independent of the detector, the pieces
-(frontiers, submaps, box tests), the targets.json layout, and `symexp targets` on every shared map."""
+(frontiers, submaps, box tests), the targets.json layout, and `symexp targets` on every real map and ROS format fixture."""
 
 from __future__ import annotations
 
@@ -25,12 +25,13 @@ from symexp_cli.targets import (box_is_clear, cells_in_box, check_poses, detect_
                                 geodesic_submaps, safety_window, target_windows)
 from symexp_cli.team import load_team
 
+from conftest import FORMAT_SAMPLES, real_map_dirs
+
 ROOT = Path(__file__).resolve().parents[1]
 PAPER3 = ROOT / "configs" / "teams" / "paper3.yaml"
 MAPS = ROOT / "maps"
-SHARED = ROOT.parent / "shared" / "maps"
-SHARED_YAMLS = sorted(SHARED.glob("**/*.yaml")) if SHARED.is_dir() else []
-needs_shared = pytest.mark.skipif(not SHARED_YAMLS, reason=f"shared maps not found at {SHARED}")
+# Every YAML of the real maps (copied from ROS repositories) and of the ROS format fixtures.
+REAL_YAMLS = sorted([y for d in real_map_dirs() for y in d.glob("*.yaml")] + list(FORMAT_SAMPLES.glob("*/*.yaml")))
 
 
 @pytest.fixture(scope="module")
@@ -266,9 +267,8 @@ def _theorem_cases():
              ("arena_blocks", MAPS / "arena_blocks" / "arena_blocks.yaml", "auto"),
              ("nav2_depot", MAPS / "nav2_depot" / "depot.yaml", "auto")]
     for name in ("aws_bookstore", "ergodic_maze", "willow_2010", "aws_warehouse_005"):
-        found = sorted((SHARED / name).glob("*.yaml")) if SHARED.is_dir() else []
-        cases.append(pytest.param(name, found[0] if found else None, "native",
-                                  marks=pytest.mark.skipif(not found, reason="shared maps not found")))
+        (path,) = (MAPS / name).glob("*.yaml")
+        cases.append((name, path, "native"))
     return cases
 
 
@@ -420,9 +420,8 @@ def test_cli_bad_inputs_exit_2_naming_the_file(tmp_path, rooms_partial):
     assert res.exit_code == 2 and "missing.yaml" in res.stderr
 
 
-@needs_shared
-@pytest.mark.parametrize("path", SHARED_YAMLS, ids=[p.parent.name for p in SHARED_YAMLS])
-def test_cli_on_every_shared_map(tmp_path, path, team):
+@pytest.mark.parametrize("path", REAL_YAMLS, ids=[p.parent.name for p in REAL_YAMLS])
+def test_cli_on_every_real_map(tmp_path, path, team):
     """`symexp targets` as a new user would run it, with the team placed in free space of each map."""
     map_arg = path
     try:
