@@ -1,6 +1,6 @@
 """Benchmark: three-robot symbolic exploration of real building maps (issue "real buildings").
 
-Maps from ../shared/maps: willow_full (58 x 47 m office), nav2_warehouse (30 x 50 m), aws_warehouse_002
+Bundled maps (maps/): willow_full (58 x 47 m office), nav2_warehouse (30 x 50 m), aws_warehouse_002
 (31 x 30 m), aws_bookstore. Team: configs/teams/paper3.yaml (R1 unicycle, R2 and R3 omni, 8 m lidar).
 Starts: three footprint-free cells of the largest footprint-reachable region, the first nearest to the map's
 free-space centre, the others 1 m away along the free space (recorded in the JSON). Each episode runs in
@@ -29,7 +29,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-SHARED = ROOT.parent / "shared" / "maps"
+BUNDLED = ROOT / "maps"
 MAPS = {"willow_full": "willow_full/willow-full-0.05.yaml", "nav2_warehouse": "nav2_warehouse/warehouse.yaml",
         "aws_warehouse_002": "aws_warehouse_002/map.yaml", "aws_bookstore": "aws_bookstore/map.yaml"}
 TEAM = ROOT / "configs" / "teams" / "paper3.yaml"
@@ -67,12 +67,12 @@ def run_one(name: str, max_time: float, out: Path) -> dict:
     from symexp_cli.simulation import run_episode
     from symexp_cli.team import load_team
 
-    world = load_map(SHARED / MAPS[name])
+    world = load_map(BUNDLED / MAPS[name])
     team = load_team(TEAM)
     starts = pick_starts(world, team)
     t0 = time.perf_counter()
     ep = run_episode(world, team, "symbolic", out, seed=0, max_time=max_time,
-                     starts={k: np.asarray(v, float) for k, v in starts.items()}, world_path=SHARED / MAPS[name])
+                     starts={k: np.asarray(v, float) for k, v in starts.items()}, world_path=BUNDLED / MAPS[name])
     wall = time.perf_counter() - t0
     m = ep["metrics"]
     decisions = []
@@ -103,8 +103,6 @@ def main():
     if args.child:
         print(json.dumps(run_one(args.child, args.max_time, Path(args.out))))
         return
-    if not SHARED.is_dir():
-        raise SystemExit(f"shared maps not found at {SHARED}")
     results = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.maps.split(","):

@@ -2,9 +2,8 @@
 
 Cases: the largest bundled map (maps/nav2_depot, 604 x 307 cells) as shipped (fully known, so it only
 proves there is nothing to do) and as known after a first look (unknown beyond 3 m of the robots), the
-bundled aws_bookstore, and /work/shared/maps/willow_full (1165 x 945 cells, a real SLAM map with large
-unknown areas) when the shared maps are present. Robots are placed on the free cells of largest clearance,
-at least 2 m apart. Target: at most 1 s for three robots on the largest bundled map.
+bundled aws_bookstore, and the bundled willow_full (1165 x 945 cells, a real SLAM map with large unknown
+areas). Robots are placed on the free cells of largest clearance, at least 2 m apart. Target: at most 1 s for three robots on the largest bundled map.
 Writes bench/results/targets.json.
 """
 
@@ -29,7 +28,6 @@ from symexp_cli.team import load_team  # noqa: E402
 
 REPEATS = 7
 TARGET_S = 1.0
-SHARED = ROOT.parent / "shared" / "maps"
 
 
 def place(occ_map, ids, radius, min_sep=2.0):
@@ -70,10 +68,8 @@ def main():
               TARGET_S)]
     bookstore = load_map(ROOT / "maps" / "aws_bookstore" / "map.yaml")
     cases.append(("aws_bookstore (bundled)", bookstore, place(bookstore, team.ids, radius), None))
-    willow = SHARED / "willow_full" / "willow-full-0.05.yaml"
-    if willow.exists():
-        m = load_map(willow)
-        cases.append(("willow_full (shared)", m, place(m, team.ids, radius), None))
+    willow = load_map(ROOT / "maps" / "willow_full" / "willow-full-0.05.yaml")
+    cases.append(("willow_full (bundled)", willow, place(willow, team.ids, radius), None))
     results = []
     for name, occ_map, poses, target in cases:
         check_poses(occ_map, team, poses)
