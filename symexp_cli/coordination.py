@@ -80,8 +80,16 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
     np.cumsum(np.cumsum(blocked, axis=0, dtype=np.int64), axis=1, out=sat[1:, 1:])
 
     def compact(pair):
+        """The pair with a contracting policy (``compact_policy``), if its funnel stays clear of the robots
+        parked for ever; else ``pair`` itself, whose funnel the caller made clear (a cell the compacted loop
+        reaches may have no admissible move and keep ``pair``'s input, which only ``pair``'s own funnel was
+        checked for)."""
         seeds = funnel(setup, pair[0], pair[1], start_cell)
-        return pair[0], compact_policy(setup, pair, seeds, sat)
+        out = (pair[0], compact_policy(setup, pair, seeds, sat))
+        if forb_inf.any() and not funnel_clear(setup, funnel(setup, out[0], out[1], start_cell), out[0], out[1],
+                                               forb_inf):
+            return pair
+        return out
 
     rows, mode = None, None
     if K == 0 and forb_inf.any() and not (vinf[start_cell] >= 0 and funnel_clear(

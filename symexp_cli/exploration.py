@@ -323,7 +323,7 @@ class ReservationPlanner:
         ``(controller or None, eta used)``."""
         from .controller import value_at
         from .synthesis import synthesize
-        from .windows import widen, window_for
+        from .windows import DEFAULT_MARGIN_M, widen, window_for
 
         window = window_for(known, robot, state, box)
         tried, widened, halvings = [], False, 0
@@ -345,10 +345,14 @@ class ReservationPlanner:
                 eta = np.asarray(robot.eta, dtype=float).copy()
                 eta[:2] = eta[:2] / 2.0
                 finer = robot.with_overrides(eta=eta)
-                w2 = window_for(known, finer, state, box, margin=0.4)  # finer cells: a tighter window
-                if w2.grid.size <= MAX_WINDOW_CELLS:
-                    robot, window = finer, w2
-                    continue
+                for margin in sorted({window.margin, DEFAULT_MARGIN_M, 0.4}, reverse=True):
+                    w2 = window_for(known, finer, state, box, margin=margin)  # the widest window that fits
+                    if w2.grid.size <= MAX_WINDOW_CELLS:
+                        robot, window = finer, w2
+                        break
+                else:
+                    return None, tried[-1]
+                continue
             return None, tried[-1]
 
     def _candidates(self, rid, known, state, document) -> tuple[list, list]:

@@ -234,3 +234,25 @@ def test_a_first_step_speed_bound_holds_in_every_game(tmp_path):
     verdict = verify_plans(JointPlans(plans_to_arrays(plans, d, ids, stats["order"], world.digest, stats)), world,
                            team)
     assert verdict.ok, verdict.message
+
+
+def test_a_compacted_tube_keeps_away_from_robots_parked_for_ever():
+    """A recorded decision (tests/fixtures/compaction_escape/SOURCE.txt) where the narrowed static loop led R3
+    into a cell whose only move came within 0.225 m of R2's parking place (d = 0.326): planned again, the
+    independent verifier accepts every pair at every step."""
+    folder = ROOT / "tests" / "fixtures" / "compaction_escape"
+    from symexp_cli.coordination import controller_from_file, plan_robot, reserved_from_file
+    from symexp_cli.maps import load_map
+
+    team = load_team(PAPER3)
+    world = load_map(folder / "map.npz")
+    reserved = reserved_from_file(folder / "reserved.npz")
+    start = np.asarray(json.loads((folder / "poses.json").read_text())["R3"], float)
+    plan, info = plan_robot("R3", controller_from_file(folder / "R3.npz"), start, world,
+                            [(p, team.d_ij("R3", o)) for o, p in reserved.items()])
+    assert plan is not None, info
+    plans = {**reserved, "R3": plan}
+    ids = team.ids
+    d = np.array([[0.0 if a == b else team.d_ij(a, b) for b in ids] for a in ids])
+    verdict = verify_plans(JointPlans(plans_to_arrays(plans, d, ids, ["R1", "R2", "R3"], world.digest)), world, team)
+    assert verdict.ok, verdict.message
