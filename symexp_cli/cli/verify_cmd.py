@@ -3,9 +3,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import json
-
 import click
 
 from ..errors import InputError, SymexpFailure
@@ -47,7 +44,7 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
     from ..config import parse_numbers
     from ..controller import read_controller
     from ..fileio import read_npz
-    from ..joint import FORMAT as JOINT_FORMAT
+    from ..joint_files import is_joint, naming, read_joint
     from ..maps import load_map
     from ..verify import Specification, verify_controller
 
@@ -57,29 +54,15 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
         box = tuple(parse_numbers(target, "--target", (4,)))
         if box[1] <= box[0] or box[3] <= box[2]:
             raise click.BadParameter("need XMIN < XMAX and YMIN < YMAX", param_hint="--target")
-    from ..plans import FORMAT as PLANS_FORMAT
-
-    if str(data.get("format", "")) in (PLANS_FORMAT, JOINT_FORMAT):
-        _validate_joint(data, controller_path)
-
-    if str(data.get("format", "")) in (PLANS_FORMAT, JOINT_FORMAT):
+    if is_joint(data):
         from ..team import load_team
 
-        if str(data["format"]) == PLANS_FORMAT:
-            from ..plans import JointPlans as Loader
-            from ..verify_plans import verify_plans as check
-        else:
-            from ..joint import JointController as Loader
-            from ..verify_joint import verify_joint as check
         if robot_path or robot_id or box is not None:
             raise click.UsageError("a joint controller is certified against --team only (no --robot, --id, "
                                    "--target)")
-        try:
-            joint = Loader(data)
-        except (KeyError, ValueError, TypeError, IndexError) as exc:
-            raise InputError(f"joint controller file is missing or has a bad field: {exc}", controller_path) from None
+        joint, check = read_joint(data, controller_path)
         occ_map, team = load_map(map_path), load_team(team_path) if team_path else None
-        with _naming(controller_path):
+        with naming(controller_path):
             verdict = check(joint, occ_map, team)
         _report_verdict(controller_path, verdict, as_json, {"source": str(team_path)} if team_path else None)
         return
@@ -107,37 +90,6 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
     occ_map = load_map(map_path)
     verdict = verify_controller(ctrl, occ_map, spec=spec)
     _report_verdict(controller_path, verdict, as_json, verdict.specification)
-
-
-def _validate_joint(data: dict, path) -> None:
-    """Before a joint controller file is used: its ids, and every robot's grid and configuration."""
-    from ..controller import validate_grid
-    from ..models import robot_config_from_dict
-
-    ids = data.get("ids")
-    if ids is None or ids.ndim != 1 or ids.dtype.kind not in "US" or len(ids) < 1:
-        raise InputError("expected a list of robot ids", path, "ids")
-    for q in range(len(ids)):
-        try:
-            validate_grid(data, None, f"r{q}_")
-            model = json.loads(str(data[f"r{q}_model"]))
-        except (KeyError, ValueError) as exc:
-            raise InputError(f"bad joint controller file: {exc}", path) from None
-        if not isinstance(model, dict):
-            raise InputError("expected the JSON object of a robot configuration", path, f"r{q}_model")
-        robot_config_from_dict(model, f"{path}: r{q}_model")
-
-
-@contextlib.contextmanager
-def _naming(path):
-    """An ``InputError`` raised about a file's contents without naming the file (the robot configuration
-    stored in a joint controller) names ``path``."""
-    try:
-        yield
-    except InputError as exc:
-        if exc.path is None:
-            raise InputError(str(exc), path) from None
-        raise
 
 
 def _report_verdict(controller_path, verdict, as_json: bool, specification: dict | None = None) -> None:
