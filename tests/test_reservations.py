@@ -153,7 +153,9 @@ def test_the_verifier_rejects_mutated_files(swap):
 
 
 def test_three_robots_one_crossing(tmp_path):
-    """Two robots swap the ends of the corridor while a third comes down from a hall and crosses it."""
+    """Two robots swap the ends of the corridor while a third comes down from a hall and crosses it: the
+    verifier accepts the file, and 20 seeded runs at the disturbance bound end with every robot parked in its
+    target, never closer than d_ij."""
     world = corridor(hall=(2.6, 3.8, 2.0))
     team = load_team(PAPER3)
     cases = {**SWAP, "R3": ((3.2, 2.9), (3.0, 3.3, 0.3, 0.6))}
@@ -163,9 +165,12 @@ def test_three_robots_one_crossing(tmp_path):
     d = np.array([[0.0 if a == b else team.d_ij(a, b) for b in ids] for a in ids])
     jp = JointPlans(plans_to_arrays(plans, d, ids, stats["order"], world.digest, stats))
     assert verify_plans(jp, world, team).ok
-    for seed in range(5):
-        _, sep, _ = _run(world, team, poses, jp, seed)
+    for seed in range(20):
+        sim, sep, _ = _run(world, team, poses, jp, seed)
         assert sep >= min(d[d > 0]) - 1e-9
+        for q, rid in enumerate(team.ids):
+            x0, x1, y0, y1 = plans[rid].target
+            assert x0 <= sim.poses[q, 0] <= x1 and y0 <= sim.poses[q, 1] <= y1
 
 
 def test_cli_compose_verify_and_budget(tmp_path, swap):
