@@ -37,11 +37,3 @@ def bundled_maps_dir() -> Path:
 def format_samples_dir() -> Path:
     """The ROS format fixtures (negate, yaw, ``mode: scale``) under ``tests/fixtures/format_samples``."""
     return FORMAT_SAMPLES
-
-
-@pytest.fixture(scope="session")
-def shared_maps_dir() -> Path:
-    """``../shared/maps``, the originals the bundled real maps were copied from; skips when it is absent."""
-    if not SHARED_MAPS.is_dir():
-        pytest.skip(f"no {SHARED_MAPS} beside this clone to compare the bundled real maps with (CI has one)")
-    return SHARED_MAPS

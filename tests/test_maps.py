@@ -34,7 +34,7 @@ from symexp_cli.maps import (
     ternary_from_ros,
 )
 
-from conftest import BUNDLED_MAPS, FORMAT_SAMPLES, REPO, real_map_dirs
+from conftest import BUNDLED_MAPS, FORMAT_SAMPLES, REPO, SHARED_MAPS, real_map_dirs
 
 FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -230,13 +230,25 @@ def test_willow_full_generated_yaml_with_comments(bundled_maps_dir):
     assert m.shape == (945, 1165) and m.resolution == 0.05
 
 
-def test_bundled_copies_are_byte_identical_to_shared(shared_maps_dir):
-    """Every map and format fixture of ``../shared/maps`` is bundled, byte for byte (a LICENSE.txt may be added)."""
+def test_bundled_copies_are_the_published_maps():
+    """Every bundled real map's image has the size and sha1 its SOURCE.txt records from upstream; where
+    ``../shared/maps`` sits beside the clone (CI), every map and format fixture there is bundled, byte for byte
+    (a LICENSE.txt may be added)."""
+    import hashlib
+
     bundled = {d.name: d for d in real_map_dirs()}
-    shared = {d.name: d for d in shared_maps_dir.iterdir() if d.is_dir() and d.name != "_format_samples"}
+    for folder in bundled.values():
+        record = re.search(r"^image: (\S+) .*?(\d+) bytes, sha1 ([0-9a-f]{40})", (folder / "SOURCE.txt").read_text(),
+                           re.M)
+        assert record, folder
+        data = (folder / record.group(1)).read_bytes()
+        assert (len(data), hashlib.sha1(data).hexdigest()) == (int(record.group(2)), record.group(3)), folder
+    if not SHARED_MAPS.is_dir():
+        return
+    shared = {d.name: d for d in SHARED_MAPS.iterdir() if d.is_dir() and d.name != "_format_samples"}
     assert sorted(bundled) == sorted(shared)
     pairs = [(bundled[name], shared[name]) for name in shared]
-    pairs += [(FORMAT_SAMPLES / d.name, d) for d in (shared_maps_dir / "_format_samples").iterdir()]
+    pairs += [(FORMAT_SAMPLES / d.name, d) for d in (SHARED_MAPS / "_format_samples").iterdir()]
     for ours, theirs in pairs:
         names = sorted(p.name for p in theirs.iterdir())
         assert sorted(p.name for p in ours.iterdir() if p.name != "LICENSE.txt") == names, ours
