@@ -5,14 +5,15 @@ Every robot has a plan at all times (``reservations.Plan``; at the start, and wh
 it is parked where it stands). A robot whose plan has ended (it is parked in its target) gets a **decision**
 at once, while the others keep executing theirs:
 
-1. safe frontier targets on the merged map (``targets.detect_targets``, a pool of ``targets_per_robot``; the
-   paper's exhausted-window rule below), scored by information gain per time (``gain``: unknown cells a scan
-   from the target could reveal and no other robot's target claims, over the footprint-geodesic driving time
-   plus a cost per decision); targets farther than ``max_target_m`` are reached through a transit target on
-   that path first, so every synthesis stays local. The map is coarsened conservatively to about
-   ``planning_resolution_m`` first (``maps.coarsen``) when it is finer;
+1. safe frontier targets on the merged map (``targets.detect_targets``: ``targets_per_robot`` ranked ones and
+   ``informative`` more next to large unknown areas; the paper's exhausted-window rule below), scored by
+   information gain per time (``gain``: unknown cells a scan from the target could reveal and no other robot's
+   target claims, over the footprint-geodesic driving time plus a cost per decision); targets farther than
+   ``max_target_m`` are reached through a transit target on that path first, so every synthesis stays local.
+   The map is coarsened conservatively to about ``planning_resolution_m`` first (``maps.coarsen``) when it is
+   finer; targets from which no line of sight reaches an unknown cell are exhausted instead;
 2. for each candidate, a reach controller on a local window (``windows``), widened once and then refined to
-   half the quantization when the robot's state is not winning;
+   half and a quarter of the quantization when the robot's state is not winning;
 3. a plan against the other robots' current plans, re-based to now (``coordination.plan_robot``); if none
    exists, the robot is planned first and one robot that is still driving is re-planned after it;
 4. otherwise the robot stays parked (always safe: every other plan keeps away from its cell) and tries again
@@ -54,13 +55,15 @@ class ReservationPlanner:
 
     def __init__(self, intersample: bool = True, decision_wall: float = 20.0, max_target_m: float = 5.0,
                  retry_s: float = 5.0, stuck_s: float = 30.0, candidates: int = 4, refine: bool = True,
-                 targets_per_robot: int = 20, gain_range_m: float = 5.0, decision_cost_s: float = 8.0,
+                 targets_per_robot: int = 10, informative: int = 20, gain_range_m: float = 5.0,
+                 decision_cost_s: float = 8.0,
                  planning_resolution_m: float = 0.05):
         self.params = {"coordination": "reservations", "intersample": bool(intersample),
                        "decision_wall_s": float(decision_wall), "max_target_m": float(max_target_m),
                        "retry_s": float(retry_s), "stuck_s": float(stuck_s),
                        "candidates": int(candidates), "refine": bool(refine),
-                       "targets_per_robot": int(targets_per_robot), "gain_range_m": float(gain_range_m),
+                       "targets_per_robot": int(targets_per_robot), "informative": int(informative),
+                       "gain_range_m": float(gain_range_m),
                        "decision_cost_s": float(decision_cost_s),
                        "planning_resolution_m": float(planning_resolution_m)}
         self.deadline = None  # an episode's wall budget (time.monotonic()), set by the simulator
@@ -190,7 +193,7 @@ class ReservationPlanner:
         for _ in range(3):  # targets from which nothing could be seen are exhausted: look again without them
             known = self._known_map(merged_map)
             found = detect_targets(known, self.team, poses, targets_per_robot=self.params["targets_per_robot"],
-                                   absent=absent)
+                                   absent=absent, informative=self.params["informative"])
             document = found.to_json()
             candidates, blind = self._candidates(rid, known, states[rid], document)
             for box in blind:
@@ -528,7 +531,7 @@ class ReservationPlanner:
                   "modes": {r: self.plans[r].mode for r in order},
                   "horizons": {r: self.plans[r].horizon for r in order}, "planning_s": round(planning_s, 4),
                   "first_speed": plan.first_speed, "geodesic_m": cand.get("geodesic_m"), "gain": cand.get("gain"),
-                  "targets_per_robot": self.params["targets_per_robot"],
+                  "targets_per_robot": self.params["targets_per_robot"], "informative": self.params["informative"],
                   "window_margin": base.stats.get("window_margin"), "absent": list(absent)}
         write_json(folder / "decision.json", record)
         info["synthesis_s"] += planning_s

@@ -60,6 +60,7 @@ from .abstraction import box_sum, summed_area_table
 from .errors import InputError
 
 HEADING_PIECES = 16
+INFORMATIVE_SPACING_M = 1.0  # m between the extra informative targets (detect_targets)
 # Outward slack (in cells) of the whole-grid screen's integer offsets; the exact re-check decides.
 _SCREEN_SLACK = 1e-7
 # Outward slack (in cells) of the exact clearance test: floating-point division can land a touching cell
@@ -395,7 +396,8 @@ _TEAM = object()
 
 
 def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = None,
-                   first_speed=_TEAM, absent=()) -> SFTDResult:
+                   first_speed=_TEAM, absent=(), informative: int = 0,
+                   informative_spacing_m: float = INFORMATIVE_SPACING_M) -> SFTDResult:
     """The SFTD (paper section III-A): ranked safe frontier targets for every robot of ``team``.
 
     ``occ_map``: a ``maps.OccupancyMap``; ``team``: a ``team.Team``; ``poses``: id -> ``(3,)`` pose (metres,
@@ -403,8 +405,11 @@ def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = N
     ``first_speed``: the speed bound of a plan's first step (``first_step_inputs_of``; default: the team's
     ``first_step_speed``, None: every input); ``S`` is computed for those inputs. ``absent``: ids of robots
     that take no part (an explorer's robots that cannot move): they own no submap, so the others' submaps
-    cover what would have been theirs. Where no target of half-width ``tau_win`` fits, smaller ones are tried
-    (``target_windows``). Submaps and geodesic distances are taken through footprint cells
+    cover what would have been theirs. ``informative``: after the ranked targets, up to that many more per
+    robot with the *most* unknown cells in ``F`` first, ``informative_spacing_m`` apart (infinity norm) from
+    each other and the ranked ones: an explorer that scores targets itself needs candidates next to the
+    large unknown areas too, which the paper's ranking puts last. Where no target of half-width ``tau_win``
+    fits, smaller ones are tried (``target_windows``). Submaps and geodesic distances are taken through footprint cells
     (``windows.footprint_cells``: centres whose box footprint is on free cells), so every target is
     reachable by the robot's footprint on the known map.
     """
@@ -484,29 +489,40 @@ def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = N
         cand_dist = dist[cand_r, cand_c]
         order = np.lexsort((cand_dist, cand_unknown, -cand_tau))
         cand_r, cand_c, cand_tau = cand_r[order], cand_c[order], cand_tau[order]
-        cand_dist, alive = cand_dist[order], np.ones(len(order), dtype=bool)
+        cand_dist, cand_unknown = cand_dist[order], cand_unknown[order]
+        alive = np.ones(len(order), dtype=bool)
         cx, cy = occ_map.cell_center(cand_r, cand_c)
         kept: list[Target] = []
-        start = 0
-        while len(kept) < keep:
-            remaining = np.flatnonzero(alive[start:])
-            if len(remaining) == 0:
-                break
-            q = start + int(remaining[0])
-            start = q + 1
-            alive[q] = False
-            center = np.array([float(cx[q]), float(cy[q])])
-            tau = float(cand_tau[q])
-            exact = check_target(occ_map, robot, center, tau, phi, sat_bad, sat_unknown, first_speed)
-            if exact is None:
-                continue
-            T, S, F, n_unknown = exact
-            kept.append(Target(rank=len(kept) + 1, center=center, T=T, S=S, F=F, unknown_cells=n_unknown,
-                               geodesic_m=float(cand_dist[q]) * res))
-            # Centres closer than 2 tau_win (infinity norm) have overlapping T: one target, not two.
-            suppress = 2.0 * tau / res - 1e-9
-            near = (np.abs(cand_r[start:] - cand_r[q]) < suppress) & (np.abs(cand_c[start:] - cand_c[q]) < suppress)
-            alive[start:] &= ~near
+
+        def keep_in_order(seq, count, spacing_cells):
+            """Greedily keep up to ``count`` exact targets from candidate indices ``seq``, each suppressing
+            the candidates closer than ``spacing_cells`` (at least ``2 tau``: overlapping T are one target)."""
+            added = 0
+            for q in seq:
+                if added >= count:
+                    break
+                if not alive[q]:
+                    continue
+                alive[q] = False
+                center = np.array([float(cx[q]), float(cy[q])])
+                tau = float(cand_tau[q])
+                exact = check_target(occ_map, robot, center, tau, phi, sat_bad, sat_unknown, first_speed)
+                if exact is None:
+                    continue
+                T, S, F, n_unknown = exact
+                kept.append(Target(rank=len(kept) + 1, center=center, T=T, S=S, F=F, unknown_cells=n_unknown,
+                                   geodesic_m=float(cand_dist[q]) * res))
+                added += 1
+                suppress = max(2.0 * tau / res - 1e-9, spacing_cells)
+                alive[(np.abs(cand_r - cand_r[q]) < suppress) & (np.abs(cand_c - cand_c[q]) < suppress)] = False
+
+        keep_in_order(range(len(order)), keep, 0.0)
+        if informative:
+            spacing = informative_spacing_m / res
+            for t in kept:  # the informative ones keep their distance from the ranked ones too
+                r0, c0 = occ_map.cell_of(t.center[0], t.center[1])
+                alive &= ~((np.abs(cand_r - int(r0)) < spacing) & (np.abs(cand_c - int(c0)) < spacing))
+            keep_in_order(np.lexsort((cand_dist, -cand_unknown)), int(informative), spacing)
         targets[entry.id] = kept
     return SFTDResult(map_digest=occ_map.digest, ids=team.ids, targets=targets, owner=owner,
                       geodesic=np.where(np.isfinite(dist), dist * res, np.inf), frontier=frontier,

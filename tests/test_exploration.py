@@ -84,7 +84,7 @@ def test_a_decision_replays_stage_by_stage_through_the_cli(tmp_path, world, team
     rid = record["robots"][0]
     absent = [a for rid_ in record["absent"] for a in ("--absent", rid_)]
     cli("targets", folder / "map.npz", "--team", PAPER3, "--poses", folder / "poses.json", "--per-robot",
-        record["targets_per_robot"], *absent, "-o", tmp_path / "t.json")
+        record["targets_per_robot"], "--informative", record["informative"], *absent, "-o", tmp_path / "t.json")
     assert json.loads((tmp_path / "t.json").read_text())["robots"] == json.loads(
         (folder / "targets.json").read_text())["robots"]
     pose = json.loads((folder / "poses.json").read_text())[rid]

@@ -23,8 +23,11 @@ from .common import emit_json, json_option, log
 @click.option("--absent", "absent", multiple=True, metavar="ID",
               help="A robot that takes no part (owns no submap), e.g. one an exploration decision found stuck "
                    "(decision.json absent); repeatable.")
+@click.option("--informative", type=click.IntRange(min=0), default=0, show_default=True, metavar="N",
+              help="Also keep up to N targets per robot with the most unknown cells in F, 1 m apart (the "
+                   "explorer's extra candidates, see decision.json).")
 @json_option
-def targets(map_path, team_path, poses_path, output, png_path, per_robot, absent, as_json):
+def targets(map_path, team_path, poses_path, output, png_path, per_robot, absent, informative, as_json):
     """Find ranked safe frontier targets for every robot of a team.
 
     A target window T lies in known free space with the robot's radius to spare, and so does every state
@@ -57,7 +60,8 @@ def targets(map_path, team_path, poses_path, output, png_path, per_robot, absent
     unknown = [rid for rid in absent if rid not in team.ids]
     if unknown:
         raise click.BadParameter(f"robot id(s) {unknown} not in the team {team.ids}", param_hint="--absent")
-    result = detect_targets(occ_map, team, poses, targets_per_robot=per_robot, absent=tuple(absent))
+    result = detect_targets(occ_map, team, poses, targets_per_robot=per_robot, absent=tuple(absent),
+                            informative=informative)
     with all_or_nothing() as outputs:  # targets.json and the picture, both or neither
         outputs.write_json(output, result.to_json())
         if png_path:
