@@ -10,7 +10,7 @@ Per episode: real-time factor (simulated s / wall s, synthesis included; target 
 the footprint-reachable free area (target >= 0.95), collisions (target 0), peak RSS (target <= 1 GB) and the
 distribution of decision times. Writes bench/results/explore_large.json.
 
-    $ .venv/bin/python bench/bench_explore_large.py [--max-time 1800] [--maps willow_full,...]
+    $ .venv/bin/python bench/bench_explore_large.py [--max-time 1800] [--maps willow_full,...] [--jobs 2]
 """
 
 from __future__ import annotations
@@ -97,33 +97,52 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--max-time", type=float, default=1800.0)
     parser.add_argument("--maps", default=",".join(MAPS))
+    parser.add_argument("--jobs", type=int, default=1, help="episodes run at once (each is one process)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         print(json.dumps(run_one(args.child, args.max_time, Path(args.out))))
         return
-    results = []
+    names = args.maps.split(",")
+    results = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for name in args.maps.split(","):
-            out = Path(tmp) / name
-            proc = subprocess.run([sys.executable, __file__, "--child", name, "--out", str(out), "--max-time",
-                                   str(args.max_time)], capture_output=True, text=True, env=os.environ)
-            if proc.returncode != 0:
-                results.append({"map": name, "error": proc.stderr.strip().splitlines()[-1:]})
-            else:
-                results.append(json.loads(proc.stdout.strip().splitlines()[-1]))
-            r = results[-1]
-            print(json.dumps(r), file=sys.stderr)
-            if "error" not in r:
-                r["targets_met"] = {"real_time_factor>=2": r["real_time_factor"] >= 2,
-                                    "explored_reachable>=0.95": r["explored_fraction_reachable"] >= 0.95,
-                                    "no_collisions": r["robot_obstacle_collisions"] + r["robot_robot_collisions"] == 0,
-                                    "peak_rss<=1GB": r["peak_rss_mb"] <= 1024}
+        running = {}
+        pending = list(names)
+        while pending or running:
+            while pending and len(running) < args.jobs:  # each episode in its own process, --jobs at a time
+                name = pending.pop(0)
+                logs = (open(Path(tmp) / f"{name}.out", "w"), open(Path(tmp) / f"{name}.err", "w"))
+                running[name] = (subprocess.Popen([sys.executable, __file__, "--child", name, "--out",
+                                                   str(Path(tmp) / name), "--max-time", str(args.max_time)],
+                                                  stdout=logs[0], stderr=logs[1], text=True), logs)
+            done = [name for name, (proc, _) in running.items() if proc.poll() is not None]
+            if not done:
+                time.sleep(1.0)
+                continue
+            for name in done:
+                proc, logs = running.pop(name)
+                for f in logs:
+                    f.close()
+                stdout = (Path(tmp) / f"{name}.out").read_text()
+                stderr = (Path(tmp) / f"{name}.err").read_text()
+                if proc.returncode != 0:
+                    r = {"map": name, "error": stderr.strip().splitlines()[-1:]}
+                else:
+                    r = json.loads(stdout.strip().splitlines()[-1])
+                    r["targets_met"] = {"real_time_factor>=2": r["real_time_factor"] >= 2,
+                                        "explored_reachable>=0.95": r["explored_fraction_reachable"] >= 0.95,
+                                        "no_collisions": r["robot_obstacle_collisions"]
+                                        + r["robot_robot_collisions"] == 0,
+                                        "peak_rss<=1GB": r["peak_rss_mb"] <= 1024}
+                results[name] = r
+                print(json.dumps(r), file=sys.stderr)
+    results = [results[name] for name in names]
     out = ROOT / "bench" / "results" / "explore_large.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"benchmark": "explore_large", "team": str(TEAM.relative_to(ROOT)),
-                               "machine_cores": os.cpu_count(), "episodes": results}, indent=2) + "\n")
+                               "machine_cores": os.cpu_count(), "jobs": args.jobs, "max_time_s": args.max_time,
+                               "episodes": results}, indent=2) + "\n")
     print(f"wrote {out}")
 
 

@@ -46,6 +46,9 @@ REASONS = ("no_safe_target", "no_winning_controller", "no_joint_strategy")
 # Largest synthesis grid (cells, headings included) a widened or refined window may have: with the game on
 # it, about 250 MB, so three robots' decisions stay within the 1 GB an episode may use on a building map.
 MAX_WINDOW_CELLS = 1_500_000
+# A second halving only from grids up to this size: finer than that a failing candidate costs seconds per
+# attempt (R1 at 0.0125 m with 63 headings) and the robot retries it every few seconds.
+QUARTER_CELLS = 100_000
 
 
 class ReservationPlanner:
@@ -342,7 +345,7 @@ class ReservationPlanner:
                 if wider is not None and wider.grid.size <= MAX_WINDOW_CELLS:
                     window = wider
                     continue
-            if refine and self.params["refine"] and halvings < 2:
+            if refine and self.params["refine"] and halvings < (2 if window.grid.size <= QUARTER_CELLS else 1):
                 # between point obstacles (chair legs) only finer cells fit the inter-sample hulls
                 halvings += 1
                 eta = np.asarray(robot.eta, dtype=float).copy()
