@@ -21,7 +21,7 @@ $(VENV)/.install.stamp: pyproject.toml | $(VPY)
 install: $(VENV)/.install.stamp
 
 test: $(VENV)/.install.stamp
-	$(VPY) -m pytest -q
+	$(VPY) -m pytest -q -n 2
 
 # The long statistical runs that `make test` deselects (pyproject.toml's `long` marker).
 check-long: $(VENV)/.install.stamp
