@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from .abstraction import obstacle_mask, target_mask
+from .abstraction import obstacle_mask, summed_area_table, target_mask
 from .controller import value_at
 from .errors import InputError, SymexpFailure
 from .grid import Grid
@@ -51,7 +51,7 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
     """
     t0 = time.perf_counter()
     robot, grid = base.robot, base.grid
-    nx, ny, nk = grid.shape3
+    nk = grid.shape3[2]
     inputs = np.asarray(base.inputs, dtype=float)
     first_ok = first_step_inputs(robot, inputs, first_speed)
     forb, forb_inf, K = forbidden_cells(grid, reserved)
@@ -75,9 +75,7 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
     if start_cell < 0:
         info.update(result="start outside the controller's grid")
         return None, info
-    blocked = obstacles | forb_inf
-    sat = np.zeros((nx + 1, ny + 1), dtype=np.int64)
-    np.cumsum(np.cumsum(blocked, axis=0, dtype=np.int64), axis=1, out=sat[1:, 1:])
+    sat = summed_area_table(obstacles | forb_inf)
 
     def compact(pair):
         """The pair with a contracting policy (``compact_policy``), if its funnel stays clear of the robots

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from .abstraction import Stencils, box_sum, obstacle_mask, prune_stencils, successor_stencils
+from .abstraction import Stencils, box_sum, obstacle_mask, prune_stencils, successor_stencils, summed_area_table
 from .grid import Grid
 
 PARK = -1
@@ -542,8 +542,7 @@ def funnel_clear(setup: GameSetup, cells: np.ndarray, vinf, best, forb_inf) -> b
         return True
     acts = np.where(vinf[cells] > 0, best[cells], PARK).astype(np.int64)
     i, j, off = hull_cells(grid.shape3, cells, acts, hull_offsets(setup.stencils))
-    sat = np.zeros((nx + 1, ny + 1), dtype=np.int64)
-    np.cumsum(np.cumsum(forb_inf, axis=0, dtype=np.int64), axis=1, out=sat[1:, 1:])
+    sat = summed_area_table(forb_inf)
     x0, x1 = np.clip(i + off[:, 0], 0, nx - 1), np.clip(i + off[:, 1], 0, nx - 1)
     y0, y1 = np.clip(j + off[:, 2], 0, ny - 1), np.clip(j + off[:, 3], 0, ny - 1)
     hits = sat[x1 + 1, y1 + 1] - sat[x0, y1 + 1] - sat[x1 + 1, y0] + sat[x0, y0]
