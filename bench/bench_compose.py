@@ -61,7 +61,8 @@ def corridor_map(path: Path, hall: bool) -> Path:
     """The generated corridor (walls 0.2 m, resolution 0.05 m) as map.npz; ``hall`` opens x 2.6-3.8 north."""
     import numpy as np
 
-    from symexp_cli.maps import OccupancyMap, save_npz
+    from symexp_cli.maps.map_files import save_npz
+    from symexp_cli.maps.occupancy import OccupancyMap
 
     res, wall, width, length = 0.05, 0.2, 1.4, 6.0
     rows = int(round((width + 2 * wall + (2.0 if hall else 0.0)) / res))

@@ -39,7 +39,7 @@ def pick_starts(world, team) -> dict:
     """Deterministic, separated starts in the largest footprint-reachable region (see the module docstring)."""
     from scipy import ndimage
 
-    from symexp_cli.windows import footprint_cells
+    from symexp_cli.maps.footprint import footprint_cells
 
     margin = max(e.radius for e in team.robots) + 0.15
     ok = footprint_cells(world.occ, world.resolution, margin)
@@ -63,9 +63,9 @@ def pick_starts(world, team) -> dict:
 
 def run_one(name: str, max_time: float, out: Path) -> dict:
     """One episode in this process (called in a child process)."""
-    from symexp_cli.maps import load_map
-    from symexp_cli.simulation import run_episode
-    from symexp_cli.team import load_team
+    from symexp_cli.maps.map_files import load_map
+    from symexp_cli.robots.team import load_team
+    from symexp_cli.sim.episode import run_episode
 
     world = load_map(BUNDLED / MAPS[name])
     team = load_team(TEAM)

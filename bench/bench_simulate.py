@@ -19,9 +19,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from symexp_cli.maps import load_map  # noqa: E402
-from symexp_cli.simulation import prepare_episode_dir, run_episode  # noqa: E402
-from symexp_cli.team import load_team  # noqa: E402
+from symexp_cli.maps.map_files import load_map  # noqa: E402
+from symexp_cli.robots.team import load_team  # noqa: E402
+from symexp_cli.sim.episode import run_episode  # noqa: E402
+from symexp_cli.sim.episode_files import prepare_episode_dir  # noqa: E402
 
 WORLD = ROOT / "maps" / "arena_rooms" / "arena_rooms.yaml"
 TEAM = ROOT / "configs" / "teams" / "paper3.yaml"

@@ -22,9 +22,10 @@ from scipy import ndimage
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from symexp_cli.maps import OccupancyMap, load_map  # noqa: E402
-from symexp_cli.targets import check_poses, detect_targets  # noqa: E402
-from symexp_cli.team import load_team  # noqa: E402
+from symexp_cli.maps.map_files import load_map  # noqa: E402
+from symexp_cli.maps.occupancy import OccupancyMap  # noqa: E402
+from symexp_cli.robots.team import load_team  # noqa: E402
+from symexp_cli.targets.sftd import check_poses, detect_targets  # noqa: E402
 
 REPEATS = 7
 TARGET_S = 1.0

@@ -17,7 +17,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from symexp_cli.maps import FREE, OCCUPIED, UNKNOWN, OccupancyMap, load_ros_map, save_ros_map  # noqa: E402
+from symexp_cli.maps.occupancy import FREE, OCCUPIED, OccupancyMap, UNKNOWN  # noqa: E402
+from symexp_cli.maps.ros_yaml import load_ros_map, save_ros_map  # noqa: E402
 
 RES = 0.05
 

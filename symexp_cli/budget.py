@@ -33,6 +33,7 @@ def physical_memory() -> int | None:
 
 def _address_space_limit() -> int | None:
     try:
+        # lazy: POSIX only
         import resource
 
         soft, _ = resource.getrlimit(resource.RLIMIT_AS)

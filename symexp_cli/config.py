@@ -15,7 +15,9 @@ import math
 import re
 
 import numpy as np
+import yaml
 
+from .angles import wrap_angle
 from .errors import InputError
 
 MAX_YAML_BYTES = 4 * 1024 * 1024
@@ -74,8 +76,7 @@ def vector_at(data, key, n, path=None, *, default=None, **number_rules) -> list[
 
 def check_pose(value, key, path=None, default_theta: float = 0.0) -> np.ndarray:
     """``[x, y]`` or ``[x, y, theta]`` of finite numbers -> ``(3,)`` float array, theta wrapped to
-    ``[-pi, pi)`` (``grid.wrap_angle``; a heading already in range is kept bit for bit)."""
-    from .grid import wrap_angle
+    ``[-pi, pi)`` (``angles.wrap_angle``; a heading already in range is kept bit for bit)."""
 
     if not isinstance(value, (list, tuple)) or len(value) not in (2, 3):
         raise InputError(f"expected [x, y] or [x, y, theta], got {value!r}", path, key)
@@ -173,7 +174,6 @@ def check_box(values, key, path=None) -> list[float]:
 # ---------------------------------------------------------------------------------------------------- YAML
 def load_yaml_text(text: str, path=None):
     """Parse YAML text with the size and alias-expansion limits of the module docstring (``InputError``)."""
-    import yaml
 
     if len(text) > MAX_YAML_BYTES:
         raise InputError(f"YAML file too large ({len(text)} bytes; at most {MAX_YAML_BYTES})", path)
@@ -197,7 +197,6 @@ def load_yaml_text(text: str, path=None):
 
 def _check_expanded_size(root, path) -> None:
     """Count the nodes of ``root`` as if every alias were expanded, without expanding anything."""
-    import yaml
 
     sizes: dict = {}
     open_nodes: set = set()
@@ -228,3 +227,13 @@ def _check_expanded_size(root, path) -> None:
                 raise InputError("YAML document refers to itself (recursive alias)", path)
             if id(c) not in sizes:
                 stack.append((c, False))
+
+
+def finite_float(value, what: str) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be a number, got {value!r}") from None
+    if not math.isfinite(out):
+        raise InputError(f"{what} must be finite, got {value!r}")
+    return out

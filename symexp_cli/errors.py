@@ -5,6 +5,7 @@ The library raises these; the CLI turns them into one-line messages and exit cod
 """
 
 
+
 class InputError(ValueError):
     """Bad input: a file that cannot be read, a missing or invalid key, a value out of range.
 

@@ -11,10 +11,15 @@ import io
 import json
 import math
 import os
+import sys
 import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
+
+from . import budget
+from .config import MAX_YAML_BYTES, load_yaml_text
 from .errors import InputError
 
 
@@ -149,8 +154,6 @@ class OutputSet:
             _fsync(folder)
         self._pending = []
         if self._stdout:
-            import sys
-
             for data in self._stdout:
                 sys.stdout.buffer.write(data)
             sys.stdout.flush()
@@ -193,8 +196,6 @@ def write_json(path, obj) -> None:
     """Write JSON atomically; ``path == '-'`` writes to stdout."""
     text = json.dumps(obj, indent=2, sort_keys=False) + "\n"
     if str(path) == "-":
-        import sys
-
         sys.stdout.write(text)
         sys.stdout.flush()
         return
@@ -227,10 +228,8 @@ def read_text(path, max_bytes: int = MAX_TEXT_BYTES) -> str:
 
 def read_yaml(path) -> dict:
     """Read a YAML mapping; any problem is an ``InputError`` naming the file."""
-    from .config import load_yaml_text
 
     path = Path(path)
-    from .config import MAX_YAML_BYTES
 
     data = load_yaml_text(read_text(path, MAX_YAML_BYTES), path)
     if not isinstance(data, dict):
@@ -253,7 +252,6 @@ def read_json(path) -> dict:
 def read_npz(path) -> dict:
     """Load every array of an ``.npz`` into memory; an unreadable file is an ``InputError``. The arrays'
     declared sizes are checked against the memory budget (``budget``) before any is loaded."""
-    from . import budget
 
     path = Path(path)
     headers = npz_headers(path)
@@ -269,7 +267,6 @@ def read_npz(path) -> dict:
 def npz_headers(path) -> dict:
     """``{name: (shape, dtype)}`` of the arrays of an ``.npz``, read from their headers without loading any
     (``InputError`` for a file that is not a readable ``.npz`` of plain arrays)."""
-    import zipfile
 
     path = Path(path)
     if not path.exists():

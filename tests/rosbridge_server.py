@@ -31,7 +31,7 @@ import time
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from symexp_cli.simulation import Simulator
+from symexp_cli.sim.world import Simulator
 
 _TS = get_typestore(Stores.ROS2_HUMBLE)
 

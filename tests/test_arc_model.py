@@ -16,13 +16,15 @@ import numpy as np
 import pytest
 import yaml
 
-from symexp_cli import verify_reach
-from symexp_cli.abstraction import successor_stencils
-from symexp_cli.grid import Grid
-from symexp_cli.maps import OccupancyMap
-from symexp_cli.models import MODELS, load_robot
-from symexp_cli.simulation import Simulator
-from symexp_cli.team import load_team
+from symexp_cli.maps.occupancy import OccupancyMap
+from symexp_cli.robots.models import MODELS
+from symexp_cli.robots.robot import load_robot
+from symexp_cli.robots.team import load_team
+from symexp_cli.sim.world import Simulator
+from symexp_cli.symbolic import reach
+from symexp_cli.symbolic.abstraction import successor_stencils
+from symexp_cli.symbolic.grid import Grid
+from symexp_cli.verify import reach as verify_reach
 
 ROOT = Path(__file__).resolve().parents[1]
 R1 = ROOT / "configs" / "robots" / "r1_unicycle.yaml"
@@ -85,7 +87,7 @@ def test_exact_arcs_never_escape_the_reach_boxes(method):
     grid, lo, hi, x, u, w, _ = samples(robot, SAMPLES, 7)
     tau = robot.sampling_time
     xn = true_arc(x, u, np.full(len(x), tau), w, tau)
-    rlo, rhi = robot.model.reach_box(lo, hi, u, tau, robot.disturbance, method)
+    rlo, rhi = reach.reach_box(robot.model, lo, hi, u, tau, robot.disturbance, method)
     assert escapes(xn, rlo, rhi) == 0
     first, last = grid.box_to_cells(rlo, rhi)
     cell = np.floor((xn[:, :2] - grid.lower[:2]) / grid.eta[:2]).astype(np.int64)
@@ -102,7 +104,7 @@ def test_intermediate_arc_points_lie_in_the_sweep_box(wide_omega, count):
     _, lo, hi, x, u, w, s = samples(robot, count, 11, wide_omega)
     tau = robot.sampling_time
     xs = true_arc(x, u, s, w, tau)
-    slo, shi = robot.model.sweep_box(lo, hi, u, tau, robot.disturbance)
+    slo, shi = reach.sweep_box(robot.model, lo, hi, u, tau, robot.disturbance)
     assert escapes(xs, slo, shi) == 0
     vlo, vhi = verify_reach.sweep_box("unicycle", lo, hi, u, tau, robot.disturbance)
     assert escapes(xs, vlo, vhi) == 0
@@ -123,10 +125,10 @@ def test_the_hull_of_cell_and_reach_box_misses_the_bulge_the_sweep_box_holds():
     x = np.array([[eta[0] * (1 - 1e-9), 0.0, lo[0, 2]]])
     s = np.linspace(0, tau, 2001)
     path = true_arc(np.repeat(x, len(s), 0), np.repeat(u, len(s), 0), s, np.zeros((len(s), 3)), tau)
-    rlo, rhi = m.reach_box(lo, hi, u, tau, robot.disturbance)
+    rlo, rhi = reach.reach_box(m, lo, hi, u, tau, robot.disturbance)
     hull_hi = np.maximum(hi, rhi)[0, 0]
     assert path[:, 0].max() > hull_hi + 1e-3          # a millimetre and more outside the hull
-    slo, shi = m.sweep_box(lo, hi, u, tau, robot.disturbance)
+    slo, shi = reach.sweep_box(m, lo, hi, u, tau, robot.disturbance)
     assert path[:, 0].max() <= shi[0, 0]
 
 
@@ -139,7 +141,7 @@ def test_the_euler_model_is_escaped_by_exact_arcs(method):
     _, lo, hi, x, u, w, _ = samples(robot, 200_000, 3)
     tau = robot.sampling_time
     xn = true_arc(x, u, np.full(len(x), tau), w, tau)
-    rlo, rhi = euler.reach_box(lo, hi, u, tau, robot.disturbance, method)
+    rlo, rhi = reach.reach_box(euler, lo, hi, u, tau, robot.disturbance, method)
     assert escapes(xn, rlo, rhi) > 100
     worst = np.maximum(rlo - xn, xn - rhi)[:, :2].max()
     assert worst > robot.disturbance[0]
@@ -247,10 +249,10 @@ def test_simulator_checks_contact_along_the_arc_not_the_chord(tmp_path):
     spot = mid + normal * (r - 0.01)                      # 1 cm inside the footprint at mid-step
     world = _world(blocks=[(spot[0] - 0.005, spot[0] + 0.005, spot[1] - 0.005, spot[1] + 0.005)])
     chord = np.linspace(path[0, :2], path[-1, :2], 2001)
-    from symexp_cli.simulation import distance_to_obstacles
-    from symexp_cli.sensing import obstacle_mask
+    from symexp_cli.maps.raster import distance_to_obstacles
+    from symexp_cli.sim.sensing import solid_cells
 
-    obstacle = obstacle_mask(world.occ)
+    obstacle = solid_cells(world.occ)
     assert distance_to_obstacles(obstacle, world.resolution, world.origin, chord).min() > r  # chord is clear
     assert distance_to_obstacles(obstacle, world.resolution, world.origin, path[:, :2]).min() < r
     rng = np.random.default_rng(0)

@@ -96,7 +96,7 @@ def mutate(data: dict, dotted: str, value) -> dict:
 @dataclass
 class Case:
     """``files``: name -> text, bytes or ``callable(kit) -> text | bytes``, written into the case folder;
-    ``args``: the command line, ``{kit}`` and ``{case}`` replaced by the folders; ``names``: what the one
+    ``args``: the command line, ``{kit}`` and ``{case}`` replaced by the folders; ``sim.episode_files``: what the one
     error line must mention."""
 
     id: str
@@ -637,7 +637,7 @@ def full_disk(*args, **kwargs):
 
 
 def test_simulate_on_a_full_disk_leaves_no_folder(kit, tmp_path, monkeypatch):
-    monkeypatch.setattr("symexp_cli.simulation._write_episode", full_disk)
+    monkeypatch.setattr("symexp_cli.sim.episode.write_episode", full_disk)
     out = tmp_path / "ep"
     result = CliRunner().invoke(main, ["-q", "simulate", str(kit / "map.npz"), "--team", str(kit / "team.yaml"),
                                        "--planner", "frontier", "--max-time", "5", "-o", str(out)])
@@ -651,7 +651,7 @@ def test_report_on_a_full_disk_leaves_nothing(kit, tmp_path, monkeypatch):
     ok = CliRunner().invoke(main, ["-q", "simulate", str(kit / "map.npz"), "--team", str(kit / "team.yaml"),
                                    "--planner", "frontier", "--max-time", "5", "-o", str(ep)])
     assert ok.exit_code == 0, ok.output
-    from symexp_cli import report
+    from symexp_cli.experiments import report
 
     calls = {"n": 0}
 

@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from symexp_cli.baselines.costmap import Costmap, cost_to_all, plan_path
+from symexp_cli.baselines.follower import lookahead_point, pure_pursuit
 from symexp_cli.baselines.frontier import FrontierPlanner, frontier_clusters
-from symexp_cli.baselines.navigation import Costmap, cost_to_all, lookahead_point, plan_path, pure_pursuit
 from symexp_cli.baselines.rrt import RRTPlanner, RRTTree, information_gain, mean_shift
 from symexp_cli.cli import main
-from symexp_cli.maps import load_map
+from symexp_cli.maps.map_files import load_map
 
 ROOT = Path(__file__).resolve().parents[1]
 ROOMS = ROOT / "maps" / "arena_rooms" / "arena_rooms.yaml"

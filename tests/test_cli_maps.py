@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+from conftest import FORMAT_SAMPLES
 
 from symexp_cli.cli import main
-from symexp_cli.maps import OccupancyMap, load_map, save_npz
-
-from conftest import FORMAT_SAMPLES
+from symexp_cli.maps.map_files import load_map, save_npz
+from symexp_cli.maps.occupancy import OccupancyMap
 
 REPO = Path(__file__).resolve().parents[1]
 ARENA = REPO / "maps" / "arena_blocks" / "arena_blocks.yaml"

@@ -7,9 +7,9 @@ from pathlib import Path
 
 from click.testing import CliRunner
 
-from symexp_cli import planners
 from symexp_cli.cli import main
 from symexp_cli.cli.common import verbosity
+from symexp_cli.experiments import planners
 
 REPO = Path(__file__).resolve().parents[1]
 PARTIAL = REPO / "maps/arena_rooms/partial.yaml"

@@ -18,21 +18,30 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from symexp_cli import future_masks as F
-from symexp_cli import robot_moves as M
-from symexp_cli.composition import compose, compose_plans, match_controllers
-from symexp_cli.controller import controller_arrays
-from symexp_cli.distance import EPS, box_distance, dist, dist_hat, paper_margin, safety_condition, sound_margin
+from symexp_cli.composition import controlled_robot as M
+from symexp_cli.composition import decoupling as F
+from symexp_cli.composition.compose import compose, compose_plans, match_controllers
+from symexp_cli.composition.controlled_robot import RobotController, prepare_robot
+from symexp_cli.composition.distance import (
+    EPS,
+    box_distance,
+    dist,
+    dist_hat,
+    paper_margin,
+    safety_condition,
+    sound_margin,
+)
+from symexp_cli.composition.team_arrays import team_arrays
 from symexp_cli.errors import InputError, SymexpFailure
 from symexp_cli.fileio import write_npz
-from symexp_cli.joint import JointController, load_joint
-from symexp_cli.joint_search import team_arrays
-from symexp_cli.maps import OccupancyMap, load_map
-from symexp_cli.models import robot_config_from_dict
-from symexp_cli.robot_moves import RobotController, prepare_robot
-from symexp_cli.synthesis import synthesize
-from symexp_cli.team import team_from_dict
-from symexp_cli.verify_joint import verify_joint
+from symexp_cli.formats.joint_file import JointController, load_joint
+from symexp_cli.maps.map_files import load_map
+from symexp_cli.maps.occupancy import OccupancyMap
+from symexp_cli.robots.robot import robot_config_from_dict
+from symexp_cli.robots.team import team_from_dict
+from symexp_cli.symbolic.controller_files import controller_arrays
+from symexp_cli.symbolic.synthesis import synthesize
+from symexp_cli.verify.joint import verify_joint
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "configs" / "robots"
@@ -423,7 +432,7 @@ def test_the_loader_splits_groups_as_the_composition_does(triple):
                 m = tab.moves[row, q]
                 loc[q] = rng.choice(p.m_succ[p.m_sp[m]:p.m_sp[m + 1]])
             label = np.empty(len(loc), np.int64)
-            count = F._components(loc.astype(np.int64), arrays.off, arrays.dil, arrays.dil_off, arrays.masks, label)
+            count = F.components_of(loc.astype(np.int64), arrays.off, arrays.dil, arrays.dil_off, arrays.masks, label)
             ours = sorted(tuple(int(q) for q in np.nonzero(label == c)[0]) for c in range(count))
             assert jc.components(tab.robots, loc) == ours
 

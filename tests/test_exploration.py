@@ -13,9 +13,11 @@ import yaml
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
-from symexp_cli.maps import OccupancyMap, load_map
-from symexp_cli.simulation import run_episode
-from symexp_cli.team import load_team
+from symexp_cli.experiments.planners import get_planner
+from symexp_cli.maps.map_files import load_map
+from symexp_cli.maps.occupancy import OccupancyMap
+from symexp_cli.robots.team import load_team
+from symexp_cli.sim.episode import run_episode
 
 ROOT = Path(__file__).resolve().parents[1]
 ROOMS = ROOT / "maps" / "arena_rooms" / "arena_rooms.yaml"
@@ -50,7 +52,7 @@ def test_symbolic_episodes_are_safe_and_complete(tmp_path, world, team, seed):
     frontier explored and the episode honestly `complete`."""
     starts = STARTS[seed % 2]
     starts = None if starts is None else {k: np.asarray(v, float) for k, v in starts.items()}
-    episode = run_episode(world, team, "symbolic", tmp_path / "ep", seed=seed, max_time=400, starts=starts,
+    episode = run_episode(world, team, get_planner("symbolic"), tmp_path / "ep", seed=seed, max_time=400, starts=starts,
                           disturbance="extreme")
     m = episode["metrics"]
     _check_safe(episode, team)
@@ -64,7 +66,7 @@ def test_a_decision_replays_stage_by_stage_through_the_cli(tmp_path, world, team
     same results, and every joint file passes the independent verifier."""
     starts = {k: np.asarray(v, float) for k, v in STARTS[1].items()}
     episode_dir = tmp_path / "ep"
-    run_episode(world, team, "symbolic", episode_dir, seed=3, max_time=40, starts=starts)
+    run_episode(world, team, get_planner("symbolic"), episode_dir, seed=3, max_time=40, starts=starts)
     runner = CliRunner()
 
     def cli(*args):
@@ -106,8 +108,6 @@ def test_a_decision_replays_stage_by_stage_through_the_cli(tmp_path, world, team
 
 def test_the_paper_coordination_is_still_available(tmp_path, world, team):
     """`--coordination paper`: the paper's rounds with the distance-function composition, collision-free."""
-    from symexp_cli.simulation import get_planner
-
     episode = run_episode(world, team, get_planner("symbolic", coordination="paper"), tmp_path / "ep", seed=1,
                           max_time=200, planner_name="symbolic")
     _check_safe(episode, team)
@@ -146,7 +146,7 @@ def test_robots_pass_a_half_metre_door(tmp_path, rid):
     """A 0.5 m door (a TurtleBot3 is 0.226 m across): the unicycle and the omni robot both go through and
     explore the second room (its cells need the robot there: the lidar reaches 1.5 m)."""
     team = _team_file(tmp_path, (rid,))
-    episode = run_episode(_two_rooms(0.5), team, "symbolic", tmp_path / "ep", seed=0, max_time=400,
+    episode = run_episode(_two_rooms(0.5), team, get_planner("symbolic"), tmp_path / "ep", seed=0, max_time=400,
                           starts={rid: np.array([0.6, 1.2, 0.0])})
     m = episode["metrics"]
     _check_safe(episode, team)
@@ -157,7 +157,7 @@ def test_robots_pass_a_half_metre_door(tmp_path, rid):
 
 def test_a_passage_narrower_than_the_footprint_is_unreachable_and_the_episode_complete(tmp_path):
     team = _team_file(tmp_path)
-    episode = run_episode(_two_rooms(0.2), team, "symbolic", tmp_path / "ep", seed=0, max_time=300,
+    episode = run_episode(_two_rooms(0.2), team, get_planner("symbolic"), tmp_path / "ep", seed=0, max_time=300,
                           starts={"R2": np.array([0.6, 1.2, 0.0])})
     m = episode["metrics"]
     assert m["termination"] == "complete"
@@ -168,7 +168,7 @@ def test_a_reachable_frontier_no_controller_reaches_ends_stuck(tmp_path):
     """A 0.3 m gap: the footprint fits (0.226 m), no certified controller does, even at a quarter of the
     quantization: the episode says `stuck` with the reason and the frontier area left, never `complete`."""
     team = _team_file(tmp_path)
-    episode = run_episode(_two_rooms(0.3), team, "symbolic", tmp_path / "ep", seed=0, max_time=300,
+    episode = run_episode(_two_rooms(0.3), team, get_planner("symbolic"), tmp_path / "ep", seed=0, max_time=300,
                           starts={"R2": np.array([0.6, 1.2, 0.0])})
     m = episode["metrics"]
     _check_safe(episode, team)
@@ -197,7 +197,7 @@ def _pillar_hall(gap=0.6, pillar=0.4, res=0.05) -> OccupancyMap:
 
 def test_a_pillar_hall_with_0_6_m_gaps_is_explored(tmp_path):
     team = _team_file(tmp_path)
-    episode = run_episode(_pillar_hall(), team, "symbolic", tmp_path / "ep", seed=0, max_time=600,
+    episode = run_episode(_pillar_hall(), team, get_planner("symbolic"), tmp_path / "ep", seed=0, max_time=600,
                           starts={"R2": np.array([0.5, 0.5, 0.0])})
     m = episode["metrics"]
     _check_safe(episode, team)
@@ -211,13 +211,13 @@ def test_a_fine_map_is_planned_coarsened_and_the_plans_hold_on_the_fine_map(tmp_
     coarse = _two_rooms(0.6)
     fine = OccupancyMap(np.kron(coarse.occ, np.ones((2, 2), np.int8)), 0.025, (0.0, 0.0))
     team = _team_file(tmp_path)
-    episode = run_episode(fine, team, "symbolic", tmp_path / "ep", seed=0, max_time=400,
+    episode = run_episode(fine, team, get_planner("symbolic"), tmp_path / "ep", seed=0, max_time=400,
                           starts={"R2": np.array([0.6, 1.2, 0.0])})
     m = episode["metrics"]
     _check_safe(episode, team)
     assert m["termination"] == "complete" and m["explored_fraction_reachable"] >= 0.99
-    from symexp_cli.plans import JointPlans
-    from symexp_cli.verify_plans import verify_plans
+    from symexp_cli.formats.plan_file import JointPlans
+    from symexp_cli.verify.plans import verify_plans
 
     folders = sorted((tmp_path / "ep" / "decisions").iterdir())
     assert folders

@@ -12,13 +12,14 @@ import yaml
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
-from symexp_cli.composition import compose
-from symexp_cli.joint import JointController
-from symexp_cli.maps import OccupancyMap, load_map, save_npz
-from symexp_cli.robot_moves import RobotController
-from symexp_cli.synthesis import synthesize
-from symexp_cli.team import team_from_dict
-from symexp_cli.verify_joint import verify_joint
+from symexp_cli.composition.compose import compose
+from symexp_cli.composition.controlled_robot import RobotController
+from symexp_cli.formats.joint_file import JointController
+from symexp_cli.maps.map_files import load_map, save_npz
+from symexp_cli.maps.occupancy import OccupancyMap
+from symexp_cli.robots.team import team_from_dict
+from symexp_cli.symbolic.synthesis import synthesize
+from symexp_cli.verify.joint import verify_joint
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "configs" / "robots"

@@ -10,31 +10,23 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import BUNDLED_MAPS, FORMAT_SAMPLES, REPO, SHARED_MAPS, real_map_dirs
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from symexp_cli.errors import InputError
-from symexp_cli.maps import (
-    FREE,
-    OCCUPIED,
-    UNKNOWN,
-    OccupancyMap,
-    coarsen,
-    load_map,
-    load_npz,
+from symexp_cli.maps.images import parse_pnm
+from symexp_cli.maps.map_files import load_map, load_npz, save_npz
+from symexp_cli.maps.merge import coarsen, map_summary, merge_maps
+from symexp_cli.maps.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyMap
+from symexp_cli.maps.ros_yaml import (
     load_ros_grid,
     load_ros_map,
-    map_summary,
-    merge_maps,
-    parse_pnm,
     read_ros_map_yaml,
     ros_occupancy_values,
-    save_npz,
     save_ros_map,
     ternary_from_ros,
 )
-
-from conftest import BUNDLED_MAPS, FORMAT_SAMPLES, REPO, SHARED_MAPS, real_map_dirs
 
 FUZZ = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -166,7 +158,7 @@ def test_format_samples_with_yaw_are_refused(folder):
 )
 def test_scale_mode_fixture(format_samples_dir, rule, published):
     folder = format_samples_dir / "nav2_depot_speed_scale"
-    from symexp_cli.maps import read_image
+    from symexp_cli.maps.images import read_image
 
     meta = read_ros_map_yaml(the_yaml(folder))
     assert (meta.mode, meta.occupied_thresh, meta.free_thresh) == ("scale", 1.0, 0.0)

@@ -1,4 +1,4 @@
-"""Explore-Bench metrics (``symexp_cli.metrics``): definitions on hand-made maps, and in a real episode."""
+"""Explore-Bench metrics (``sim.metrics``): definitions on hand-made maps, and in a real episode."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
-from symexp_cli.metrics import ExploreBenchTracker
+from symexp_cli.sim.metrics import ExploreBenchTracker
 
 REPO = Path(__file__).resolve().parents[1]
 

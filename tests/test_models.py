@@ -12,8 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from symexp_cli.errors import InputError
-from symexp_cli.grid import Grid
-from symexp_cli.models import cos_range, load_robot, sin_range
+from symexp_cli.robots.robot import load_robot
+from symexp_cli.symbolic.grid import Grid
+from symexp_cli.symbolic.reach import cos_range, reach_box, sin_range
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = {name: ROOT / "configs" / "robots" / f"{name}.yaml" for name in ("r1_unicycle", "r2_omni")}
@@ -61,7 +62,7 @@ def test_reach_box_contains_every_sampled_successor(name, method):
     u = inputs[rng.integers(0, len(inputs), SAMPLES)]
     w = (rng.random((SAMPLES, n)) * 2 - 1) * robot.disturbance
     w[: SAMPLES // 20] = np.sign(w[: SAMPLES // 20]) * robot.disturbance  # disturbances at their bound
-    rlo, rhi = robot.model.reach_box(lo, hi, u, robot.sampling_time, robot.disturbance, method)
+    rlo, rhi = reach_box(robot.model, lo, hi, u, robot.sampling_time, robot.disturbance, method)
     xn = _true_successor(robot, x, u, w)
     assert np.all(xn >= rlo) and np.all(xn <= rhi), "a sampled successor escaped its reach box"
     first, last = grid.box_to_cells(rlo, rhi)
@@ -74,8 +75,8 @@ def test_interval_is_tighter_than_growth_bound():
     lo = np.array([[0.0, 0.0, 0.3]])
     hi = lo + robot.eta
     u = np.array([[0.22, 0.05]])
-    ilo, ihi = robot.model.reach_box(lo, hi, u, 1.0, robot.disturbance, "interval")
-    glo, ghi = robot.model.reach_box(lo, hi, u, 1.0, robot.disturbance, "growth_bound")
+    ilo, ihi = reach_box(robot.model, lo, hi, u, 1.0, robot.disturbance, "interval")
+    glo, ghi = reach_box(robot.model, lo, hi, u, 1.0, robot.disturbance, "growth_bound")
     assert np.all(ilo >= glo - 1e-12) and np.all(ihi <= ghi + 1e-12)
     assert np.any(ihi - ilo < ghi - glo - 1e-6)
 

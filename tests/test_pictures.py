@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from symexp_cli import pictures
-from symexp_cli.animation import keyframes, render_frames
 from symexp_cli.cli import main
 from symexp_cli.fileio import write_npz
-from symexp_cli.maps import OccupancyMap, load_map
-from symexp_cli.simulation import render_episode, render_episode_cv2
+from symexp_cli.maps.map_files import load_map
+from symexp_cli.viz import pictures
+from symexp_cli.viz.animation import keyframes, render_frames
+from symexp_cli.viz.episode_picture import render_episode, render_episode_cv2
 
 REPO = Path(__file__).resolve().parents[1]
 ROOMS = REPO / "maps/arena_rooms/arena_rooms.yaml"

@@ -1,4 +1,4 @@
-"""Tests of `symexp report` and ``symexp_cli.report`` on real tiny episodes: the tiny sweep and one lone
+"""Tests of `symexp report` and ``experiments.report`` on real tiny episodes: the tiny sweep and one lone
 `symexp simulate` episode."""
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ import pytest
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
-from symexp_cli.results import IDENTITY_COLUMNS, collect
-from symexp_cli.sweep import run_sweep
-from symexp_cli.sweep_spec import load_sweep_spec
+from symexp_cli.experiments.results import IDENTITY_COLUMNS, collect
+from symexp_cli.experiments.sweep import run_sweep
+from symexp_cli.experiments.sweep_spec import load_sweep_spec
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "sweeps" / "tiny.yaml"
@@ -205,7 +205,7 @@ def test_sweep_names_a_map_yaml_by_its_folder_and_episodes_carry_the_name(tmp_pa
 
 
 def test_arena_name_rules():
-    from symexp_cli.names import arena_name
+    from symexp_cli.sim.episode_files import arena_name
 
     assert arena_name("maps/arena_rooms/arena_rooms.yaml") == "arena_rooms"
     assert arena_name("held_out/office_3/map.yaml") == "office_3"

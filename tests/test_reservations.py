@@ -1,4 +1,4 @@
-"""Coordination by time-indexed reservations (``reservations``, ``coordination``, ``plans``, ``verify_plans``):
+"""Coordination by time-indexed reservations (``reservations.tubes``, ``reservations.coordination``, ``formats.plan_file``, ``verify.plans``):
 robots pass each other in a corridor, every composed file passes the independent verifier, mutants do not,
 and the plans keep the robots apart on the true dynamics at the disturbance bound."""
 
@@ -12,15 +12,17 @@ import pytest
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
-from symexp_cli.coordination import plan_team
-from symexp_cli.maps import OccupancyMap, save_npz
-from symexp_cli.plans import JointPlans, load_plans, plans_to_arrays
-from symexp_cli.simulation import Simulator
-from symexp_cli.synthesis import synthesize
-from symexp_cli.team import load_team
-from symexp_cli.verify import obstacle_cells_direct
-from symexp_cli.verify_plans import verify_plans
-from symexp_cli.windows import window_for
+from symexp_cli.formats.plan_file import JointPlans
+from symexp_cli.maps.map_files import save_npz
+from symexp_cli.maps.occupancy import OccupancyMap
+from symexp_cli.reservations.coordination import plan_team
+from symexp_cli.reservations.tubes import plans_to_arrays
+from symexp_cli.robots.team import load_team
+from symexp_cli.sim.world import Simulator
+from symexp_cli.symbolic.domains import domain_for
+from symexp_cli.symbolic.synthesis import synthesize
+from symexp_cli.verify.controller import obstacle_cells_direct
+from symexp_cli.verify.plans import verify_plans
 
 ROOT = Path(__file__).resolve().parents[1]
 DUO = ROOT / "configs" / "teams" / "duo.yaml"
@@ -49,7 +51,7 @@ def _bases(world, team, cases):
     for rid, (start, box) in cases.items():
         robot = team.entry(rid).robot
         pose = np.r_[start, [0.0] * (3 - len(start))][: robot.model.n]
-        out[rid] = synthesize(world, robot, box, grid=window_for(world, robot, pose, box).grid)
+        out[rid] = synthesize(world, robot, box, grid=domain_for(world, robot, pose, box).grid)
     return out
 
 
@@ -202,14 +204,15 @@ def test_cli_compose_verify_and_budget(tmp_path, swap):
 
 def test_a_windowed_controller_verifies_on_the_full_map(tmp_path):
     """Synthesizing on a local window only removes moves: the controller is sound on the whole map."""
-    from symexp_cli.controller import Controller, controller_arrays
-    from symexp_cli.maps import load_map
-    from symexp_cli.verify import verify_controller
+    from symexp_cli.formats.controller_file import Controller
+    from symexp_cli.maps.map_files import load_map
+    from symexp_cli.symbolic.controller_files import controller_arrays
+    from symexp_cli.verify.controller import verify_controller
 
     world = load_map(ROOT / "maps" / "arena_blocks" / "arena_blocks.yaml")
     robot = load_team(PAPER3).entry("R2").robot
     box = (5.0, 5.3, 0.4, 0.7)
-    w = window_for(world, robot, np.array([3.0, 0.6]), box)
+    w = domain_for(world, robot, np.array([3.0, 0.6]), box)
     ctrl = synthesize(world, robot, box, grid=w.grid)
     full = synthesize(world, robot, box)
     assert ctrl.grid.size < full.grid.size and ctrl.winning_cells > 0
@@ -246,8 +249,9 @@ def test_a_compacted_tube_keeps_away_from_robots_parked_for_ever():
     into a cell whose only move came within 0.225 m of R2's parking place (d = 0.326): planned again, the
     independent verifier accepts every pair at every step."""
     folder = ROOT / "tests" / "fixtures" / "compaction_escape"
-    from symexp_cli.coordination import controller_from_file, plan_robot, reserved_from_file
-    from symexp_cli.maps import load_map
+    from symexp_cli.maps.map_files import load_map
+    from symexp_cli.reservations.coordination import plan_robot, reserved_from_file
+    from symexp_cli.symbolic.controller_files import controller_from_file
 
     team = load_team(PAPER3)
     world = load_map(folder / "map.npz")

@@ -17,10 +17,11 @@ pytest.importorskip("rosbags")
 from rosbags.highlevel import AnyReader  # noqa: E402
 
 from symexp_cli.cli import main  # noqa: E402
-from symexp_cli.maps import OccupancyMap, load_map, save_npz  # noqa: E402
-from symexp_cli.ros_messages import yaw_of  # noqa: E402
-from symexp_cli.rosbag_io import message_resolution, read_grid_map  # noqa: E402
-from symexp_cli.sensing import cast_rays  # noqa: E402
+from symexp_cli.maps.map_files import load_map, save_npz  # noqa: E402
+from symexp_cli.maps.occupancy import OccupancyMap  # noqa: E402
+from symexp_cli.ros.bags import message_resolution, read_grid_map  # noqa: E402
+from symexp_cli.ros.messages import yaw_of  # noqa: E402
+from symexp_cli.sim.sensing import cast_rays  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 ROOMS = REPO / "maps" / "arena_rooms" / "arena_rooms.yaml"

@@ -13,9 +13,9 @@ from click.testing import CliRunner
 pytest.importorskip("rosbags")
 
 from symexp_cli.cli import main  # noqa: E402
-from symexp_cli.maps import load_map  # noqa: E402
-from symexp_cli.ros_messages import BagWriter, header, message, stamp  # noqa: E402
-from symexp_cli.rosbag_io import classify_grid  # noqa: E402
+from symexp_cli.maps.map_files import load_map  # noqa: E402
+from symexp_cli.ros.bags import classify_grid  # noqa: E402
+from symexp_cli.ros.messages import BagWriter, header, message, stamp  # noqa: E402
 
 GRID = "nav_msgs/msg/OccupancyGrid"
 

@@ -16,11 +16,11 @@ pytest.importorskip("websockets")
 from rosbridge_server import RosbridgeServer, SimulatedRobots, check_message  # noqa: E402
 
 from symexp_cli.cli import main  # noqa: E402
-from symexp_cli.maps import load_map  # noqa: E402
 from symexp_cli.errors import SymexpFailure  # noqa: E402
-from symexp_cli.rosbridge import run_live, twist_json  # noqa: E402
-from symexp_cli.planners import PLANNERS, get_planner  # noqa: E402
-from symexp_cli.team import load_team  # noqa: E402
+from symexp_cli.experiments.planners import PLANNERS, get_planner  # noqa: E402
+from symexp_cli.maps.map_files import load_map  # noqa: E402
+from symexp_cli.robots.team import load_team  # noqa: E402
+from symexp_cli.ros.rosbridge import run_live, twist_json  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 ROOMS = REPO / "maps" / "arena_rooms" / "arena_rooms.yaml"
@@ -141,7 +141,7 @@ def test_planner_failure_stops_the_robots(tmp_path):
     world, team = load_map(ROOMS), load_team(DUO)
     with RosbridgeServer() as server, SimulatedRobots(server, world, team) as robots:
         with pytest.raises(SymexpFailure, match="planner_error"):
-            run_live(server.url, team, "test_failing", tmp_path / "ep", period=0.05, hold_slack_s=1.0)
+            run_live(server.url, team, get_planner("test_failing"), tmp_path / "ep", period=0.05, hold_slack_s=1.0)
     assert robots.steps == 4 and robots.collisions == 0   # 3 commands, then the stop
     assert all(len(v) == 4 and is_zero(v[-1][1]) for v in robots.twists.values())
     last = json.loads((tmp_path / "ep" / "events.jsonl").read_text().splitlines()[-1])
@@ -151,7 +151,7 @@ def test_planner_failure_stops_the_robots(tmp_path):
 def test_command_is_held_one_period_then_zero_while_planning(tmp_path):
     world, team = load_map(ROOMS), load_team(DUO)
     with RosbridgeServer() as server, SimulatedRobots(server, world, team) as robots:
-        run_live(server.url, team, "test_slow", tmp_path / "ep", period=0.1, hold_slack_s=0.25, max_time=5)
+        run_live(server.url, team, get_planner("test_slow"), tmp_path / "ep", period=0.1, hold_slack_s=0.25, max_time=5)
     for rid in team.ids:
         seq = [tw for _, tw in robots.twists[rid]]
         assert is_zero(seq[3]) and not all(is_zero(tw) for tw in seq[:3])  # the watchdog's zero during planning
@@ -164,7 +164,7 @@ def test_odometry_outside_the_map_stops_the_robots(tmp_path):
     with RosbridgeServer() as server, SimulatedRobots(server, world, team) as robots:
         robots.teleport_after = 2
         with pytest.raises(SymexpFailure, match="outside_map"):
-            run_live(server.url, team, "frontier", tmp_path / "ep", period=0.05, hold_slack_s=1.0)
+            run_live(server.url, team, get_planner("frontier"), tmp_path / "ep", period=0.05, hold_slack_s=1.0)
     assert robots.steps == 3 and all(is_zero(v[-1][1]) for v in robots.twists.values())
 
 
@@ -174,7 +174,7 @@ def test_symbolic_planner_live_with_zero_holds_while_it_plans(tmp_path):
     on must still be the one that shows its last command (else the planner reports a tube violation)."""
     world, team = load_map(ROOMS), load_team(DUO)
     with RosbridgeServer() as server, SimulatedRobots(server, world, team) as robots:
-        episode = run_live(server.url, team, "symbolic", tmp_path / "ep", period=0.05, max_time=6)
+        episode = run_live(server.url, team, get_planner("symbolic"), tmp_path / "ep", period=0.05, max_time=6)
         assert server.errors == []
     assert episode["metrics"]["termination"] == "max_time" and robots.collisions == 0
     events = [json.loads(x) for x in (tmp_path / "ep" / "events.jsonl").read_text().splitlines()]

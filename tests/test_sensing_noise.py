@@ -7,7 +7,6 @@ ground truth.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -16,11 +15,12 @@ import pytest
 import yaml
 
 from symexp_cli.errors import InputError
-from symexp_cli.maps import load_map
-from symexp_cli.models import SensorConfig, load_robot
-from symexp_cli.sensing import beam_angles, cast_rays, measure, obstacle_mask, scan, update_map
-from symexp_cli.simulation import run_episode
-from symexp_cli.team import load_team
+from symexp_cli.experiments.planners import get_planner
+from symexp_cli.maps.map_files import load_map
+from symexp_cli.robots.robot import SensorConfig, load_robot
+from symexp_cli.robots.team import load_team
+from symexp_cli.sim.episode import run_episode
+from symexp_cli.sim.sensing import beam_angles, cast_rays, measure, scan, solid_cells, update_map
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "configs" / "robots"
@@ -55,7 +55,7 @@ def test_noisy_scans_never_free_a_true_obstacle_cell(rooms, sensor):
     occupied or unknown in the true map is ever marked free."""
     rng = np.random.default_rng(5)
     truth = np.asarray(rooms.occ)
-    obstacle = obstacle_mask(truth)
+    obstacle = solid_cells(truth)
     accumulated = np.full(truth.shape, -1, dtype=np.int8)
     for pose in free_poses(rooms, 300, rng):
         fresh = np.full(truth.shape, -1, dtype=np.int8)
@@ -70,7 +70,7 @@ def test_ignoring_the_bound_frees_wall_cells(rooms):
     """Why the bound matters: the same noisy readings applied as if exact (bound 0) free true wall cells."""
     rng = np.random.default_rng(6)
     truth = np.asarray(rooms.occ)
-    obstacle = obstacle_mask(truth)
+    obstacle = solid_cells(truth)
     naive = np.full(truth.shape, -1, dtype=np.int8)
     sound = naive.copy()
     for pose in free_poses(rooms, 100, rng):
@@ -88,7 +88,7 @@ def test_every_true_hit_cell_is_marked_occupied(rooms, noise_model, std):
     fresh map, and every measured error lies within the bound."""
     rng = np.random.default_rng(8)
     truth = np.asarray(rooms.occ)
-    obstacle = obstacle_mask(truth)
+    obstacle = solid_cells(truth)
     bound = 0.04
     for pose in free_poses(rooms, 40, rng):
         own = np.full(truth.shape, -1, dtype=np.int8)
@@ -155,7 +155,7 @@ def test_twenty_frontier_episodes_with_noisy_lidar_never_touch_an_obstacle(rooms
     team = noisy_team(tmp_path, 0.02)
     for seed in seeds:
         out = tmp_path / f"frontier{seed}"
-        metrics = run_episode(rooms, team, "frontier", out, seed=seed, max_time=600.0)["metrics"]
+        metrics = run_episode(rooms, team, get_planner("frontier"), out, seed=seed, max_time=600.0)["metrics"]
         assert metrics["robot_obstacle_collisions"] == 0, seed
         assert metrics["min_clearance_m"] >= -1e-9, seed
         assert _final_free_is_true_free(rooms, out), seed
@@ -167,7 +167,7 @@ def test_symbolic_episodes_with_arcs_and_noise_are_safe(rooms, tmp_path, noise, 
     the statistics): no contact of either kind and every pair at least d_ij apart (infinity norm)."""
     team = noisy_team(tmp_path, noise)
     out = tmp_path / "symbolic"
-    episode = run_episode(rooms, team, "symbolic", out, seed=seed, max_time=900.0, disturbance=disturbance)
+    episode = run_episode(rooms, team, get_planner("symbolic"), out, seed=seed, max_time=900.0, disturbance=disturbance)
     m = episode["metrics"]
     assert m["robot_obstacle_collisions"] == 0 and m["robot_robot_collisions"] == 0
     assert m["min_clearance_m"] >= 0.0

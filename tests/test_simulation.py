@@ -14,12 +14,17 @@ from click.testing import CliRunner
 
 from symexp_cli.cli import main
 from symexp_cli.errors import InputError
-from symexp_cli.maps import OccupancyMap, load_map
-from symexp_cli.planners import PLANNERS
-from symexp_cli.sensing import cast_rays, measure, obstacle_mask, update_map
-from symexp_cli.simulation import (SafetyMonitor, Simulator, distance_to_obstacles,
-                                   prepare_episode_dir, run_episode, validate_starts)
-from symexp_cli.team import load_team, team_from_dict
+from symexp_cli.experiments.planners import PLANNERS, get_planner
+from symexp_cli.maps.map_files import load_map
+from symexp_cli.maps.occupancy import OccupancyMap
+from symexp_cli.maps.raster import distance_to_obstacles
+from symexp_cli.robots.team import load_team, team_from_dict
+from symexp_cli.sim.episode import run_episode
+from symexp_cli.sim.episode_files import prepare_episode_dir
+from symexp_cli.sim.monitor import SafetyMonitor
+from symexp_cli.sim.sensing import cast_rays, measure, solid_cells, update_map
+from symexp_cli.sim.starts import validate_starts
+from symexp_cli.sim.world import Simulator
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "configs" / "robots"
@@ -47,7 +52,7 @@ def robot_file(tmp_path, name, disturbance=None, **changes):
 
 
 def make_team(tmp_path, starts, still=True, names=None):
-    """A team of omni robots (or the given robot files) at ``starts``; ``still``: no disturbance."""
+    """A team of omni robots (or the given robot files) at ``sim.starts``; ``still``: no disturbance."""
     names = names or ["r2_omni.yaml"] * len(starts)
     robots = []
     for k, (name, start) in enumerate(zip(names, starts)):
@@ -144,7 +149,7 @@ def test_unknown_cells_of_the_true_map_reflect_and_noise_is_seeded():
 def test_monitor_and_collision_distance_agree():
     world = load_map(ROOMS)
     monitor = SafetyMonitor(world)
-    obstacle = obstacle_mask(world.occ)
+    obstacle = solid_cells(world.occ)
     rng = np.random.default_rng(7)
     pts = np.stack([rng.uniform(-0.2, 5.2, 3000), rng.uniform(-0.2, 4.2, 3000)], axis=1)
     exact = monitor.distance(pts)
@@ -242,9 +247,9 @@ def test_same_seed_same_episode_and_the_folder_is_complete(tmp_path):
     first = prepare_episode_dir(tmp_path / "a")
     second = prepare_episode_dir(tmp_path / "b")
     third = prepare_episode_dir(tmp_path / "c")
-    run_episode(world, team, "frontier", first, seed=4, max_time=40.0, world_path=ROOMS)
-    run_episode(world, team, "frontier", second, seed=4, max_time=40.0, world_path=ROOMS)
-    run_episode(world, team, "frontier", third, seed=5, max_time=40.0, world_path=ROOMS)
+    run_episode(world, team, get_planner("frontier"), first, seed=4, max_time=40.0, world_path=ROOMS)
+    run_episode(world, team, get_planner("frontier"), second, seed=4, max_time=40.0, world_path=ROOMS)
+    run_episode(world, team, get_planner("frontier"), third, seed=5, max_time=40.0, world_path=ROOMS)
     for name in ("trajectory.csv", "events.jsonl", "final_map.pgm", "final_map.yaml"):
         assert (first / name).read_bytes() == (second / name).read_bytes(), name
     assert (first / "trajectory.csv").read_bytes() != (third / "trajectory.csv").read_bytes()
@@ -326,10 +331,10 @@ def test_trajectory_rows_record_speed_and_turn_rate_by_the_models_inputs(name, e
     """Both unicycle models record their (v, omega); an omni robot its speed and no turn rate."""
     from types import SimpleNamespace
 
-    from symexp_cli.models import MODELS
-    from symexp_cli.simulation import _Recorder
+    from symexp_cli.robots.models import MODELS
+    from symexp_cli.sim.episode_files import Recorder
 
     model = MODELS[name]()
-    recorder = _Recorder(["R1"], 0.5)
+    recorder = Recorder(["R1"], 0.5)
     recorder.trajectory(0.0, np.zeros((1, model.n)), [np.array([0.2, -0.1])], [SimpleNamespace(model=model)])
     assert recorder.rows[0][-2:] == pytest.approx(expected)

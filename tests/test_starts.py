@@ -1,4 +1,4 @@
-"""Automatic start poses and the free-space bounding box (``symexp_cli.starts``, `simulate --starts auto`,
+"""Automatic start poses and the free-space bounding box (``sim.starts``, `simulate --starts auto`,
 `info`)."""
 
 from __future__ import annotations
@@ -10,9 +10,10 @@ import numpy as np
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
-from symexp_cli.maps import OccupancyMap, load_map
-from symexp_cli.starts import auto_starts, check_start_set, free_bounding_box
-from symexp_cli.team import load_team
+from symexp_cli.maps.map_files import load_map
+from symexp_cli.maps.occupancy import OccupancyMap
+from symexp_cli.robots.team import load_team
+from symexp_cli.sim.starts import auto_starts, check_start_set, free_bounding_box
 
 REPO = Path(__file__).resolve().parents[1]
 ROOMS = REPO / "maps/arena_rooms/arena_rooms.yaml"

@@ -1,4 +1,4 @@
-"""Tests of `symexp sweep` and ``symexp_cli.sweep``: spec validation, the local spawn pool, a real Dask cluster
+"""Tests of `symexp sweep` and ``experiments.sweep``: spec validation, the local spawn pool, a real Dask cluster
 (a scheduler and two workers started here as separate processes on 127.0.0.1), resumability and failures.
 
 Every sweep here is configs/sweeps/tiny.yaml or a variant of it: one small arena, the two baselines, 40
@@ -22,10 +22,11 @@ import yaml
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
-from symexp_cli.maps import OccupancyMap, save_ros_map
-from symexp_cli.results import WALL_TIME_COLUMNS, episode_name
-from symexp_cli.sweep import run_sweep
-from symexp_cli.sweep_spec import load_sweep_spec
+from symexp_cli.experiments.results import WALL_TIME_COLUMNS, episode_name
+from symexp_cli.experiments.sweep import run_sweep
+from symexp_cli.experiments.sweep_spec import load_sweep_spec
+from symexp_cli.maps.occupancy import OccupancyMap
+from symexp_cli.maps.ros_yaml import save_ros_map
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "sweeps" / "tiny.yaml"
@@ -388,7 +389,7 @@ def test_a_malformed_scheduler_fails_at_once(tmp_path, address):
 
 def test_local_workers_share_the_memory_budget(monkeypatch):
     from symexp_cli import budget
-    from symexp_cli.executors import _worker_environment
+    from symexp_cli.experiments.executors import _worker_environment
 
     monkeypatch.delenv("SYMEXP_MAX_MEMORY", raising=False)
     monkeypatch.setattr(budget, "_LIMIT", 8 * 1024 ** 3)

@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy import ndimage
 
-from symexp_cli.controller import Controller, controller_arrays, load
 from symexp_cli.fileio import write_npz
-from symexp_cli.maps import OccupancyMap, load_map
-from symexp_cli.models import load_robot
-from symexp_cli.synthesis import synthesize
-from symexp_cli.verify import verify_controller
+from symexp_cli.formats.controller_file import Controller, load
+from symexp_cli.maps.map_files import load_map
+from symexp_cli.maps.occupancy import OccupancyMap
+from symexp_cli.robots.robot import load_robot
+from symexp_cli.symbolic.controller_files import controller_arrays
+from symexp_cli.symbolic.reach import reach_box
+from symexp_cli.symbolic.synthesis import synthesize
+from symexp_cli.verify.controller import verify_controller
 
 ROOT = Path(__file__).resolve().parents[1]
 R1 = ROOT / "configs" / "robots" / "r1_unicycle.yaml"
@@ -127,7 +129,7 @@ def test_verify_rejects_a_changed_input(blocks_map, r1_controller):
         lo, hi = grid.cell_box(cell)
         v = value[tuple(cell)]
         for u_index in rng.permutation(len(r1_controller.inputs)):
-            rlo, rhi = robot.model.reach_box(lo, hi, r1_controller.inputs[u_index][None], 1.0, robot.disturbance)
+            rlo, rhi = reach_box(robot.model, lo, hi, r1_controller.inputs[u_index][None], 1.0, robot.disturbance)
             first, last = grid.box_to_cells(rlo, rhi)
             xs = range(first[0, 0], last[0, 0] + 1)
             ys = range(first[0, 1], last[0, 1] + 1)

@@ -12,20 +12,22 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+from conftest import FORMAT_SAMPLES, real_map_dirs
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from symexp_cli.abstraction import summed_area_table
 from symexp_cli.cli import main
 from symexp_cli.errors import InputError
 from symexp_cli.fileio import write_npz
-from symexp_cli.maps import OccupancyMap, load_map
-from symexp_cli.targets import (box_is_clear, cells_in_box, check_poses, detect_targets, frontier_cells,
-                                geodesic_submaps, safety_window, target_windows)
-from symexp_cli.team import load_team
-
-from conftest import FORMAT_SAMPLES, real_map_dirs
+from symexp_cli.maps.frontiers import frontier_cells
+from symexp_cli.maps.geodesic import geodesic_submaps
+from symexp_cli.maps.map_files import load_map
+from symexp_cli.maps.occupancy import OccupancyMap
+from symexp_cli.maps.raster import summed_area_table
+from symexp_cli.robots.team import load_team
+from symexp_cli.targets.sftd import check_poses, detect_targets
+from symexp_cli.targets.windows import box_is_clear, cells_in_box, safety_window, target_windows
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER3 = ROOT / "configs" / "teams" / "paper3.yaml"
@@ -121,7 +123,7 @@ def check_theorem_3_1(occ_map, team, result, rng, states=16, first_speed=None):
     plan may use at its first step (all of them, or those within ``first_speed``) and disturbances within the
     bound (random and extreme), the footprint stays on known free cells at the sample instants and at the
     midpoint; F holds unknown cells; T and S overlap no unknown cell."""
-    from symexp_cli.reservations import first_step_inputs
+    from symexp_cli.robots.robot import first_step_inputs
 
     checked = 0
     for entry in team.robots:

@@ -12,9 +12,9 @@ import pytest
 import yaml
 
 from symexp_cli.errors import InputError
-from symexp_cli.maps import load_map
-from symexp_cli.targets import check_poses
-from symexp_cli.team import load_poses, load_team, team_from_dict
+from symexp_cli.maps.map_files import load_map
+from symexp_cli.robots.team import load_poses, load_team, team_from_dict
+from symexp_cli.targets.sftd import check_poses
 
 ROOT = Path(__file__).resolve().parents[1]
 TEAMS = ROOT / "configs" / "teams"
@@ -163,7 +163,7 @@ def test_poses_file_must_exist(tmp_path):
 
 
 def test_check_separation_refuses_poses_closer_than_d_ij():
-    from symexp_cli.team import check_separation
+    from symexp_cli.robots.team import check_separation
 
     team = load_team(TEAMS / "duo.yaml")
     need = team.d_ij("R1", "R2")

@@ -17,14 +17,16 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from symexp_cli import models
 from symexp_cli.cli import main
-from symexp_cli.controller import Controller, controller_arrays
 from symexp_cli.fileio import write_npz
-from symexp_cli.maps import load_map
-from symexp_cli.models import load_robot
-from symexp_cli.synthesis import synthesize
-from symexp_cli.verify import Specification, verify_controller
+from symexp_cli.formats.controller_file import Controller
+from symexp_cli.maps.map_files import load_map
+from symexp_cli.robots import models
+from symexp_cli.robots.robot import load_robot
+from symexp_cli.symbolic import abstraction, reach
+from symexp_cli.symbolic.controller_files import controller_arrays
+from symexp_cli.symbolic.synthesis import synthesize
+from symexp_cli.verify.controller import Specification, verify_controller
 
 ROOT = Path(__file__).resolve().parents[1]
 R1 = ROOT / "configs" / "robots" / "r1_unicycle.yaml"
@@ -168,28 +170,23 @@ def sampled_violations(ctrl: Controller, robot, per_cell=400, seed=0) -> int:
     return int(bad.sum())
 
 
-def _sorting_bug(self, lo, hi, u, tau):
-    """Unicycle.reach_interval with the classic bug: the chord times the cos range is not re-sorted for a
-    negative chord (reversing), so the box is flipped and misses the true successors."""
+def _sorting_bug(lo, hi, u, tau):
+    """The unicycle's interval reach with the classic bug: the chord times the cos range is not re-sorted for
+    a negative chord (reversing), so the box is flipped and misses the true successors."""
     v, om = u[:, 0], u[:, 1]
     c = models.chord_length(v, om, tau)
     shift = 0.5 * tau * om
-    cmin, cmax = models.cos_range(lo[:, 2] + shift, hi[:, 2] + shift)
-    smin, smax = models.sin_range(lo[:, 2] + shift, hi[:, 2] + shift)
+    cmin, cmax = reach.cos_range(lo[:, 2] + shift, hi[:, 2] + shift)
+    smin, smax = reach.sin_range(lo[:, 2] + shift, hi[:, 2] + shift)
     rlo = np.stack([lo[:, 0] + c * cmin, lo[:, 1] + c * smin, lo[:, 2] + tau * om], axis=1)
     rhi = np.stack([hi[:, 0] + c * cmax, hi[:, 1] + c * smax, hi[:, 2] + tau * om], axis=1)
     return rlo, rhi
 
 
 def _no_disturbance(original):
-    def reach_box(self, lo, hi, u, tau, disturbance, method="interval"):
-        return original(self, lo, hi, u, tau, np.zeros_like(np.asarray(disturbance, dtype=float)), method)
+    def reach_box(model, lo, hi, u, tau, disturbance, method="interval"):
+        return original(model, lo, hi, u, tau, np.zeros_like(np.asarray(disturbance, dtype=float)), method)
     return reach_box
-
-
-def _euler_boxes(self, lo, hi, u, tau):
-    """The paper's Euler boxes used for the arc robot (the bug this issue fixed)."""
-    return models.UnicycleEuler.reach_interval(self, lo, hi, u, tau)
 
 
 @pytest.mark.parametrize("bug", ["sorting", "no_disturbance", "euler"])
@@ -200,11 +197,11 @@ def test_verify_catches_a_wrong_controller_from_a_reach_bug(blocks, monkeypatch,
     assert verify_controller(honest, blocks, spec=Specification(load_robot(R1), TARGET)).ok
     with monkeypatch.context() as patch:
         if bug == "sorting":
-            patch.setattr(models.Unicycle, "reach_interval", _sorting_bug)
+            patch.setitem(reach.INTERVAL, "unicycle", _sorting_bug)
         elif bug == "no_disturbance":
-            patch.setattr(models.Model, "reach_box", _no_disturbance(models.Model.reach_box))
-        else:
-            patch.setattr(models.Unicycle, "reach_interval", _euler_boxes)
+            patch.setattr(abstraction, "reach_box", _no_disturbance(reach.reach_box))
+        else:  # the paper's Euler boxes used for the arc robot (the bug the exact arc model fixed)
+            patch.setitem(reach.INTERVAL, "unicycle", reach.INTERVAL["unicycle_euler"])
         wrong = Controller(controller_arrays(synthesize(blocks, robot, TARGET)))
     # the wrong controller is wrong on the true dynamics (independent of both reach codes) ...
     assert sampled_violations(wrong, robot) > 0

@@ -17,8 +17,10 @@ import math
 import numpy as np
 from scipy import ndimage
 
-from ..maps import FREE, UNKNOWN
-from .navigation import GoalFollower, cost_to_all
+from ..maps.occupancy import FREE, UNKNOWN
+from .costmap import cost_to_all
+from .follower import GoalFollower
+
 
 def frontier_clusters(occ: np.ndarray, min_cells: int) -> list[np.ndarray]:
     """Frontier clusters of a map: free cells 8-adjacent to an unknown cell, grouped by 8-connectivity,
@@ -117,5 +119,3 @@ class FrontierPlanner(GoalFollower):
 
     def _done(self, step) -> bool:
         return self._exhausted and all(g is None for g in self.goal)
-
-

@@ -24,8 +24,9 @@ import math
 import numba as nb
 import numpy as np
 
-from ..maps import UNKNOWN
-from .navigation import GoalFollower
+from ..maps.occupancy import UNKNOWN
+from .follower import GoalFollower
+
 
 # ----------------------------------------------------------------------------------------------------- RRT
 @nb.njit(cache=True)

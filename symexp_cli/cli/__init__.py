@@ -89,6 +89,7 @@ def main(max_memory) -> None:
 
     -v (more) and -q (errors only) may be given before or after the subcommand.
     """
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from .. import budget
 
     budget.set_limit(None if max_memory is None else budget.parse_size(max_memory))

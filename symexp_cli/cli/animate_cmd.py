@@ -1,4 +1,4 @@
-"""`symexp animate`: an episode as a GIF or MP4 (library: ``symexp_cli.animation``)."""
+"""`symexp animate`: an episode as a GIF or MP4 (library: ``viz.animation``)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,8 @@ def animate(episode, output, fps, max_frames, as_json):
             --max-time 20 -o out/ep -q
       $ symexp animate out/ep -o out/ep/episode.gif --max-frames 10
     """
-    from ..animation import write_animation
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..viz.animation import write_animation
 
     log(f"symexp animate: rendering {episode} ...")
     result = write_animation(episode, output, fps=fps, max_frames=max_frames)

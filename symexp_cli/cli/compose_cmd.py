@@ -65,11 +65,12 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
           --poses poses.json --map map.npz -o joint.npz --json
       $ symexp verify joint.npz --map map.npz --team configs/teams/paper3.yaml
     """
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..config import check_number
     from ..errors import InputError
     from ..fileio import write_npz
-    from ..maps import load_map
-    from ..team import load_poses, load_team
+    from ..maps.map_files import load_map
+    from ..robots.team import load_poses, load_team
 
     check_number(max_combinations, "--max-combinations", integer=True, minimum=1)
     check_number(max_states, "--max-states", integer=True, minimum=1)
@@ -87,10 +88,11 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
         _compose_reservations(controllers, team, poses, map_path, reserved_path, order, max_wall, first_speed, output,
                               as_json)
         return
-    from .. import target_file
-    from ..compose_stage import composition_summary
-    from ..composition import compose as compose_team
-    from ..composition import match_controllers
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..composition.compose import compose as compose_team
+    from ..composition.compose import match_controllers
+    from ..reservations.compose_stage import composition_summary
+    from ..targets import target_file
 
     occ_map = load_map(map_path) if map_path else None
     targets = target_file.read(targets_path) if targets_path else None
@@ -122,10 +124,11 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
 def _compose_reservations(controllers, team, poses, map_path, reserved_path, order, max_wall, first_speed, output,
                           as_json):
     """`compose --coordination reservations`: plan the CTRL robots against --reserved and each other."""
-    from ..compose_stage import plan_reservations, reservation_bases
-    from ..coordination import reserved_from_file
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..fileio import write_npz
-    from ..maps import load_map
+    from ..maps.map_files import load_map
+    from ..reservations.compose_stage import plan_reservations, reservation_bases
+    from ..reservations.coordination import reserved_from_file
 
     if not map_path:
         raise click.UsageError("--coordination reservations needs --map (obstacle checks and the static games)")

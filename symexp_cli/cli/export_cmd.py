@@ -1,4 +1,4 @@
-"""`symexp export`: an episode folder as a ROS bag for Foxglove or rviz (library: ``symexp_cli.export``)."""
+"""`symexp export`: an episode folder as a ROS bag for Foxglove or rviz (library: ``ros.export``)."""
 
 from __future__ import annotations
 
@@ -26,8 +26,9 @@ def export(episode, output, storage, world_path, no_scan, as_json):
       $ symexp export ep/ -o ep.mcap && foxglove-studio ep.mcap
       $ symexp export ep/ -o ep_bag/ --storage sqlite3 && ros2 bag info ep_bag
     """
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..errors import InputError
-    from ..export import export_episode
+    from ..ros.export import export_episode
 
     try:
         summary = export_episode(episode, output, storage=storage, world_path=world_path, scans=not no_scan)

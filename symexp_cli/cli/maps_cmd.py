@@ -1,4 +1,4 @@
-"""`symexp ingest`, `symexp info` and `symexp merge`: the map stage (library: ``symexp_cli.maps``)."""
+"""`symexp ingest`, `symexp info` and `symexp merge`: the map stage (library: ``maps.occupancy``)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,8 @@ _ignore_yaw_option = click.option(
 
 
 def _load(path: str, threshold_rule: str, ignore_yaw: bool):
-    from ..maps import load_map
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..maps.map_files import load_map
 
     return load_map(path, threshold_rule=threshold_rule, ignore_yaw=ignore_yaw)
 
@@ -40,7 +41,9 @@ def _write(what, path, writer) -> None:
 
 def _save(m, path: str) -> str:
     """Write ``m`` to ``path``: a ROS map for .yaml/.yml, else a map.npz. Returns what was written."""
-    from ..maps import save_npz, save_ros_map
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..maps.map_files import save_npz
+    from ..maps.ros_yaml import save_ros_map
 
     if path == "-":
         raise InputError("a map is a binary file and cannot go to stdout; give a file name", "-")
@@ -103,13 +106,15 @@ def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, topic, time
     for_nav2.yaml loads in nav2 as it is: ros2 run nav2_map_server map_server --ros-args -p
     yaml_filename:=for_nav2.yaml
     """
-    from ..rosbag_io import is_bag
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..ros.bags import is_bag
 
     bag = is_bag(map_path)
     if list_topics:
         if not bag:
             raise InputError("--list needs a bag (.bag, .mcap, .db3 or a rosbag2 folder)", map_path)
-        from ..rosbag_io import list_grid_topics
+        # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+        from ..ros.bags import list_grid_topics
 
         topics = list_grid_topics(map_path)
         if as_json:
@@ -128,10 +133,14 @@ def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, topic, time
         raise InputError("a map.npz is binary and cannot go to stdout; give a file name", "-")
     if ros_output is not None and Path(ros_output).suffix.lower() not in (".yaml", ".yml"):
         raise InputError("--ros needs a file name ending in .yaml or .yml", ros_output)
-    from ..maps import map_summary, save_npz, save_ros_map
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..maps.map_files import save_npz
+    from ..maps.merge import map_summary
+    from ..maps.ros_yaml import save_ros_map
 
     if bag:
-        from ..rosbag_io import read_grid_map
+        # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+        from ..ros.bags import read_grid_map
 
         m = read_grid_map(map_path, topic, time_s=time_s, last=last, free=free_value, occupied=occ_value,
                           ignore_yaw=ignore_yaw)
@@ -168,8 +177,9 @@ def info(map_path, threshold_rule, ignore_yaw, as_json):
       $ symexp info maps/arena_rooms/partial.yaml --json
       $ for m in maps/*/*.yaml; do symexp info "$m" --json; done > maps.jsonl
     """
-    from ..maps import map_summary
-    from ..starts import free_bounding_box
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..maps.merge import map_summary
+    from ..sim.starts import free_bounding_box
 
     m = _load(map_path, threshold_rule, ignore_yaw)
     summary = {**map_summary(m), "free_bbox_m": free_bounding_box(m)}
@@ -193,7 +203,8 @@ def merge(map_paths, output, threshold_rule, ignore_yaw, as_json):
       $ symexp merge maps/arena_rooms/partial.yaml maps/arena_rooms/arena_rooms.yaml -o merged.npz --json
       $ symexp merge maps/arena_rooms/partial.yaml merged.npz -o merged.yaml   # a ROS map again
     """
-    from ..maps import map_summary, merge_maps
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..maps.merge import map_summary, merge_maps
 
     maps = [_load(p, threshold_rule, ignore_yaw) for p in map_paths]
     merged = merge_maps(maps, names=list(map_paths))

@@ -1,4 +1,4 @@
-"""`symexp report`: episode and sweep folders summarised (library: ``symexp_cli.report``)."""
+"""`symexp report`: episode and sweep folders summarised (library: ``experiments.report``)."""
 
 from __future__ import annotations
 
@@ -25,12 +25,15 @@ def report(inputs, output, as_json):
     Arenas are named by their map file (its folder for map_saver's default map.yaml) or by `simulate --name`
     and a sweep map's `name`; episodes of different maps are never averaged together.
     """
-    from ..report import require_matplotlib, write_report
-    from ..results import collect
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..experiments.figures import require_matplotlib
+    from ..experiments.report import write_report
+    from ..experiments.results import collect
 
     require_matplotlib()  # fail (exit 2) before reading anything
     records, missing = collect(inputs)
     if not records:
+        # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
         from ..errors import InputError
 
         found = f" ({len(missing)} without a usable episode.json)" if missing else ""

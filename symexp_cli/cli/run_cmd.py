@@ -1,4 +1,4 @@
-"""`symexp run --rosbridge`: the planner as a live ROS controller (library: ``symexp_cli.rosbridge``)."""
+"""`symexp run --rosbridge`: the planner as a live ROS controller (library: ``ros.rosbridge``)."""
 
 from __future__ import annotations
 
@@ -38,11 +38,13 @@ def run(url, team_path, planner, output, map_topic, max_time, period, stale_s, c
       $ symexp run --rosbridge ws://localhost:9090 --team configs/teams/duo.yaml -o live/ --max-time 600
       $ symexp export live/ -o live.mcap
     """
-    from ..rosbridge import run_live
-    from ..team import load_team
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..experiments.planners import get_planner
+    from ..robots.team import load_team
+    from ..ros.rosbridge import run_live
 
     team = load_team(team_path)
-    episode = run_live(url, team, planner, output, team_path=team_path, period=period, max_time=max_time,
+    episode = run_live(url, team, get_planner(planner), output, planner_name=planner, team_path=team_path, period=period, max_time=max_time,
                        stale_s=stale_s, connect_timeout=connect_timeout, reconnect_s=reconnect_s,
                        hold_slack_s=hold_slack_s, seed=seed,
                        map_topic=map_topic, log=log)

@@ -1,4 +1,4 @@
-"""`symexp simulate`: one closed-loop exploration episode (library: ``symexp_cli.simulation``)."""
+"""`symexp simulate`: one closed-loop exploration episode (library: ``sim.episode``)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from ..errors import InputError, SymexpFailure
-from ..planners import PLANNERS
+from ..experiments.planners import PLANNERS
 from .common import emit_json, json_option, log
 
 PLANNER_CHOICES = tuple(PLANNERS)
@@ -57,12 +57,14 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
       $ for p in frontier rrt; do symexp simulate maps/arena_blocks/arena_blocks.yaml \\
             --team configs/teams/duo.yaml --starts auto --planner $p --max-time 30 -o out/ep_$p; done
     """
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..config import check_number
-    from ..maps import load_map
-    from ..planners import get_planner
-    from ..simulation import prepare_episode_dir, run_episode, stop_on_signals, validate_starts
-    from ..starts import AUTO, auto_starts
-    from ..team import load_poses, load_team
+    from ..experiments.planners import get_planner
+    from ..maps.map_files import load_map
+    from ..robots.team import load_poses, load_team
+    from ..sim.episode import run_episode, stop_on_signals
+    from ..sim.episode_files import prepare_episode_dir
+    from ..sim.starts import AUTO, auto_starts, validate_starts
 
     check_number(max_time, "--max-time", positive=True)
     check_number(stall_limit, "--stall-limit", positive=True)

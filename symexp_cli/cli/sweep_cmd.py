@@ -1,9 +1,11 @@
-"""`symexp sweep`: many episodes in parallel, resumable (library: ``symexp_cli.sweep``)."""
+"""`symexp sweep`: many episodes in parallel, resumable (library: ``experiments.sweep``)."""
 
 from __future__ import annotations
 
 import contextlib
+import signal
 import sys
+import threading
 
 import click
 
@@ -45,8 +47,6 @@ def _sweep_progress():
 
 @contextlib.contextmanager
 def _terminate_as_interrupt():
-    import signal
-    import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -92,10 +92,11 @@ def sweep(spec_path, output, workers, scheduler, security_path, as_json):
     `symexp sweep configs/sweeps/paper.yaml -o /shared/paper --scheduler tcp://HOST:8786` with -o on a
     filesystem every worker shares.
     """
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..errors import InputError, SymexpFailure
-    from ..executors import check_scheduler
-    from ..sweep import run_sweep
-    from ..sweep_spec import load_sweep_spec
+    from ..experiments.executors import check_scheduler
+    from ..experiments.sweep import run_sweep
+    from ..experiments.sweep_spec import load_sweep_spec
 
     if scheduler and workers is not None:
         raise InputError("--workers sets the local pool; a Dask cluster has its own workers", key="--workers")

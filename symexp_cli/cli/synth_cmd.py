@@ -1,4 +1,4 @@
-"""`symexp synth`: a per-robot reach controller (library: ``symexp_cli.synthesis``)."""
+"""`symexp synth`: a per-robot reach controller (library: ``symbolic.synthesis``)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,8 @@ from .common import emit_json, json_option, log, progress_callback
 def robot_with_eta(robot, eta_values):
     """``robot`` with ``--eta`` (validated like the robot file's ``eta``: a periodic state's eta must divide
     its period)."""
-    from ..models import robot_config_from_dict
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..robots.robot import robot_config_from_dict
 
     source = dict(robot.source)
     source["eta"] = [float(e) for e in eta_values]
@@ -20,10 +21,11 @@ def robot_with_eta(robot, eta_values):
 
 
 def _check_synthesis_budget(occ_map, robot, grid, option, path) -> None:
-    """Refuse (exit 2, naming the robot file or --eta) a synthesis whose grid (``grid``, default the whole
+    """Refuse (exit 2, naming the robot file or --eta) a synthesis whose grid (``symbolic.grid``, default the whole
     map's) alone exceeds the budget."""
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from .. import budget
-    from ..synthesis import grid_for_map
+    from ..symbolic.synthesis import grid_for_map
 
     grid = grid if grid is not None else grid_for_map(occ_map, robot)
     nx, ny, nk = grid.shape3
@@ -68,15 +70,17 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
       $ symexp targets map.npz --team configs/teams/paper3.yaml -o - \\
           | symexp synth map.npz --robot configs/robots/r2_omni.yaml --targets - --id R2 -o R2.npz
     """
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     import numpy as np
 
-    from .. import target_file
     from ..config import check_box, parse_numbers
-    from ..controller import controller_arrays, value_at
     from ..fileio import write_npz
-    from ..maps import load_map
-    from ..models import load_robot
-    from ..synthesis import synthesize
+    from ..formats.controller_file import value_at
+    from ..maps.map_files import load_map
+    from ..robots.robot import load_robot
+    from ..symbolic.controller_files import controller_arrays
+    from ..symbolic.synthesis import synthesize
+    from ..targets import target_file
 
     if (target is None) == (targets_path is None):
         raise click.UsageError("give exactly one of --target or --targets")
@@ -103,10 +107,11 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
 
     grid = None
     if start_state is not None and window:
-        from ..windows import window_for
+        # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+        from ..symbolic.domains import domain_for
 
         padded = np.asarray(start_state + [0.0] * (robot.model.n - len(start_state)))[: robot.model.n]
-        grid = window_for(occ_map, robot, padded, box, margin=window_margin).grid
+        grid = domain_for(occ_map, robot, padded, box, margin=window_margin).grid
     _check_synthesis_budget(occ_map, robot, grid, "--eta" if eta else None, None if eta else robot_path)
     log(f"symexp synth: {robot.model.name} on {map_path}, target {box}", level=1)
     with progress_callback("fixed point") as report:
@@ -122,7 +127,8 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
         state = np.asarray(start_state + [0.0] * (robot.model.n - len(start_state)))[: robot.model.n]
         start_value = value_at(ctrl.grid, ctrl.value, state)
         if start_value < 0:
-            from ..windows import narrowest_passage
+            # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+            from ..maps.geodesic import narrowest_passage
 
             width = narrowest_passage(occ_map, state, box)
             eta_xy = ",".join(f"{e / 2:g}" for e in robot.eta[:2])

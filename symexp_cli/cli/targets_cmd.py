@@ -41,10 +41,12 @@ def targets(map_path, team_path, poses_path, output, png_path, per_robot, absent
       $ symexp targets map.npz --team configs/teams/paper3.yaml --poses poses.yaml --png targets.png -o - \\
           | symexp synth map.npz --robot configs/robots/r2_omni.yaml --targets - --id R2 -o R2.npz
     """
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..fileio import all_or_nothing
-    from ..maps import load_map
-    from ..targets import check_poses, detect_targets, encode_png, render_targets
-    from ..team import check_separation, load_poses, load_team
+    from ..maps.map_files import load_map
+    from ..robots.team import check_separation, load_poses, load_team
+    from ..targets.sftd import check_poses, detect_targets
+    from ..viz.targets_picture import encode_png, render_targets
 
     if as_json and output == "-":
         raise click.UsageError("--json prints a summary on stdout; give -o FILE for targets.json")

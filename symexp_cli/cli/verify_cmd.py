@@ -1,5 +1,5 @@
-"""`symexp verify`: the independent re-check of a controller file (library: ``symexp_cli.verify``,
-``verify_joint``, ``verify_plans``)."""
+"""`symexp verify`: the independent re-check of a controller file (library: ``verify.controller``,
+``verify.joint``, ``verify.plans``)."""
 
 from __future__ import annotations
 
@@ -41,12 +41,13 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
       $ symexp verify R2.npz --map map.npz --team configs/teams/paper3.yaml --id R2
       $ symexp verify joint.npz --map map.npz --team configs/teams/paper3.yaml
     """
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..config import parse_numbers
-    from ..controller import read_controller
     from ..fileio import read_npz
-    from ..joint_files import is_joint, naming, read_joint
-    from ..maps import load_map
-    from ..verify import Specification, verify_controller
+    from ..maps.map_files import load_map
+    from ..symbolic.controller_files import read_controller
+    from ..verify.controller import Specification, verify_controller
+    from ..verify.files import is_joint, naming, read_joint
 
     data = read_npz(controller_path)
     box = None
@@ -55,7 +56,8 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
         if box[1] <= box[0] or box[3] <= box[2]:
             raise click.BadParameter("need XMIN < XMAX and YMIN < YMAX", param_hint="--target")
     if is_joint(data):
-        from ..team import load_team
+        # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+        from ..robots.team import load_team
 
         if robot_path or robot_id or box is not None:
             raise click.UsageError("a joint controller is certified against --team only (no --robot, --id, "
@@ -71,7 +73,8 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
     if robot_path and team_path:
         raise click.UsageError("give --robot or --team with --id, not both")
     if team_path:
-        from ..team import load_team
+        # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+        from ..robots.team import load_team
 
         if not robot_id:
             raise click.UsageError("--team with a per-robot controller needs --id")
@@ -80,7 +83,8 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
             raise InputError(f"no robot {robot_id!r} in the team {team.ids}", team_path, "robots")
         spec = Specification(team.entry(robot_id).robot, box, require_intersample, f"{team_path} {robot_id}")
     elif robot_path:
-        from ..models import load_robot
+        # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+        from ..robots.robot import load_robot
 
         spec = Specification(load_robot(robot_path), box, require_intersample, str(robot_path))
     elif robot_id:

@@ -1,0 +1,229 @@
+"""The report's figures (paper section IV-B): Fig. 2 (exploration time and collisions per arena and planner),
+coverage over time, synthesis time per round, and episode thumbnails; matplotlib with the Agg backend."""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..errors import InputError
+from .results import first_seen, groups, is_finite_number
+
+PLANNER_COLOURS = {"symbolic": "#2ca02c", "frontier": "#1f77b4", "rrt": "#ff7f0e"}
+_FALLBACK_COLOURS = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf", "#d62728")
+THUMBNAIL_SIDE = 320
+
+
+# ---------------------------------------------------------------------------------------------- figures
+def require_matplotlib():
+    """``matplotlib.figure.Figure``, drawing with Agg; ``InputError`` (exit 2) when matplotlib is missing.
+
+    Sets ``MPLCONFIGDIR`` to a writable folder first when it is unset (matplotlib needs one for its caches).
+    """
+    if not os.environ.get("MPLCONFIGDIR"):
+        uid = os.getuid() if hasattr(os, "getuid") else "user"
+        folder = Path(tempfile.gettempdir()) / f"symexp-mpl-{uid}"
+        try:
+            folder.mkdir(exist_ok=True)
+            if not os.access(folder, os.W_OK):
+                raise OSError
+        except OSError:
+            folder = Path(tempfile.mkdtemp(prefix="symexp-mpl-"))
+        os.environ["MPLCONFIGDIR"] = str(folder)
+    try:
+        # lazy: matplotlib is optional (the plot extra)
+        import matplotlib
+    except ImportError:
+        raise InputError("the report's plots need matplotlib: pip install 'symexp[plot]'") from None
+    if "matplotlib.pyplot" not in sys.modules:
+        matplotlib.use("Agg")
+    # lazy: matplotlib is optional (the plot extra)
+    from matplotlib.figure import Figure
+
+    return Figure
+
+
+def _colours(planners) -> dict:
+    out, spare = {}, iter(_FALLBACK_COLOURS * 4)
+    for p in planners:
+        out[p] = PLANNER_COLOURS.get(p) or next(spare)
+    return out
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight", metadata={"Software": None})
+    return buf.getvalue()
+
+
+def figure_comparison(records) -> bytes:
+    """Fig. 2: per arena (groups) and planner (bars) the mean exploration time, robot-robot collisions and
+    robot-obstacle collisions, with vertical lines from the minimum to the maximum. PNG bytes."""
+
+    Figure = require_matplotlib()
+    maps, planners = first_seen(records, "map"), first_seen(records, "planner")
+    colours = _colours(planners)
+    by = groups(records)
+    panels = (("exploration_time_s", "(a) exploration time [s]"),
+              ("robot_robot_collisions", "(b) robot-robot collisions"),
+              ("robot_obstacle_collisions", "(c) robot-obstacle collisions"))
+    fig = Figure(figsize=(4.2 * len(panels), 3.6), layout="constrained")
+    axes = fig.subplots(1, len(panels))
+    width = 0.8 / max(1, len(planners))
+    x = np.arange(len(maps))
+    for ax, (metric, title) in zip(axes, panels):
+        for k, planner in enumerate(planners):
+            means, lo, hi, xs = [], [], [], []
+            for i, m in enumerate(maps):
+                values = [float(r.metrics[metric]) for r in by.get((m, planner), [])
+                          if is_finite_number(r.metrics.get(metric))]
+                if not values:
+                    continue
+                mean = sum(values) / len(values)
+                xs.append(x[i] - 0.4 + width * (k + 0.5))
+                means.append(mean)
+                lo.append(mean - min(values))
+                hi.append(max(values) - mean)
+            if xs:
+                ax.bar(xs, means, width=width * 0.92, color=colours[planner], label=planner)
+                ax.errorbar(xs, means, yerr=[lo, hi], fmt="none", ecolor="black", elinewidth=1, capsize=3)
+                if "collisions" in metric:  # a zero bar is invisible: print every mean
+                    for xv, mv, hv in zip(xs, means, hi):
+                        label = f"{mv:.2f}".rstrip("0").rstrip(".")
+                        ax.annotate(label, (xv, mv + hv), xytext=(0, 2), textcoords="offset points",
+                                    ha="center", va="bottom", fontsize=7)
+        ax.set_title(title, fontsize=10)
+        ax.set_xticks(x)
+        ax.set_xticklabels(maps, rotation=15, ha="right", rotation_mode="anchor", fontsize=8)
+        if "collisions" in metric:
+            ax.set_ylim(0, max(1.0, ax.get_ylim()[1] * 1.1))
+            ax.yaxis.get_major_locator().set_params(integer=True)
+        else:
+            ax.set_ylim(bottom=0)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Comparison of the approaches per arena (bars: mean; lines: min to max)", fontsize=10)
+    return _png(fig)
+
+
+def _coverage(rec):
+    cov = rec.metrics.get("coverage_over_time") or []
+    pts = [(float(t), float(f)) for t, f in cov if is_finite_number(t) and is_finite_number(f)]
+    if not pts:
+        return None
+    arr = np.array(sorted(pts))
+    return arr[:, 0], arr[:, 1]
+
+
+def figure_coverage(records) -> bytes | None:
+    """Explored fraction over simulated time, one panel per arena, per planner the mean over its episodes
+    with a min/max band (an episode that ended keeps its final coverage). PNG bytes, None without data."""
+
+    Figure = require_matplotlib()
+    maps, planners = first_seen(records, "map"), first_seen(records, "planner")
+    colours = _colours(planners)
+    by = groups(records)
+    curves = {key: [c for c in (_coverage(r) for r in members) if c is not None] for key, members in by.items()}
+    if not any(curves.values()):
+        return None
+    ncols = min(3, len(maps))
+    nrows = int(math.ceil(len(maps) / ncols))
+    fig = Figure(figsize=(4.3 * ncols, 3.2 * nrows), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
+    for ax, m in zip(axes, maps):
+        for planner in planners:
+            cs = curves.get((m, planner)) or []
+            if not cs:
+                continue
+            t_end = max(float(t[-1]) for t, _ in cs)
+            grid = np.linspace(0.0, t_end, 200) if t_end > 0 else np.array([0.0])
+            ys = np.array([np.interp(grid, t, f) for t, f in cs]) * 100.0
+            ax.plot(grid, ys.mean(axis=0), color=colours[planner], label=f"{planner} (n={len(cs)})")
+            if len(cs) > 1:
+                ax.fill_between(grid, ys.min(axis=0), ys.max(axis=0), color=colours[planner], alpha=0.2,
+                                linewidth=0)
+        ax.set_title(m, fontsize=10)
+        ax.set_xlabel("simulated time [s]", fontsize=8)
+        ax.set_ylabel("explored free area [%]", fontsize=8)
+        ax.set_ylim(0, 101)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    for ax in axes[len(maps):]:
+        ax.set_visible(False)
+    return _png(fig)
+
+
+def _per_round(rec):
+    synth = rec.metrics.get("synthesis_s")
+    if not isinstance(synth, list) or not synth:
+        return None
+    return [float(v) for v in synth if is_finite_number(v)]
+
+
+def _only_planning(members) -> bool:
+    """True when a planner's 'synthesis' times equal its planning times (it reports no synthesis of its own;
+    the simulator then records its planning time)."""
+    for r in members:
+        s, p = r.metrics.get("synthesis_s"), r.metrics.get("planning_s")
+        if not isinstance(s, list) or not isinstance(p, list) or len(s) != len(p):
+            return False
+        if any(abs(float(a) - float(b)) > 1e-9 for a, b in zip(s, p)):
+            return False
+    return True
+
+
+def figure_synthesis(records) -> bytes | None:
+    """Seconds per round for every planner whose episodes report rounds: every episode's values (dots) and
+    the mean per round (line). PNG bytes, None when no planner reports rounds."""
+
+    Figure = require_matplotlib()
+    planners = [p for p in first_seen(records, "planner")
+                if any(_per_round(r) for r in records if r.planner == p)]
+    if not planners:
+        return None
+    colours = _colours(first_seen(records, "planner"))
+    fig = Figure(figsize=(4.3 * len(planners), 3.2), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(planners), squeeze=False)).ravel()
+    for ax, planner in zip(axes, planners):
+        members = [r for r in records if r.planner == planner]
+        series = [s for s in (_per_round(r) for r in members) if s]
+        longest = max(len(s) for s in series)
+        for s in series:
+            ax.plot(np.arange(1, len(s) + 1), s, "o", ms=3, alpha=0.35, color=colours[planner])
+        mean = [np.mean([s[k] for s in series if len(s) > k]) for k in range(longest)]
+        ax.plot(np.arange(1, longest + 1), mean, "-", color="black", lw=1.2, label="mean")
+        positive = [v for s in series for v in s if v > 0]
+        if positive and max(positive) / min(positive) > 100:
+            ax.set_yscale("log")
+        what = "planning" if _only_planning(members) else "synthesis"
+        ax.set_title(f"{planner}: {what} time per round", fontsize=10)
+        ax.set_xlabel("round", fontsize=8)
+        ax.set_ylabel("wall time [s]", fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return _png(fig)
+
+
+def thumbnail(png_path: Path, side: int = THUMBNAIL_SIDE) -> bytes | None:
+    """A PNG of the episode picture scaled to at most ``side`` pixels; None when it is missing or unreadable."""
+
+    try:
+        data = np.frombuffer(Path(png_path).read_bytes(), dtype=np.uint8)
+    except OSError:
+        return None
+    image = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    if image is None:
+        return None
+    h, w = image.shape[:2]
+    scale = min(1.0, side / max(h, w))
+    if scale < 1.0:
+        image = cv2.resize(image, (max(1, int(w * scale)), max(1, int(h * scale))), interpolation=cv2.INTER_AREA)
+    ok, out = cv2.imencode(".png", image)
+    return out.tobytes() if ok else None

@@ -1,0 +1,17 @@
+"""Occupancy maps: the paper's map P (section II-D) and everything that is geometry on it.
+
+The bottom of the tree, with ``formats``.
+
+May import: the root helpers only (``errors``, ``config``, ``fileio``, ``budget``), never anything of the
+planner.
+
+* ``occupancy``: the map type ``OccupancyMap`` (``int8`` grid, -1 unknown, 0 free, 1 occupied, row 0 = lowest
+  y) and its digest.
+* ``images``: PGM (P2/P5, 8/16 bit, maxval honoured) and PNG decoding, within the memory budget.
+* ``ros_yaml``: ROS map_server / nav2 map_io YAML semantics in, map_saver files out.
+* ``map_files``: the normalized ``map.npz``, and ``load_map`` for either form.
+* ``merge``: the paper's merged map (Remark 2.3), conservative coarsening, ``symexp info``'s summary.
+* ``raster``: summed-area tables with the scalar and batched box sums, distance to obstacles.
+* ``footprint``: cells where a robot's box footprint fits, and the free area a footprint can reach.
+* ``geodesic``: footprint-geodesic fields and paths, submaps by geodesic distance, narrowest passages.
+* ``frontiers``: frontier cells and the ones a footprint can touch."""

@@ -1,0 +1,14 @@
+"""The simulator: the true world, sensing, the safety monitor, the episode loop and its folder (paper
+sections III and IV).
+
+* ``interface``: what a planner sees and must provide (``WorldInfo``, the ``Planner`` protocol).
+* ``world``: the robots on the true map with their true dynamics, disturbances and contacts.
+* ``sensing``: 2D lidar by ray casting and each robot's own map M_i.
+* ``monitor``: the independent safety monitor (exact distances to the true obstacles).
+* ``starts``: valid start configurations (Remark 3.14).
+* ``metrics``: Explore-Bench metrics of an episode.
+* ``episode``: the closed loop of one episode, its limits and signals.
+* ``episode_files``: the episode folder (episode.json, trajectory.csv, events.jsonl, maps, picture).
+
+May import: ``robots``, ``maps``, ``formats``, ``viz`` and the root helpers; never a planner, the planner
+table or ``experiments``: ``run_episode`` takes a planner object."""

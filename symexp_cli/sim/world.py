@@ -1,0 +1,289 @@
+"""The world of an episode: the robots on the true map, with their true dynamics and contacts (paper IV).
+
+All robots share one sampling time ``tau``. Robots move with their true continuous-time dynamics
+(``robots.models.Model.motion``): the input is held for the period, a unicycle drives the exact arc
+(whatever model its controller was synthesized with: ``unicycle_euler`` is only the paper's approximation of
+the same robot), an omni robot the straight segment, and the disturbance ``w_k`` (uniform in
+``[-disturbance, disturbance]``, or at its bound with ``extreme``) grows linearly over the period,
+``(s / tau) w_k`` at time ``s``, so the pose at the next sample is the flow's end point plus ``w_k``
+(headings wrapped to [-pi, pi)). The disturbance models the error of driving, so a robot given the zero input
+(at rest) stays exactly where it is (the composition's "park" goal relies on this). Contacts are checked along
+the true path (the arc, not its chord), at ``substeps`` points (more when a step is longer than half a map
+cell). A robot whose footprint (disc of its radius) would overlap a true obstacle (occupied or unknown cell of
+the true map, or outside it) or another robot's footprint (centre distance < r_i + r_j) stops where the contact
+begins (bisection, to 1e-4 of the step); its heading still turns (a disc's footprint does not depend on it).
+Contacts are counted once per contact event: a new event starts only after the robot (the pair) was free
+again, i.e. its footprint edge got more than ``contact_release`` metres away. Robot-obstacle and robot-robot
+events are counted separately (Fig. 2). Every robot scans (``sensing``) and keeps its own map M_i; the planner
+sees their merge (``maps.merge.merge_maps``, the paper's max rule)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from ..maps.merge import merge_maps
+from ..maps.occupancy import UNKNOWN, OccupancyMap
+from ..maps.raster import distance_to_obstacles
+from .monitor import SafetyMonitor
+from .sensing import scan, solid_cells
+
+DISTURBANCE_MODES = ("uniform", "extreme")
+CONTACT_RELEASE_M = 0.05    # a contact ends when the footprints are this far apart again (beyond the
+                            # random walk a resting robot makes under its disturbance)
+_BISECT_STEPS = 14          # 2**-14 of a step: a stopped robot is within ~15 micrometres of the contact
+
+
+# ------------------------------------------------------------------------------------------- simulator
+@dataclass
+class StepOutcome:
+    """What one sampling period did. Indices are team positions."""
+
+    poses: np.ndarray                                   # (N, 3) after the step
+    displacement: np.ndarray                            # (N,) metres travelled
+    blocked_obstacle: np.ndarray                        # (N,) bool: stopped by a true obstacle
+    blocked_pairs: list = field(default_factory=list)   # [(i, j)] stopped by each other
+    obstacle_events: list = field(default_factory=list)  # [i]: new robot-obstacle contact events
+    pair_events: list = field(default_factory=list)      # [(i, j)]: new robot-robot contact events
+    min_clearance: np.ndarray | None = None             # (N,) footprint clearance along the motion, m
+    min_separation: float = math.inf                    # Euclidean centre distance, m
+    min_separation_inf: float = math.inf                # infinity-norm centre distance, m
+
+
+class Simulator:
+    """The team on the true map: poses, true dynamics with disturbance, contacts, lidar and own maps.
+
+    ``poses`` is ``(N, 3)`` (x, y, theta) in team order; ``own_maps[i]`` is robot i's map M_i (int8, the
+    true map's grid, starting all unknown). Call ``sense()`` at every sampling instant (the first before
+    any step), ``step(inputs)`` to advance one sampling period.
+    """
+
+    def __init__(self, world: OccupancyMap, team, starts: dict | None, dynamics_rng, sensing_rng,
+                 substeps: int = 10, contact_release: float = CONTACT_RELEASE_M, disturbance: str = "uniform"):
+        taus = {e.id: e.robot.sampling_time for e in team.robots}
+        if len(set(taus.values())) != 1:
+            raise InputError(f"all robots must share one sampling time, got {taus}", team.path, "robots")
+        self.world = world
+        self.team = team
+        self.ids = list(team.ids)
+        self.robots = [e.robot for e in team.robots]
+        self.radii = np.array([e.radius for e in team.robots])
+        self.tau = float(next(iter(taus.values())))
+        starts = starts if starts is not None else team.start_poses()
+        self.poses = np.array([np.asarray(starts[i], dtype=float)[:3] for i in self.ids])
+        self.obstacle = solid_cells(world.occ)
+        self.monitor = SafetyMonitor(world)
+        self.own_maps = [np.full(world.shape, UNKNOWN, dtype=np.int8) for _ in self.ids]
+        self.dynamics_rng = dynamics_rng
+        if disturbance not in DISTURBANCE_MODES:
+            raise InputError(f"disturbance must be one of {DISTURBANCE_MODES}, got {disturbance!r}")
+        self.extreme = disturbance == "extreme"
+        self.sensing_rng = sensing_rng
+        self.substeps = int(substeps)
+        self.contact_release = float(contact_release)
+        n = len(self.ids)
+        self.in_contact_obstacle = np.zeros(n, dtype=bool)
+        self.in_contact_pair = np.zeros((n, n), dtype=bool)
+        self.lower = [np.array([ax.min() for ax in r.input_axes]) for r in self.robots]
+        self.upper = [np.array([ax.max() for ax in r.input_axes]) for r in self.robots]
+
+    # --------------------------------------------------------------------------- sensing and maps
+    def sense(self) -> int:
+        """Every robot scans at its pose and updates its own map; returns the number of changed cells."""
+        changed = 0
+        for i, robot in enumerate(self.robots):
+            changed += scan(self.world.occ, self.obstacle, self.own_maps[i], self.world.resolution,
+                            self.world.origin, self.poses[i], robot.sensor, self.sensing_rng)
+        return changed
+
+    def merged_map(self) -> OccupancyMap:
+        """The paper's merged map of the robots' own maps (``maps.merge.merge_maps``)."""
+        w = self.world
+        return merge_maps([OccupancyMap(m, w.resolution, w.origin) for m in self.own_maps])
+
+    def distance(self, points) -> np.ndarray:
+        """Collision-check distance (m) from world points to the true obstacles (numba kernel)."""
+        w = self.world
+        return distance_to_obstacles(self.obstacle, w.resolution, w.origin, points,
+                                     window=float(self.radii.max()) + 1.0)
+
+    # ------------------------------------------------------------------------------------- inputs
+    def saturate(self, inputs) -> tuple[list[np.ndarray], list[int]]:
+        """Inputs clipped to each robot's input bounds; also the indices of robots that needed clipping.
+        A missing, wrongly shaped or non-finite input is a ``ValueError`` (a planner bug)."""
+        if len(inputs) != len(self.ids):
+            raise ValueError(f"planner returned {len(inputs)} inputs for {len(self.ids)} robots")
+        out, clipped = [], []
+        for i, u in enumerate(inputs):
+            u = np.asarray(u, dtype=float).reshape(-1)
+            if u.shape != (self.robots[i].model.m,) or not np.all(np.isfinite(u)):
+                raise ValueError(f"planner input for {self.ids[i]} must be {self.robots[i].model.m} finite "
+                                 f"numbers, got {u!r}")
+            c = np.clip(u, self.lower[i], self.upper[i])
+            if np.any(np.abs(c - u) > 1e-9):
+                clipped.append(i)
+            out.append(c)
+        return out, clipped
+
+    # --------------------------------------------------------------------------------------- step
+    def propose(self, inputs) -> np.ndarray:
+        """Proposed poses ``(N, 3)`` after one period: the true continuous-time motion plus the disturbance
+        (``motion`` at the end of the period). Draws the disturbances and keeps them (``self.step_w``)."""
+        self._draw(inputs)
+        proposed = self.poses.copy()
+        for i, robot in enumerate(self.robots):
+            proposed[i, :robot.model.n] = self._motion(i, np.array([1.0]))[0]
+        proposed[:, 2] = (proposed[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        return proposed
+
+    def _draw(self, inputs) -> None:
+        """This period's inputs and disturbances, drawn for every robot in team order every step (so the
+        random stream does not depend on contacts); a robot given the zero input gets none (it stays put)."""
+        self.step_start = self.poses.copy()
+        self.step_u, self.step_w = [], []
+        for robot, u in zip(self.robots, inputs):
+            u = np.asarray(u, dtype=float).reshape(-1)
+            w = self.dynamics_rng.uniform(-robot.disturbance, robot.disturbance)
+            if self.extreme:  # every component at its bound, a random sign each
+                w = np.where(w < 0, -robot.disturbance, robot.disturbance)
+            if not np.any(u != 0.0):  # the disturbance models the error of driving: a robot at rest stays put
+                w = np.zeros_like(w)
+            self.step_u.append(u)
+            self.step_w.append(np.asarray(w, dtype=float))
+
+    def _motion(self, i: int, fractions) -> np.ndarray:
+        """Robot i's state ``(K, n)`` at fractions ``g`` of the current period: the model's continuous-time
+        motion (the exact arc for a unicycle) with the disturbance growing linearly, ``g * w``
+        (``robots.models.Model``); the zero input keeps the robot exactly where it is."""
+        robot = self.robots[i]
+        n = robot.model.n
+        x0 = self.step_start[i, :n]
+        g = np.atleast_1d(np.asarray(fractions, dtype=float))
+        if not np.any(self.step_u[i] != 0.0):
+            return np.repeat(x0[None, :], len(g), axis=0)
+        return robot.model.motion(x0, self.step_u[i], self.tau, self.step_w[i], g)
+
+    def _position(self, i: int, g) -> np.ndarray:
+        """Robot i's position ``(K, 2)`` at fractions ``g`` (array) of the current period."""
+        return self._motion(i, g)[:, :2]
+
+    def step(self, inputs) -> StepOutcome:
+        """Advance every robot one sampling period with ``inputs`` (already saturated), resolving contacts
+        along the true motion (arcs, not chords)."""
+        p0 = self.poses[:, :2].copy()
+        proposed = self.propose(inputs)
+        n = len(self.ids)
+        # path length per robot, from a fine polyline of the motion (sets the substep count)
+        fine = np.linspace(0.0, 1.0, 33)
+        tracks = [self._position(i, fine) for i in range(n)]
+        reach = np.array([float(np.sqrt((np.diff(t, axis=0) ** 2).sum(axis=1)).sum()) for t in tracks])
+        moving = np.array([float(np.abs(t - t[0]).max()) > 0.0 for t in tracks], dtype=bool)
+        longest = float(reach.max()) if n else 0.0
+        k = max(self.substeps, int(math.ceil(longest / (0.5 * self.world.resolution))))
+        fractions = np.arange(1, k + 1) / k
+
+        # Robot-obstacle: the first contact along each robot's own path.
+        contact = np.full(n, np.inf)
+        for i in range(n):
+            if not moving[i]:
+                continue
+            d = self.distance(self._position(i, fractions))
+            bad = np.nonzero(d < self.radii[i])[0]
+            if len(bad):
+                s = bad[0]
+                lo = fractions[s - 1] if s > 0 else 0.0
+                contact[i] = self._bisect(
+                    lambda g, i=i: self.distance(self._position(i, [g]))[0] >= self.radii[i], lo, fractions[s])
+        stop = np.minimum(contact, 1.0)
+
+        def at(i, g):
+            return self._position(i, [min(g, stop[i])])[0]
+
+        # Robot-robot: walk the substeps; stop both members of an overlapping pair where contact begins.
+        blocked_pairs = set()
+        pairs = [(a, b) for a in range(n) for b in range(a + 1, n)
+                 if np.linalg.norm(p0[a] - p0[b]) < self.radii[a] + self.radii[b] + reach[a] + reach[b] + 1e-9]
+        if pairs:
+            f_prev = 0.0
+            for f in fractions:
+                for _ in range(4 * n * n):
+                    pos = np.array([at(i, f) for i in range(n)])
+                    hit = next(((a, b) for a, b in pairs
+                                if np.linalg.norm(pos[a] - pos[b]) < self.radii[a] + self.radii[b]), None)
+                    if hit is None:
+                        break
+                    a, b = hit
+
+                    def apart(g, a=a, b=b):
+                        return np.linalg.norm(at(a, g) - at(b, g)) >= self.radii[a] + self.radii[b]
+
+                    g = self._bisect(apart, f_prev, f)
+                    stop[a] = min(stop[a], g)
+                    stop[b] = min(stop[b], g)
+                    blocked_pairs.add((a, b))
+                else:  # no consistent contact point found: everyone stays where the last substep was safe
+                    stop = np.minimum(stop, f_prev)
+                f_prev = f
+
+        blocked_obstacle = np.isfinite(contact) & (stop >= contact)
+        new = proposed.copy()
+        new[:, :2] = np.array([at(i, 1.0) for i in range(n)]).reshape(n, 2)
+        displacement = stop * reach
+        self.poses = new
+
+        # Independent monitor along the executed motion.
+        pos = np.stack([self._position(i, np.minimum(fractions, stop[i])) for i in range(n)], axis=1)
+        flat = pos.reshape(-1, 2)
+        clear = self.monitor.distance(flat).reshape(k, n) - self.radii[None, :]
+        out = StepOutcome(poses=new.copy(), displacement=displacement, blocked_obstacle=blocked_obstacle,
+                          blocked_pairs=sorted(blocked_pairs), min_clearance=clear.min(axis=0))
+        for a in range(n):
+            for b in range(a + 1, n):
+                diff = pos[:, a] - pos[:, b]
+                out.min_separation = min(out.min_separation, float(np.sqrt((diff ** 2).sum(axis=1)).min()))
+                out.min_separation_inf = min(out.min_separation_inf, float(np.abs(diff).max(axis=1).min()))
+
+        # Contact events: a new one only after the robot (pair) was free again.
+        end_clear = self.distance(new[:, :2]) - self.radii
+        for i in range(n):
+            if blocked_obstacle[i]:
+                if not self.in_contact_obstacle[i]:
+                    out.obstacle_events.append(i)
+                self.in_contact_obstacle[i] = True
+            elif end_clear[i] > self.contact_release:
+                self.in_contact_obstacle[i] = False
+        for a in range(n):
+            for b in range(a + 1, n):
+                if (a, b) in blocked_pairs:
+                    if not self.in_contact_pair[a, b]:
+                        out.pair_events.append((a, b))
+                    self.in_contact_pair[a, b] = True
+                elif np.linalg.norm(new[a, :2] - new[b, :2]) - self.radii[a] - self.radii[b] > self.contact_release:
+                    self.in_contact_pair[a, b] = False
+        return out
+
+    @staticmethod
+    def _bisect(ok, lo: float, hi: float) -> float:
+        """Largest fraction in ``[lo, hi)`` found by bisection with ``ok(lo)`` true and ``ok(hi)`` false."""
+        for _ in range(_BISECT_STEPS):
+            mid = 0.5 * (lo + hi)
+            if ok(mid):
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
+    def snapshot_monitor(self) -> tuple[np.ndarray, float, float]:
+        """Monitor values at the current poses: per-robot clearance, Euclidean and inf-norm separation."""
+        clear = self.monitor.distance(self.poses[:, :2]) - self.radii
+        sep, sep_inf = math.inf, math.inf
+        n = len(self.ids)
+        for a in range(n):
+            for b in range(a + 1, n):
+                diff = self.poses[a, :2] - self.poses[b, :2]
+                sep = min(sep, float(np.hypot(*diff)))
+                sep_inf = min(sep_inf, float(np.abs(diff).max()))
+        return clear, sep, sep_inf

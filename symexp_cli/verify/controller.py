@@ -1,0 +1,277 @@
+"""Independent re-check of a reach controller file (DESIGN section 4).
+
+Shares no code path with synthesis: obstacles are recomputed from the map by direct window tests (no
+summed-area tables), and every successor box is recomputed cell by cell with the verifier's own reach and
+sweep boxes (``verify.reach``, written independently of ``robots.models``; no stencils, no translation structure,
+no pruning). A controller passes iff
+
+* the map digest matches the map it is checked against,
+* every cell with value 0 lies wholly inside the target box and every domain cell is obstacle-free,
+* every cell with value v > 0 has an admissible stored input whose successor box stays in the grid, meets no
+  obstacle (nor does the sweep box of the motion between the samples, when the file says inter-sample
+  safety), and contains only cells of value in [0, v - 1].
+
+What is certified. Without a specification the file is only checked against itself (the model, target and
+flags it stores): *self-consistent only*. With a ``Specification`` (the user's robot file, optionally a
+target box and whether inter-sample safety is required) the stored model must be the user's or stronger
+(same dynamics, sampling time and state bounds; radius and disturbance at least the user's; inputs within
+the user's bounds; stored target inside the user's; inter-sample safety on when required), and every check
+above runs with the user's radius, disturbance, input bounds and target.
+
+Then ``value`` is a ranking function: from any state of the domain, the stored input reaches the target in
+at most ``value`` steps for every disturbance within the bound (Theorem 3.6).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from ..formats.controller_file import Controller
+from ..robots.robot import RobotConfig, robot_config_from_dict
+from ..symbolic.grid import Grid
+from . import reach as verify_reach
+
+
+@dataclass
+class Verdict:
+    ok: bool
+    checked_cells: int
+    message: str
+    counterexample: dict | None = None
+    specification: dict | None = None    # what was certified (``describe_specification``); None: self only
+
+
+@dataclass(frozen=True)
+class Specification:
+    """What the user asks a controller to guarantee: their robot (``robots.robot.RobotConfig``), optionally the
+    target box ``(xmin, xmax, ymin, ymax)``, and whether inter-sample safety is required; ``source`` names
+    where it came from (a robot file, or a team file and id) for messages."""
+
+    robot: RobotConfig
+    target: tuple | None = None
+    intersample: bool = True
+    source: str = ""
+
+
+def describe_specification(spec: Specification) -> dict:
+    """The certified specification as plain data (printed by ``symexp verify``)."""
+    r = spec.robot
+    return {"source": spec.source, "model": r.model.name, "radius": r.radius,
+            "disturbance": [float(w) for w in r.disturbance], "sampling_time": r.sampling_time,
+            "inputs": {name: [float(ax.min()), float(ax.max())] for name, ax in zip(r.model.input_names,
+                                                                                   r.input_axes)},
+            "intersample": bool(spec.intersample),
+            "target": None if spec.target is None else [float(t) for t in spec.target]}
+
+
+def weaker_than(stored: RobotConfig, ctrl: Controller, spec: Specification) -> str | None:
+    """Why the file's stored specification is weaker than the user's, or None when it is at least as strong."""
+    user = spec.robot
+    tol = 1e-12
+    if stored.model.name != user.model.name:
+        return f"dynamics {stored.model.name!r} in the file, the robot is {user.model.name!r}"
+    if abs(stored.sampling_time - user.sampling_time) > tol:
+        return f"sampling time {stored.sampling_time:g} s in the file, the robot's is {user.sampling_time:g} s"
+    if stored.radius < user.radius - tol:
+        return f"radius {stored.radius:g} m in the file, below the robot's {user.radius:g} m"
+    if np.any(stored.disturbance < user.disturbance - tol):
+        return (f"disturbance {stored.disturbance.tolist()} in the file, below the robot's "
+                f"{user.disturbance.tolist()}")
+    for q, name in enumerate(user.model.state_names[2:], start=2):
+        if (stored.periodic[q] != user.periodic[q] or abs(stored.lower[q] - user.lower[q]) > 1e-9
+                or abs(stored.upper[q] - user.upper[q]) > 1e-9):
+            return f"state {name} bounds in the file differ from the robot's"
+    for q, (name, axis) in enumerate(zip(user.model.input_names, user.input_axes)):
+        col = ctrl.inputs[:, q]
+        if col.min(initial=0.0) < axis.min() - 1e-9 or col.max(initial=0.0) > axis.max() + 1e-9:
+            return (f"input {name} in the file spans [{col.min():g}, {col.max():g}], outside the robot's "
+                    f"[{axis.min():g}, {axis.max():g}]")
+    if spec.intersample and not ctrl.intersample:
+        return "inter-sample safety is off in the file (sampling instants only) but required"
+    if spec.target is not None:
+        x0, x1, y0, y1 = ctrl.target
+        u0, u1, v0, v1 = spec.target
+        if x0 < u0 - 1e-9 or x1 > u1 + 1e-9 or y0 < v0 - 1e-9 or y1 > v1 + 1e-9:
+            return f"target {list(ctrl.target)} in the file is not inside the required {list(spec.target)}"
+    return None
+
+
+def obstacle_cells_direct(occ_map, grid: Grid, radius: float) -> np.ndarray:
+    """Position cells ``(nx, ny)`` whose box meets an inflated occupied/unknown/outside map cell.
+
+    Written independently of ``symbolic.abstraction.obstacle_cells``: for each symbolic cell, the map cells whose
+    closed inflated square meets the half-open cell are tested directly.
+    """
+    occ = np.asarray(occ_map.occ)
+    res = float(occ_map.resolution)
+    ox, oy = (float(o) for o in occ_map.origin)
+    rows, cols = occ.shape
+    nx, ny = grid.shape[0], grid.shape[1]
+    xs = grid.lower[0] + grid.eta[0] * np.arange(nx + 1)
+    ys = grid.lower[1] + grid.eta[1] * np.arange(ny + 1)
+    # map column c spans [ox + c*res - r, ox + (c+1)*res + r] after inflation
+    col_lo_edge = ox + np.arange(cols) * res - radius
+    col_hi_edge = ox + (np.arange(cols) + 1) * res + radius
+    row_lo_edge = oy + np.arange(rows) * res - radius
+    row_hi_edge = oy + (np.arange(rows) + 1) * res + radius
+    out = np.zeros((nx, ny), dtype=bool)
+    bad = occ != 0
+    for i in range(nx):
+        lo, hi = xs[i], xs[i + 1]
+        # the unknown outside the map: columns -1 and cols, inflated like any other obstacle
+        x_outside = lo <= ox + radius or hi > ox + cols * res - radius
+        cmask = (col_lo_edge < hi) & (col_hi_edge >= lo)
+        row_hit = bad[:, cmask].any(axis=1)
+        for j in range(ny):
+            ylo, yhi = ys[j], ys[j + 1]
+            if x_outside or ylo <= oy + radius or yhi > oy + rows * res - radius:
+                out[i, j] = True
+                continue
+            rmask = (row_lo_edge < yhi) & (row_hi_edge >= ylo)
+            out[i, j] = bool(row_hit[rmask].any())
+    return out
+
+
+@nb.njit(cache=True)
+def _check_successors(cells, values, first, last, hull_first, hull_last, shape3, periodic_k, obstacles):
+    """Forward check of each domain cell; returns (index of the first failing cell or -1, reason code)."""
+    nx, ny, nk = shape3
+    for n in range(cells.shape[0]):
+        i, j, k = cells[n, 0], cells[n, 1], cells[n, 2]
+        v = values[i, j, k]
+        if first[n, 0] < 0 or last[n, 0] >= nx or first[n, 1] < 0 or last[n, 1] >= ny:
+            return n, 1  # successor box leaves the grid
+        if not periodic_k and (first[n, 2] < 0 or last[n, 2] >= nk):
+            return n, 1
+        for a in range(hull_first[n, 0], hull_last[n, 0] + 1):
+            for b in range(hull_first[n, 1], hull_last[n, 1] + 1):
+                if a < 0 or a >= nx or b < 0 or b >= ny or obstacles[a, b]:
+                    return n, 2  # successor box (or its hull with the cell) meets an obstacle
+        span = last[n, 2] - first[n, 2] + 1
+        if span > nk:
+            span = nk
+        for a in range(first[n, 0], last[n, 0] + 1):
+            for b in range(first[n, 1], last[n, 1] + 1):
+                for t in range(span):
+                    c = first[n, 2] + t
+                    if periodic_k:
+                        c %= nk
+                    w = values[a, b, c]
+                    if w < 0 or w >= v:
+                        return n, 3  # a successor outside the domain or without a smaller value
+    return -1, 0
+
+
+def sweep_cells(name, grid: Grid, idx, lo, hi, u, tau, w) -> tuple[np.ndarray, np.ndarray]:
+    """First and last position cells ``(N, 2)`` (inclusive) of the sweep boxes of cells ``idx``.
+
+    The sweep box includes the cell itself, whose upper faces are cell boundaries exactly, where the world
+    coordinates ``lower + (i + 1) eta`` may round either way. Positions enter the dynamics additively, so
+    the box is computed for the cell moved to the origin (``[0, eta)``, exact) and shifted back by index.
+    """
+    rel_lo = lo.copy()
+    rel_hi = hi.copy()
+    rel_lo[:, :2] = 0.0
+    rel_hi[:, :2] = grid.eta[:2]
+    slo, shi = verify_reach.sweep_box(name, rel_lo, rel_hi, u, tau, w)
+    first = np.floor(slo[:, :2] / grid.eta[:2]).astype(np.int64)
+    last = np.maximum(np.ceil(shi[:, :2] / grid.eta[:2]).astype(np.int64) - 1, first)
+    return idx[:, :2] + first, idx[:, :2] + last
+
+
+_REASONS = {1: "a successor leaves the grid (overflow)",
+            2: "a successor box (or the sweep box between the samples) meets an obstacle",
+            3: "a successor is outside the winning domain or has no smaller value"}
+
+
+def verify_controller(ctrl: Controller, occ_map, check_digest: bool = True,
+                      spec: Specification | None = None) -> Verdict:
+    """Re-check every guarantee of a loaded controller on ``occ_map`` from scratch; with ``spec``, against the
+    user's specification (see the module), else against the file's own (self-consistent only)."""
+    verdict = _verify(ctrl, occ_map, check_digest, spec)
+    verdict.specification = None if spec is None else describe_specification(spec)
+    return verdict
+
+
+def _verify(ctrl: Controller, occ_map, check_digest: bool, spec: Specification | None) -> Verdict:
+    if check_digest and ctrl.map_digest != occ_map.digest:
+        return Verdict(False, 0, f"map digest mismatch: controller made for {ctrl.map_digest[:12]}, "
+                                 f"map is {occ_map.digest[:12]}")
+    stored = robot_config_from_dict(ctrl.model)
+    robot = stored
+    targets = [tuple(ctrl.target)]
+    if spec is not None:
+        reason = weaker_than(stored, ctrl, spec)
+        if reason is not None:
+            return Verdict(False, 0, f"weaker than the specification ({spec.source}): {reason}")
+        robot = spec.robot
+        if spec.target is not None:
+            targets.append(tuple(spec.target))
+    if robot.model.name not in verify_reach.MODEL_NAMES:
+        return Verdict(False, 0, f"model {robot.model.name!r} has no independent reach check")
+    grid = Grid(lower=ctrl.lower, eta=ctrl.eta, shape=ctrl.shape, periodic=ctrl.periodic)
+    nx, ny, nk = grid.shape3
+    values = ctrl.values.reshape(nx, ny, nk)
+    best = ctrl.best_input.reshape(nx, ny, nk)
+    obstacles = obstacle_cells_direct(occ_map, grid, robot.radius)
+
+    def fail(reason, idx, extra=None):
+        cell = tuple(int(c) for c in idx[: grid.ndim])
+        centre = grid.cell_center(np.asarray(cell)).ravel().round(4).tolist()
+        info = {"cell": list(cell), "cell_centre": centre, "value": int(ctrl.values[cell]), **(extra or {})}
+        return Verdict(False, 0, f"cell {list(cell)} (centre {centre}): {reason}", info)
+
+    domain = np.argwhere(values >= 0)
+    in_obstacle = obstacles[domain[:, 0], domain[:, 1]]
+    if in_obstacle.any():
+        return fail("a cell of the winning domain meets an obstacle", domain[np.argmax(in_obstacle)])
+
+    zero = domain[values[domain[:, 0], domain[:, 1], domain[:, 2]] == 0]
+    lo0, hi0 = grid.cell_box(zero[:, : grid.ndim])
+    for xmin, xmax, ymin, ymax in targets:
+        if not all(math.isfinite(t) for t in (xmin, xmax, ymin, ymax)):
+            return Verdict(False, 0, f"target box {[xmin, xmax, ymin, ymax]} is not finite")
+        inside = ((lo0[:, 0] >= xmin - 1e-9) & (hi0[:, 0] <= xmax + 1e-9) & (lo0[:, 1] >= ymin - 1e-9)
+                  & (hi0[:, 1] <= ymax + 1e-9))
+        if not inside.all():
+            return fail(f"value 0 but the cell is not inside the target box {[xmin, xmax, ymin, ymax]}",
+                        zero[np.argmin(inside)])
+
+    cells = domain[values[domain[:, 0], domain[:, 1], domain[:, 2]] > 0]
+    if len(cells) == 0:
+        return Verdict(True, len(zero), f"ok: {len(zero)} target cells, no other domain cells")
+    chosen = best[cells[:, 0], cells[:, 1], cells[:, 2]]
+    bad_input = (chosen < 0) | (chosen >= len(ctrl.inputs))
+    if bad_input.any():
+        return fail("no admissible stored input", cells[np.argmax(bad_input)])
+    u = ctrl.inputs[chosen]
+    ok_u = np.ones(len(u), dtype=bool)
+    for q, axis in enumerate(robot.input_axes):
+        ok_u &= (u[:, q] >= axis.min() - 1e-9) & (u[:, q] <= axis.max() + 1e-9)
+    if not ok_u.all():
+        return fail("stored input outside the robot's input bounds", cells[np.argmin(ok_u)])
+    lo, hi = grid.cell_box(cells[:, : grid.ndim])
+    # the verifier's own boxes (verify_reach), exact, whatever reach method synthesis used
+    name, tau, w = robot.model.name, robot.sampling_time, robot.disturbance
+    rlo, rhi = verify_reach.reach_box(name, lo, hi, u, tau, w)
+    first = np.floor((rlo - grid.lower) / grid.eta).astype(np.int64)
+    last = np.maximum(np.ceil((rhi - grid.lower) / grid.eta).astype(np.int64) - 1, first)
+    if grid.ndim == 2:
+        first = np.concatenate([first, np.zeros((len(first), 1), np.int64)], axis=1)
+        last = np.concatenate([last, np.zeros((len(last), 1), np.int64)], axis=1)
+    hull_first, hull_last = first[:, :2].copy(), last[:, :2].copy()
+    if ctrl.intersample:
+        s_first, s_last = sweep_cells(name, grid, cells[:, : grid.ndim], lo, hi, u, tau, w)
+        hull_first = np.minimum(np.minimum(hull_first, cells[:, :2]), s_first)
+        hull_last = np.maximum(np.maximum(hull_last, cells[:, :2]), s_last)
+    periodic_k = bool(grid.ndim > 2 and grid.periodic[2])
+    n, code = _check_successors(cells.astype(np.int64), values, first, last, hull_first, hull_last,
+                                (nx, ny, nk), periodic_k, obstacles)
+    if n >= 0:
+        return fail(_REASONS[code], cells[n], {"input": u[n].tolist()})
+    total = len(cells) + len(zero)
+    return Verdict(True, total, f"ok: {total} domain cells checked ({len(zero)} in the target)")
