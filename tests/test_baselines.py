@@ -13,7 +13,8 @@ from click.testing import CliRunner
 
 from symexp_cli.baselines.costmap import Costmap, cost_to_all, plan_path
 from symexp_cli.baselines.follower import lookahead_point, pure_pursuit
-from symexp_cli.baselines.frontier import FrontierPlanner, frontier_clusters
+from symexp_cli.baselines.frontier import FrontierPlanner
+from symexp_cli.maps.frontiers import frontier_clusters
 from symexp_cli.baselines.rrt import RRTPlanner, RRTTree, information_gain, mean_shift
 from symexp_cli.cli import main
 from symexp_cli.maps.map_files import load_map

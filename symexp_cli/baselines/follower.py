@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from ..maps.completion import CompletionCheck
 from .costmap import Costmap, plan_path
 
 
@@ -127,6 +128,8 @@ class GoalFollower:
         self.blacklist: list[np.ndarray] = []
         self.round = 0
         self._events: list[dict] = []
+        self.completion = CompletionCheck(team.stopping_rule, self.radii, [r.sensor.range for r in self.robots],
+                                          world.shape)
         self._replan_steps = max(1, int(round(self.params["replan_every_s"] / self.tau)))
         self._timeout_steps = max(1, int(round(self.params["progress_timeout_s"] / self.tau)))
 
@@ -140,12 +143,32 @@ class GoalFollower:
         inputs = []
         for i in range(len(self.ids)):
             inputs.append(self._follow(i, step, poses[i], costmaps[i]))
-        done = self._done(step)
         info = {"planning_s": time.perf_counter() - t0, "events": self._events,
+                "activity": {rid: "no_plan" for rid, g in zip(self.ids, self.goal) if g is None},
                 "targets": {self.ids[i]: self._box(g) for i, g in enumerate(self.goal) if g is not None}}
         if self.round:
             info["round"] = self.round
-        return inputs, done, info
+        termination = self._termination(step, merged_map, poses, info)
+        return inputs, termination is not None, info
+
+    def _termination(self, step, merged, poses, info):
+        """``"complete"`` when the shared stopping rule says so (``maps.completion``); ``"stuck"`` when the
+        planner has given up (``_gave_up``: no goal it would drive to) while open frontiers remain; else None."""
+        positions = [p[:2] for p in poses]
+        if self.completion.due(step) and self.completion(merged, positions).complete:
+            termination = "complete"
+        elif self._gave_up(step):
+            found = self.completion(merged, positions, first_only=False)
+            termination = "complete" if found.complete else "stuck"
+            if not found.complete:
+                info["termination_detail"] = {"stuck_reason": "no_reachable_goal",
+                                              "reachable_frontier_m2": found.area_m2}
+        else:
+            return None
+        info["termination"] = termination
+        self._events.append({"type": "exploration_complete"} if termination == "complete"
+                            else {"type": "stuck", **info["termination_detail"]})
+        return termination
 
     # ----------------------------------------------------------------------------------- helpers
     def _costmaps(self, merged):
@@ -266,5 +289,6 @@ class GoalFollower:
     def _assign(self, step, merged, poses, costmaps) -> bool:
         raise NotImplementedError
 
-    def _done(self, step) -> bool:
+    def _gave_up(self, step) -> bool:
+        """True when no robot has a goal and the planner would give none (it is done by its own rule)."""
         raise NotImplementedError

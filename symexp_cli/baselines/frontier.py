@@ -1,13 +1,16 @@
 """The frontier-based baseline of the paper's comparison (section IV-B; Yamauchi 1997 and 1998).
 
 ``FrontierPlanner`` (Yamauchi 1997, multi-robot form as in Yamauchi 1998 / explore_lite): frontier cells are
-free cells 8-adjacent to unknown ones, clustered by 8-connectivity; clusters shorter than 0.3 m (about a
-robot diameter) are dropped. A robot without a goal takes the cluster with the smallest path cost (goal: the
-reachable cluster cell nearest to the cluster's centroid); robots are served greedily, cheapest pair first,
-and clusters already chosen by another robot are skipped while others remain. A goal is dropped when reached
-(0.1 m), when no frontier is left within 0.3 m of it, or when abandoned (then blacklisted). Done when no robot
+free cells 8-adjacent to unknown ones, clustered by 8-connectivity (``maps.frontiers.frontier_clusters``);
+clusters shorter than the team's ``min_frontier_m`` (explore_lite's ``min_frontier_size``, 0.5 m by default)
+are dropped. A robot without a goal takes the cluster with the smallest path cost (goal: the reachable
+cluster cell nearest to the cluster's centroid); robots are served greedily, cheapest pair first, and
+clusters already chosen by another robot are skipped while others remain. A goal is dropped when reached
+(0.1 m), when no frontier is left within 0.3 m of it, or when abandoned (then blacklisted). The episode ends
+by the stopping rule every planner shares (``maps.completion``): ``complete``, or ``stuck`` when no robot has
+a goal and no cluster it could drive to is left while open frontiers remain.
 
-It drives its robots through the shared navigation stack (``navigation``).
+It drives its robots through the shared navigation stack (``follower``, ``costmap``).
 """
 
 from __future__ import annotations
@@ -15,31 +18,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import ndimage
 
-from ..maps.occupancy import FREE, UNKNOWN
+from ..maps.frontiers import frontier_clusters
 from .costmap import cost_to_all
 from .follower import GoalFollower
-
-
-def frontier_clusters(occ: np.ndarray, min_cells: int) -> list[np.ndarray]:
-    """Frontier clusters of a map: free cells 8-adjacent to an unknown cell, grouped by 8-connectivity,
-    clusters of fewer than ``min_cells`` cells dropped. Each cluster is an ``(K, 2)`` array of ``(row, col)``,
-    in label order (deterministic)."""
-    occ = np.asarray(occ)
-    unknown = occ == UNKNOWN
-    near_unknown = ndimage.binary_dilation(unknown, structure=np.ones((3, 3), dtype=bool))
-    frontier = (occ == FREE) & near_unknown
-    labels, count = ndimage.label(frontier, structure=np.ones((3, 3), dtype=int))
-    if count == 0:
-        return []
-    rows, cols = np.nonzero(labels)
-    lab = labels[rows, cols]
-    order = np.argsort(lab, kind="stable")
-    rows, cols, lab = rows[order], cols[order], lab[order]
-    splits = np.flatnonzero(np.diff(lab)) + 1
-    clusters = [np.stack([r, c], axis=1) for r, c in zip(np.split(rows, splits), np.split(cols, splits))]
-    return [cl for cl in clusters if len(cl) >= min_cells]
 
 
 # ------------------------------------------------------------------------------------------------ frontier
@@ -47,7 +29,7 @@ class FrontierPlanner(GoalFollower):
     """Frontier-based exploration (Yamauchi 1997), greedy multi-robot assignment; see the module docstring."""
 
     name = "frontier"
-    DEFAULTS = {**GoalFollower.DEFAULTS, "min_frontier_m": 0.3, "frontier_keep_m": 0.3}
+    DEFAULTS = {**GoalFollower.DEFAULTS, "frontier_keep_m": 0.3}
 
     def reset(self, team, world, rng, episode_dir) -> None:
         super().reset(team, world, rng, episode_dir)
@@ -66,7 +48,7 @@ class FrontierPlanner(GoalFollower):
 
     def _check_goals(self, step, merged, poses, costmaps):
         res = merged.resolution
-        min_cells = max(1, int(math.ceil(self.params["min_frontier_m"] / res - 1e-9)))
+        min_cells = max(1, int(math.ceil(self.team.min_frontier_m / res - 1e-9)))
         self._clusters = frontier_clusters(merged.occ, min_cells)
         super()._check_goals(step, merged, poses, costmaps)
 
@@ -117,5 +99,5 @@ class FrontierPlanner(GoalFollower):
         self._exhausted = not options
         return assigned
 
-    def _done(self, step) -> bool:
+    def _gave_up(self, step) -> bool:
         return self._exhausted and all(g is None for g in self.goal)

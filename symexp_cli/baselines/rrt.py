@@ -1,6 +1,5 @@
 """The RRT baseline of the paper's comparison (section IV-B; Umari and Mukhopadhyay 2017).
 
-
 ``RRTPlanner`` (Umari and Mukhopadhyay 2017, their ``rrt_exploration`` package): one global RRT rooted at the
 first robot's start and one local RRT per robot grow on the merged map, 100 iterations per simulated second
 each (their nodes' 100 Hz loop), steer length ``eta`` 1.0 m (their multi-robot launch files); an edge that
@@ -12,9 +11,11 @@ information gain (unknown area within ``info_radius`` 1.0 m, discounted by the a
 assigned points) times ``info_multiplier`` 3.0 minus the Euclidean distance, doubling the gain within
 ``hysteresis_radius`` 3.0 m (``hysteresis_gain`` 2.0); it picks the best (robot, centroid) pair among idle
 robots, or among all robots when none is idle, about twice a second (their 0.5 s delay after an
-assignment). A centroid no path can reach is skipped (move_base would abort it). Done when no robot has a
+assignment). A centroid no path can reach is skipped (move_base would abort it). The episode ends by the
+stopping rule every planner shares (``maps.completion``): ``complete``, or ``stuck`` when for
+``done_patience_s`` no robot has a goal and no centroid is reachable while open frontiers remain.
 
-It drives its robots through the shared navigation stack (``navigation``).
+It drives its robots through the shared navigation stack (``follower``, ``costmap``).
 """
 
 from __future__ import annotations
@@ -364,7 +365,7 @@ class RRTPlanner(GoalFollower):
             self.assigned_point[i] = self.centroids[q].copy()
         return assigned
 
-    def _done(self, step) -> bool:
+    def _gave_up(self, step) -> bool:
         idle = all(g is None for g in self.goal) and not self._reachable_any
         if not idle:
             self._idle_since = None

@@ -37,6 +37,7 @@ import traceback
 import uuid
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -127,7 +128,7 @@ def run_episode_task(task: dict, episodes_dir: str) -> dict:
 
 
         world = load_map(task["world"])
-        team = load_team(task["team"])
+        team = replace(load_team(task["team"]), **task.get("stopping_rule", {}))
         planner = get_planner(task["planner"])
         if tmp.exists():
             shutil.rmtree(tmp)

@@ -274,7 +274,8 @@ def _scalar(v) -> bool:
 
 def summary_row(rec: EpisodeRecord) -> dict:
     """One flat row: the labels, every scalar metric, totals of the per-robot and per-round lists
-    (``path_length_m_total``, ``synthesis_s_total``/``_max``, ``planning_s_total``) and the wall times."""
+    (``path_length_m_total``, ``synthesis_s_total``/``_max``, ``planning_s_total``), the mean time breakdown
+    per robot (``time_driving_s``, ``time_waiting_s``, ...) and the wall times."""
     row = {"name": rec.name, "map": rec.map, "start_set": rec.start_set, "planner": rec.planner, "seed": rec.seed,
            "partial": rec.partial}
     m = rec.metrics
@@ -286,6 +287,10 @@ def summary_row(rec: EpisodeRecord) -> dict:
         row["path_length_m_total"] = round(sum(float(x) for x in lengths.values()), 6)
         for rid, x in lengths.items():
             row[f"path_length_m_{rid}"] = x
+    breakdown = m.get("time_breakdown_mean_s")
+    if isinstance(breakdown, dict):
+        for cls, seconds in breakdown.items():
+            row[f"time_{cls}_s"] = seconds
     synth = m.get("synthesis_s")
     if isinstance(synth, list):
         row["synthesis_s_total"] = round(sum(float(x) for x in synth), 6)

@@ -87,7 +87,8 @@ def _check_existing(ep: EpisodeSpec, folder: Path, team) -> None:
 
     episode_json = folder / "episode.json"
     inputs = read_json(episode_json).get("inputs") or {}
-    expect = {"planner": ep.planner, "seed": ep.seed, "max_time_s": ep.max_time, "stall_limit_s": ep.stall_limit}
+    expect = {"planner": ep.planner, "seed": ep.seed, "max_time_s": ep.max_time, "stall_limit_s": ep.stall_limit,
+              "stopping_rule": ep.stopping_rule}
     for k, v in expect.items():
         if inputs.get(k) != v:
             raise InputError(f"this complete episode has {k} = {inputs.get(k)!r} but the spec asks for {v!r}; "

@@ -10,6 +10,8 @@ runs them).
     team: ../teams/paper3.yaml          # paths are relative to the spec file
     max_time: 1800                      # simulated seconds per episode (required)
     stall_limit: 300                    # optional, simulated seconds without progress (default 300)
+    min_frontier_m: 0.5                 # optional, the stopping rule (maps.completion; default: the team's)
+    min_gain_m2: 0.1                    # optional, likewise
     planners: [symbolic, frontier, rrt] # names in planners.PLANNERS (checked when run)
     seeds: [0]                          # a list of seeds >= 0, or a count N meaning 0 .. N-1
     maps:
@@ -48,7 +50,8 @@ from .results import episode_name
 DEFAULT_STALL_LIMIT_S = 300.0
 MAX_RANDOM_START_SETS = 1000   # per ``random:`` entry (each is drawn and checked when the spec is read)
 MAX_EPISODES = 100_000         # in one sweep
-SPEC_KEYS = ("description", "team", "max_time", "stall_limit", "planners", "seeds", "maps")
+SPEC_KEYS = ("description", "team", "max_time", "stall_limit", "min_frontier_m", "min_gain_m2", "planners", "seeds",
+             "maps")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
@@ -92,12 +95,13 @@ class EpisodeSpec:
     max_time: float
     stall_limit: float
     spec: str
+    stopping_rule: dict = field(default_factory=dict)
 
     def task(self) -> dict:
         return {"name": self.name, "map": self.map, "start_set": self.start_set, "planner": self.planner,
                 "seed": self.seed, "world": self.world, "team": self.team,
                 "starts": {k: list(v) for k, v in self.starts.items()}, "max_time": self.max_time,
-                "stall_limit": self.stall_limit, "spec": self.spec}
+                "stall_limit": self.stall_limit, "spec": self.spec, "stopping_rule": dict(self.stopping_rule)}
 
 
 @dataclass(frozen=True)
@@ -114,6 +118,7 @@ class SweepSpec:
     seeds: tuple = ()
     max_time: float = 0.0
     stall_limit: float = DEFAULT_STALL_LIMIT_S
+    stopping_rule: dict = field(default_factory=dict)
 
     def episodes(self) -> list[EpisodeSpec]:
         """Every episode, in the order map x start set x planner x seed."""
@@ -126,7 +131,7 @@ class SweepSpec:
                             name=episode_name(m.name, s.name, planner, seed), map=m.name, start_set=s.name,
                             planner=planner, seed=seed, world=str(m.path), world_digest=m.digest,
                             team=str(self.team_path), starts=dict(s.poses), max_time=self.max_time,
-                            stall_limit=self.stall_limit, spec=str(self.path)))
+                            stall_limit=self.stall_limit, spec=str(self.path), stopping_rule=self.stopping_rule))
         return out
 
 
@@ -170,6 +175,9 @@ def load_sweep_spec(path) -> SweepSpec:
     team = load_team(team_path)
     max_time = check_number(_required(data, "max_time", path), "max_time", path, positive=True)
     stall_limit = check_number(data.get("stall_limit", DEFAULT_STALL_LIMIT_S), "stall_limit", path, positive=True)
+    rule = team.stopping_rule.to_json()
+    for key in rule:
+        rule[key] = check_number(data.get(key, rule[key]), key, path, nonnegative=True)
     planners = _planners(data.get("planners"), path)
     seeds = _seeds(data.get("seeds", [0]), path)
     maps = _maps(data.get("maps"), base, team, path)
@@ -177,7 +185,8 @@ def load_sweep_spec(path) -> SweepSpec:
     if total > MAX_EPISODES:
         raise InputError(f"{total} episodes (maps x start sets x planners x seeds), at most {MAX_EPISODES}", path)
     return SweepSpec(path=path.resolve(), text=text, data=data, team_path=team_path, team=team, maps=tuple(maps),
-                     planners=tuple(planners), seeds=tuple(seeds), max_time=max_time, stall_limit=stall_limit)
+                     planners=tuple(planners), seeds=tuple(seeds), max_time=max_time, stall_limit=stall_limit,
+                     stopping_rule=rule)
 
 
 def _planners(planners, path) -> list[str]:

@@ -7,7 +7,7 @@ at once, while the others keep executing theirs:
 
 1. safe frontier targets on the merged map (``targets.sftd.detect_targets``: ``targets_per_robot`` ranked ones and
    ``informative`` more next to large unknown areas; the paper's exhausted-window rule below), scored by
-   information gain per time (``targets.gain``: unknown cells a scan from the target could reveal and no other robot's
+   information gain per time (``maps.gain``: unknown cells a scan from the target could reveal and no other robot's
    target claims, over the footprint-geodesic driving time plus a cost per decision); targets farther than
    ``max_target_m`` are reached through a transit target on that path first, so every synthesis stays local.
    The map is coarsened conservatively to about ``planning_resolution_m`` first (``maps.merge.coarsen``) when it is
@@ -44,7 +44,8 @@ from ..errors import SymexpFailure
 from ..fileio import write_json, write_npz
 from ..formats.controller_file import value_at
 from ..maps.footprint import footprint_halfwidth
-from ..maps.frontiers import frontier_cells, reachable_frontier
+from ..maps.completion import CompletionCheck
+from ..maps.frontiers import frontier_cells
 from ..maps.geodesic import geodesic_from, path_to
 from ..maps.map_files import save_npz
 from ..maps.merge import coarsen
@@ -54,7 +55,7 @@ from ..reservations.tubes import parked_plan, plans_to_arrays, rebase
 from ..symbolic.controller_files import controller_arrays
 from ..symbolic.domains import DEFAULT_MARGIN_M, domain_for, widen
 from ..symbolic.synthesis import synthesize
-from ..targets.gain import visible_mask, visible_unknown
+from ..maps.gain import visible_mask, visible_unknown
 from ..targets.sftd import detect_targets
 
 REASONS = ("no_safe_target", "no_winning_controller", "no_joint_strategy")
@@ -100,6 +101,8 @@ class ReservationPlanner:
         self.exhausted = np.zeros(world.shape, dtype=bool)
         self.idle_since = None
         self.version = 0  # bumps whenever a plan changes, so idle robots know when to try again
+        self.completion = CompletionCheck(team.stopping_rule, [e.radius for e in team.robots],
+                                          [e.robot.sensor.range for e in team.robots], world.shape)
 
     # ------------------------------------------------------------------------------------------------ act
     def act(self, step, merged_map, poses):
@@ -136,13 +139,19 @@ class ReservationPlanner:
         if done:
             info["termination"] = termination
             return [np.zeros(e.robot.model.m) for e in team.robots], True, info
-        out = []
+        out, info["activity"] = [], {}
         for e in team.robots:
             u, v = self.plans[e.id].input_at(step - self.t0[e.id], states[e.id])
             if u is None:
                 raise SymexpFailure(f"robot {e.id} left its plan's tube at step {step}: a guarantee was violated "
                                     "(please report this)")
             out.append(u)
+            if self._finished(e.id, step):
+                info["activity"][e.id] = "no_plan"
+            elif v == 0:
+                info["activity"][e.id] = "decision"  # in its target before its plan's worst-case horizon
+            elif not np.any(u):
+                info["activity"][e.id] = "waiting"
         return out, False, info
 
     def _finished(self, rid, step) -> bool:
@@ -364,7 +373,7 @@ class ReservationPlanner:
 
     def _candidates(self, rid, known, state, document) -> tuple[list, list]:
         """``(targets to try, blind)``: targets best first, by information gain per time: the unknown cells a
-        scan from the target could reveal (``targets.gain``; cells other robots' targets will reveal do not count, so
+        scan from the target could reveal (``maps.gain``; cells other robots' targets will reveal do not count, so
         robots spread out),
         over the time to drive there along the footprint geodesic plus a fixed cost per decision. A target
         farther than ``max_target_m`` is reached through a transit target on its path, so every synthesis
@@ -534,34 +543,27 @@ class ReservationPlanner:
 
     # ---------------------------------------------------------------------------------------- termination
     def _termination(self, step, merged_map, states, info):
-        """``(done, termination)``: complete when every robot is idle and no frontier is reachable; stuck
-        when robots are idle with reachable frontiers and nothing changed for ``stuck_s``."""
+        """``(done, termination)``: complete when the shared stopping rule says so (``maps.completion``, on the
+        merged map); stuck when every robot is idle with open frontiers left and nothing changed for
+        ``stuck_s``."""
 
-        idle = all(self._finished(r, step) and not self.chosen.get(r) for r in self.plans)
-        if not idle:
-            self.idle_since = None
-            return False, None
-        key = (self.version, int(np.count_nonzero(np.asarray(merged_map.occ) != -1)))
-        if self.idle_since is not None and self.idle_since[1] == key:
-            if (step - self.idle_since[0]) * self.tau < self.params["stuck_s"]:
-                return False, None
-        known = self._known_map(merged_map)
-        occ = np.asarray(known.occ)
-        radius = min(e.radius for e in self.team.robots)
-        rc = [known.cell_of(s[0], s[1]) for s in states.values()]
-        reach = reachable_frontier(occ, known.resolution, radius, np.array([[int(r), int(c)] for r, c in rc]),
-                                   frontier_cells(occ))
-        area = float(reach.sum() * known.resolution ** 2)
-        if area == 0.0:
+        positions = [s[:2] for s in states.values()]
+        if self.completion.due(step) and self.completion(merged_map, positions).complete:
             info["events"].append({"type": "exploration_complete"})
             return True, "complete"
-        if self.idle_since is None or self.idle_since[1] != key:
-            self.idle_since = (step, key)
+        idle = all(self._finished(r, step) and not self.chosen.get(r) for r in self.plans)
+        key = (self.version, int(np.count_nonzero(np.asarray(merged_map.occ) != -1)))
+        if not idle or self.idle_since is None or self.idle_since[1] != key:
+            self.idle_since = (step, key) if idle else None
             return False, None
-        if (step - self.idle_since[0]) * self.tau >= self.params["stuck_s"]:
-            reasons = [self.failure.get(r, "no_safe_target") for r in self.plans]
-            reason = max(REASONS, key=lambda x: (reasons.count(x), REASONS.index(x)))
-            info["events"].append({"type": "stuck", "reason": reason, "reachable_frontier_m2": round(area, 4)})
-            info["termination_detail"] = {"stuck_reason": reason, "reachable_frontier_m2": round(area, 4)}
-            return True, "stuck"
-        return False, None
+        if (step - self.idle_since[0]) * self.tau < self.params["stuck_s"]:
+            return False, None
+        found = self.completion(merged_map, positions, first_only=False)
+        if found.complete:
+            info["events"].append({"type": "exploration_complete"})
+            return True, "complete"
+        reasons = [self.failure.get(r, "no_safe_target") for r in self.plans]
+        reason = max(REASONS, key=lambda x: (reasons.count(x), REASONS.index(x)))
+        info["events"].append({"type": "stuck", "reason": reason, "reachable_frontier_m2": found.area_m2})
+        info["termination_detail"] = {"stuck_reason": reason, "reachable_frontier_m2": found.area_m2}
+        return True, "stuck"

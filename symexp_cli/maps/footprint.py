@@ -18,25 +18,28 @@ from .raster import box_sums, summed_area_table
 def reachable_free(world: OccupancyMap, poses: np.ndarray, radius: float) -> np.ndarray:
     """True free cells reachable by the footprint from the starts: the union of the box footprints (half-width
     ``radius``) of every centre cell whose footprint lies on true free cells and that is 8-connected through
-    such cells to a start (``maps.footprint.footprint_cells``). A room behind a gap narrower than the footprint is
-    not reachable, even when a scan sees into it."""
-
-
+    such cells to a start (``reachable_centres``). A room behind a gap narrower than the footprint is not
+    reachable, even when a scan sees into it."""
     occ = np.asarray(world.occ)
-    free = occ == FREE
-    centres = footprint_cells(occ, world.resolution, radius)
     rows, cols = world.cell_of(poses[:, 0], poses[:, 1])
-    inside = world.in_bounds(rows, cols)
-    for r, c, ok in zip(rows, cols, inside):
-        if ok and free[r, c]:
-            centres[r, c] = True
-    labels, _ = ndimage.label(centres, structure=np.ones((3, 3), dtype=int))
-    keep = {int(labels[r, c]) for r, c, ok in zip(rows, cols, inside) if ok and labels[r, c] > 0}
-    if not keep:
-        return np.zeros_like(free)
+    centres = reachable_centres(occ, world.resolution, radius, np.stack([rows, cols], axis=1))
     h = footprint_halfwidth(radius, world.resolution)
-    touched = ndimage.maximum_filter(np.isin(labels, sorted(keep)), size=2 * h + 1, mode="constant", cval=0)
-    return touched & free
+    return ndimage.maximum_filter(centres, size=2 * h + 1, mode="constant", cval=0) & (occ == FREE)
+
+
+def reachable_centres(occ: np.ndarray, resolution: float, radius: float, sources_rc) -> np.ndarray:
+    """``bool (rows, cols)``: the footprint cells (``footprint_cells``) 8-connected through footprint cells to
+    one of ``sources_rc`` ``(N, 2)`` (row, col; a source on a free cell counts as a footprint cell, one off the
+    map or not free is ignored): where a robot's centre can get on the map ``occ``."""
+    occ = np.asarray(occ)
+    centres = footprint_cells(occ, resolution, radius)
+    src = [(int(r), int(c)) for r, c in np.asarray(sources_rc).reshape(-1, 2)
+           if 0 <= r < occ.shape[0] and 0 <= c < occ.shape[1] and occ[int(r), int(c)] == FREE]
+    for r, c in src:
+        centres[r, c] = True
+    labels, _ = ndimage.label(centres, structure=np.ones((3, 3), dtype=int))
+    keep = sorted({int(labels[r, c]) for r, c in src})
+    return np.isin(labels, keep) if keep else np.zeros(occ.shape, dtype=bool)
 
 
 def footprint_halfwidth(radius: float, resolution: float) -> int:

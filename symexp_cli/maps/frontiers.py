@@ -1,13 +1,12 @@
-"""Frontiers (Yamauchi 1997; the paper's section III-A): free cells next to unknown ones, and those a robot's
-footprint can touch (what honest termination counts)."""
+"""Frontiers (Yamauchi 1997; the paper's section III-A): free cells next to unknown ones, and their clusters
+(what frontier exploration drives to and what the shared stopping rule, ``maps.completion``, counts)."""
 
 from __future__ import annotations
 
 import numpy as np
 from scipy import ndimage
 
-from .footprint import footprint_cells, footprint_halfwidth
-from .geodesic import geodesic_submaps
+from .occupancy import FREE, UNKNOWN
 
 
 # ---------------------------------------------------------------------------------------------- frontiers
@@ -18,23 +17,32 @@ def frontier_cells(occ: np.ndarray) -> np.ndarray:
     """
     occ = np.asarray(occ)
     unknown = np.zeros((occ.shape[0] + 2, occ.shape[1] + 2), dtype=bool)
-    unknown[1:-1, 1:-1] = occ == -1
+    unknown[1:-1, 1:-1] = occ == UNKNOWN
     near = np.zeros(occ.shape, dtype=bool)
     rows, cols = occ.shape
     for dr in (0, 1, 2):
         for dc in (0, 1, 2):
             near |= unknown[dr:dr + rows, dc:dc + cols]
-    return near & (occ == 0)
+    return near & (occ == FREE)
 
 
-def reachable_frontier(occ, resolution: float, radius: float, sources_rc, frontier: np.ndarray) -> np.ndarray:
-    """Frontier cells (``bool (rows, cols)``) that a robot's footprint can touch: within one cell of the box
-    footprint of a footprint cell reachable from one of ``sources_rc`` ``(N, 2)`` (row, col)."""
+def frontier_clusters(occ: np.ndarray, min_cells: int) -> list[np.ndarray]:
+    """Frontier clusters of a map: frontier cells (``frontier_cells``) grouped by 8-connectivity, clusters of
+    fewer than ``min_cells`` cells dropped. Each cluster is an ``(K, 2)`` array of ``(row, col)``, in label
+    order (deterministic). A cluster's size in metres is its cell count times the resolution, as
+    explore_lite's ``min_frontier_size`` measures it.
 
-
-    free = footprint_cells(occ, resolution, radius)
-    owner, _ = geodesic_submaps(free, np.asarray(sources_rc, dtype=np.int64).reshape(-1, 2))
-    reach = owner >= 0
-    h = footprint_halfwidth(radius, resolution) + 1
-    touched = ndimage.maximum_filter(reach, size=2 * h + 1, mode="constant", cval=0)
-    return frontier & touched
+    >>> occ = np.zeros((3, 9), np.int8); occ[2, :2] = -1; occ[2, 7:] = -1
+    >>> [len(c) for c in frontier_clusters(occ, 1)], [len(c) for c in frontier_clusters(occ, 5)]
+    ([4, 4], [])
+    """
+    labels, count = ndimage.label(frontier_cells(occ), structure=np.ones((3, 3), dtype=int))
+    if count == 0:
+        return []
+    rows, cols = np.nonzero(labels)
+    lab = labels[rows, cols]
+    order = np.argsort(lab, kind="stable")
+    rows, cols, lab = rows[order], cols[order], lab[order]
+    splits = np.flatnonzero(np.diff(lab)) + 1
+    clusters = [np.stack([r, c], axis=1) for r, c in zip(np.split(rows, splits), np.split(cols, splits))]
+    return [cl for cl in clusters if len(cl) >= min_cells]

@@ -17,11 +17,15 @@ poses, and the parameters the multi-robot stages share:
     targets_per_robot: 5       # at most this many ranked targets per robot (SFTD)
     first_step_speed: 0.04     # m/s: speed bound of a plan's first step from a target window; S is computed
                                # for these inputs only, so targets fit narrow places (null: no bound)
+    min_frontier_m: 0.5        # m: the stopping rule (maps.completion): frontier clusters shorter than this,
+    min_gain_m2: 0.1           # m^2: or from which a scan could reveal no more than this, are done (0, 0: strict)
 
 Defaults: ``d_margin`` 0.1 m, ``gamma`` 0.5, ``tau_win`` ``max(0.15, largest radius)`` (the paper requires
 ``tau_win >= r_i``; 0.15 m makes ``T`` 0.3 m wide, which holds at least two whole 0.1 m synthesis cells per
 axis wherever it lies), ``phi_win`` 0.3 m (a frontier must lie within ``phi_win`` of ``T u S``; it has to
-exceed the radius because the cells within the radius of ``T u S`` must be free), ``targets_per_robot`` 5.
+exceed the radius because the cells within the radius of ``T u S`` must be free), ``targets_per_robot`` 5,
+``min_frontier_m`` 0.5 m (explore_lite's ``min_frontier_size``) and ``min_gain_m2`` 0.1 m^2: the stopping rule
+every planner shares (``maps.completion``).
 
 Ids are letters, digits and underscores (they name files such as ``ctrl/R1.npz`` and the ``R1-R2`` keys).
 Poses are ``(x, y, theta)`` arrays in world metres and radians, ``theta`` wrapped to ``[-pi, pi)``.
@@ -39,6 +43,7 @@ import numpy as np
 from ..config import check_keys, check_mapping, check_number, check_pose, number_at
 from ..errors import InputError
 from ..fileio import read_json, read_yaml
+from ..maps.completion import DEFAULT_MIN_FRONTIER_M, DEFAULT_MIN_GAIN_M2, StoppingRule
 from .robot import RobotConfig, load_robot
 
 DEFAULT_D_MARGIN = 0.1
@@ -80,8 +85,15 @@ class Team:
     phi_win: float
     targets_per_robot: int
     first_step_speed: float | None = DEFAULT_FIRST_STEP_SPEED
+    min_frontier_m: float = DEFAULT_MIN_FRONTIER_M
+    min_gain_m2: float = DEFAULT_MIN_GAIN_M2
     path: str | None = None
     source: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def stopping_rule(self) -> StoppingRule:
+        """When this team's exploration is done (``maps.completion``)."""
+        return StoppingRule(min_frontier_m=self.min_frontier_m, min_gain_m2=self.min_gain_m2)
 
     @property
     def ids(self) -> list[str]:
@@ -113,8 +125,8 @@ def team_from_dict(data: dict, path=None) -> Team:
     robots_spec = data.get("robots")
     if not isinstance(robots_spec, list) or not robots_spec:
         raise InputError("expected a non-empty list of {id, robot, start}", path, "robots")
-    check_keys(data, ("robots", "distance", "gamma", "tau_win", "phi_win", "targets_per_robot", "first_step_speed"),
-               path)
+    check_keys(data, ("robots", "distance", "gamma", "tau_win", "phi_win", "targets_per_robot", "first_step_speed",
+                      "min_frontier_m", "min_gain_m2"), path)
     entries: list[RobotEntry] = []
     for q, spec in enumerate(robots_spec):
         key = f"robots[{q}]"
@@ -181,8 +193,11 @@ def team_from_dict(data: dict, path=None) -> Team:
     first_step_speed = data.get("first_step_speed", DEFAULT_FIRST_STEP_SPEED)
     if first_step_speed is not None:
         first_step_speed = number_at(data, "first_step_speed", path, default=DEFAULT_FIRST_STEP_SPEED, positive=True)
+    min_frontier_m = number_at(data, "min_frontier_m", path, default=DEFAULT_MIN_FRONTIER_M, nonnegative=True)
+    min_gain_m2 = number_at(data, "min_gain_m2", path, default=DEFAULT_MIN_GAIN_M2, nonnegative=True)
     return Team(robots=entries, d=d, gamma=gamma, tau_win=tau_win, phi_win=phi_win,
                 targets_per_robot=targets_per_robot, first_step_speed=first_step_speed,
+                min_frontier_m=min_frontier_m, min_gain_m2=min_gain_m2,
                 path=None if path is None else str(path), source=data)
 
 

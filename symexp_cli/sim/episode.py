@@ -16,7 +16,9 @@ resolution^2; ``coverage_over_time`` = ``[t, explored_fraction]`` every 5 s and 
 over pairs, also ``..._per_pair``) count contact events; ``min_clearance_m`` = the smallest distance from a
 footprint's edge to a true obstacle along the executed motion (0 at contact); ``min_separation_m`` /
 ``min_separation_inf_m`` = the smallest centre distance of two robots, Euclidean / infinity norm;
-``path_length_m`` per robot; ``rounds`` = distinct ``info["round"]`` values; ``synthesis_s`` / ``planning_s``
+``path_length_m`` per robot; ``time_breakdown_s`` (per robot) and ``time_breakdown_mean_s`` (their mean) =
+simulated seconds driving, turning in place, waiting on another robot's reservation, parked with no plan, in
+decision latency and idle (``time_breakdown``); ``rounds`` = distinct ``info["round"]`` values; ``synthesis_s`` / ``planning_s``
 = per round, the sums of ``info["synthesis_s"]`` / ``info["planning_s"]`` (``synthesis_s`` falls back to
 ``planning_s`` for a planner that does not report it); ``termination`` = complete | max_time | stalled, or the
 planner's own reason (``info["termination"]`` with ``done``, e.g. the symbolic planner's no_joint_strategy).
@@ -46,6 +48,7 @@ from .episode_files import EPISODE_FORMAT, Recorder, arena_name, json_float, jso
 from .interface import WorldInfo
 from .metrics import ExploreBenchTracker
 from .starts import validate_starts
+from .time_breakdown import TimeBreakdown
 from .world import Simulator, StepOutcome
 
 DEFAULT_MAX_TIME_S = 1800.0
@@ -163,6 +166,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
             "starts_path": None if starts_path is None else str(starts_path),
             "planner": planner_name,
             "planner_params": jsonable(getattr(planner, "params", {})),
+            "stopping_rule": team.stopping_rule.to_json(),
             "seed": int(seed),
             "max_time_s": float(max_time),
             "stall_limit_s": float(stall_limit),
@@ -204,6 +208,7 @@ class _ClosedLoop:
         self.n_reachable = int(self.reachable.sum())
         self.bench = ExploreBenchTracker(self.reachable)
         self.rec = Recorder(sim.ids, tau)
+        self.breakdown = TimeBreakdown(sim.ids, [r.model for r in sim.robots], tau)
         clear0, self.min_sep, self.min_sep_inf = sim.snapshot_monitor()
         self.min_clear = clear0.copy()
         self.path_length = np.zeros(n)
@@ -288,6 +293,7 @@ class _ClosedLoop:
         if clipped:
             rec.event(self.step, t, {"type": "saturated", "robots": [sim.ids[i] for i in clipped]})
         rec.trajectory(t, sim.poses, inputs, sim.robots)
+        self.breakdown.add(sim.poses, inputs, info.get("activity"))
         self._tally(sim.step(inputs), t)
         sim.sense()
         self.merged = sim.merged_map()
@@ -340,6 +346,8 @@ class _ClosedLoop:
             "min_separation_m": json_float(self.min_sep),
             "min_separation_inf_m": json_float(self.min_sep_inf),
             "path_length_m": {i: round(float(d), 6) for i, d in zip(sim.ids, self.path_length)},
+            "time_breakdown_s": self.breakdown.per_robot(),
+            "time_breakdown_mean_s": self.breakdown.mean(),
             "rounds": len(rec.rounds),
             "synthesis_s": [round(r["synthesis_s"], 6) for r in rec.rounds.values()],
             "planning_s": [round(r["planning_s"], 6) for r in rec.rounds.values()],

@@ -51,7 +51,9 @@ class Planner(Protocol):
       ``"synthesis_s"`` (the synthesis part of it), ``"targets"`` (``{id: [xmin, xmax, ymin, ymax]}``, drawn
       in episode.png), ``"termination"`` (with ``done``: why the planner stopped, default "complete"),
       ``"events"`` (list of dicts, each written to events.jsonl with t and step added; ``"type"`` defaults
-      to "planner"), ``"status"`` (a line for the progress output).
+      to "planner"), ``"status"`` (a line for the progress output), ``"activity"`` (``{id: "waiting" |
+      "no_plan" | "decision"}`` for robots that stand still this period and why: held by another robot's
+      reservation, nothing to do, waiting for their next decision; ``sim.time_breakdown``).
 
     Optional attributes: ``name`` (what episode.json calls the planner), ``params`` (recorded in
     episode.json), ``deadline`` (set by the simulator to the ``time.monotonic()`` by which ``act`` should

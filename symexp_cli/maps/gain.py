@@ -1,9 +1,10 @@
 """Information gain of a viewpoint: how many unknown cells a lidar scan from there could reveal.
 
-Used only to *choose* among safe targets (``exploration.reservation_planner``): it never enters a guarantee. Rays walk the known
-map in half-cell steps from the viewpoint over 360 degrees, stop at the first occupied cell, pass through
-free and unknown cells (optimistic: unknown space may be free) and count each unknown cell once. Cells in
-``claimed`` (what other robots are about to see) are not counted, so robots spread out.
+Used to *choose* among targets (``exploration``) and to tell when exploration is done (``maps.completion``,
+the stopping rule every planner shares); it never enters a guarantee. Rays walk the known map in half-cell
+steps from the viewpoint over 360 degrees, stop at the first occupied cell, pass through free and unknown
+cells (optimistic: unknown space may be free) and count each unknown cell once. Cells in ``claimed`` (what
+other robots are about to see) are not counted, so robots spread out.
 
 >>> import numpy as np
 >>> occ = np.full((40, 40), -1, np.int8); occ[:, :20] = 0       # west half known free, east half unknown
