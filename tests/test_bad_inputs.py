@@ -96,7 +96,7 @@ def mutate(data: dict, dotted: str, value) -> dict:
 @dataclass
 class Case:
     """``files``: name -> text, bytes or ``callable(kit) -> text | bytes``, written into the case folder;
-    ``args``: the command line, ``{kit}`` and ``{case}`` replaced by the folders; ``sim.episode_files``: what the one
+    ``args``: the command line, ``{kit}`` and ``{case}`` replaced by the folders; ``names``: what the one
     error line must mention."""
 
     id: str

@@ -1,4 +1,4 @@
-"""Coordination by time-indexed reservations (``reservations.tubes``, ``reservations.coordination``, ``formats.plan_file``, ``verify.plans``):
+"""Coordination by time-indexed reservations (``reservations``, ``reservations.coordination``, ``plans``, ``verify.plans``):
 robots pass each other in a corridor, every composed file passes the independent verifier, mutants do not,
 and the plans keep the robots apart on the true dynamics at the disturbance bound."""
 

@@ -52,7 +52,7 @@ def robot_file(tmp_path, name, disturbance=None, **changes):
 
 
 def make_team(tmp_path, starts, still=True, names=None):
-    """A team of omni robots (or the given robot files) at ``sim.starts``; ``still``: no disturbance."""
+    """A team of omni robots (or the given robot files) at ``starts``; ``still``: no disturbance."""
     names = names or ["r2_omni.yaml"] * len(starts)
     robots = []
     for k, (name, start) in enumerate(zip(names, starts)):

@@ -21,7 +21,7 @@ def robot_with_eta(robot, eta_values):
 
 
 def _check_synthesis_budget(occ_map, robot, grid, option, path) -> None:
-    """Refuse (exit 2, naming the robot file or --eta) a synthesis whose grid (``symbolic.grid``, default the whole
+    """Refuse (exit 2, naming the robot file or --eta) a synthesis whose grid (``grid``, default the whole
     map's) alone exceeds the budget."""
     # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from .. import budget

@@ -247,8 +247,8 @@ def compose(controllers: dict, team, poses: dict, occ_map=None, targets: dict | 
     """The joint controller of a team from per-robot controllers and current poses (paper III-C, III-D).
 
     ``controllers``: ``{id: RobotController}`` for the team's current targets (``match_controllers``);
-    ``poses``: ``{id: (3,) pose}``; ``robots.team`` gives ``d_ij`` and ``gamma``. ``occ_map`` is used for the
-    transition checks and to synthesize controllers for other targets; ``targets.sftd`` (the ``targets.sftd.json``
+    ``poses``: ``{id: (3,) pose}``; ``team`` gives ``d_ij`` and ``gamma``. ``occ_map`` is used for the
+    transition checks and to synthesize controllers for other targets; ``targets`` (the ``targets.json``
     document) lists them. For every target combination, best ranks first (fewest changed robots first, at
     most ``max_combinations`` in all), the move sets of ``levels`` (default ``MOVE_LEVELS``; without
     ``wait`` only those without waiting) are tried in turn, each with ``max_states`` explored joint states per

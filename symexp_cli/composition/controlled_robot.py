@@ -18,7 +18,7 @@ allowed moves, which are
 * **wait** moves (when asked): inputs whose successors all have a value that does not increase and lie
   within one cell of where progress alone would take the robot, so it can yield at a crossing.
 
-Cells are flat indices in C order over ``symbolic.grid.shape3`` (``(i * ny + j) * nk + k``; see ``symbolic.grid``). The kernels
+Cells are flat indices in C order over ``grid.shape3`` (``(i * ny + j) * nk + k``; see ``grid``). The kernels
 read the abstraction as ``symbolic.transitions.Transitions`` (one row per pruned stencil, a *slot*), the same rule as
 ``symbolic.synthesis``: successor box in the grid, checked box obstacle-free.
 """
@@ -53,7 +53,7 @@ KIND_PROGRESS, KIND_WAIT, KIND_GOAL, KIND_PARK = 0, 1, 2, 3
 class RobotController:
     """A per-robot reach controller in the form composition needs (from a file or from ``symbolic.synthesis``).
 
-    ``value``: int32 over ``symbolic.grid.shape`` (-1 outside the winning domain, 0 in the target, k = worst-case
+    ``value``: int32 over ``grid.shape`` (-1 outside the winning domain, 0 in the target, k = worst-case
     steps). ``target``: ``(xmin, xmax, ymin, ymax)``. ``intersample``/``method``: how its abstraction was built.
     """
 
@@ -484,7 +484,7 @@ def _emit_moves(order, r_cell, r_kind, r_slot, cells, local_of, tr, stencils, sw
     """CSR arrays of the moves in ``order`` (grouped by cell): ``(mv_ptr, kind, input, box, hull, sp, succ)``,
     with ``box`` the successor box ``(i0, i1, j0, j1)`` of each move and ``hull`` the cells it sweeps
     (``experiments.sweep`` offsets; both its own cell for a park move), and ``succ`` the successor local cells
-    (``reservations.tubes``' expansion of the stencils)."""
+    (``symbolic.transitions.expand_successors``)."""
     nx, ny, nk = shape3
     m_cell = r_cell[order]
     slot = r_slot[order]

@@ -9,9 +9,9 @@ and does not say ``"partial": true``. A sweep folder (``experiments.sweep.run_sw
     OUT/episodes/<name>.error.json   the error of a failed episode
 
 Both ``experiments.sweep`` (which writes these folders) and ``experiments.report`` (which reads them) use this module, so the layout
-has one owner. Labels: an episode of a sweep takes its map, start set, planner and seed from ``experiments.sweep.json``; a
+has one owner. Labels: an episode of a sweep takes its map, start set, planner and seed from ``sweep.json``; a
 lone episode folder from its name when it has the sweep's form, else from its ``episode.json`` (its
-``inputs.name``, else ``sim.episode_files.arena_name`` of the world file, ``robots.team`` or the starts file's stem, planner,
+``inputs.name``, else ``sim.episode_files.arena_name`` of the world file, ``team`` or the starts file's stem, planner,
 seed). Episodes with the same arena name but different world digests get the digest's first 8 characters
 (``map@1a2b3c4d``), so they are never averaged together.
 """
@@ -112,7 +112,7 @@ def is_complete(folder) -> bool:
 
 
 def read_sweep(out) -> dict:
-    """The ``experiments.sweep.json`` of a sweep folder (``InputError`` when it is missing or not a sweep)."""
+    """The ``sweep.json`` of a sweep folder (``InputError`` when it is missing or not a sweep)."""
     out = Path(out)
     data = read_json(out / "sweep.json")
     if data.get("format") != SWEEP_FORMAT or not isinstance(data.get("episodes"), list):
@@ -191,7 +191,7 @@ def _separate_maps(records: list) -> list:
 
 
 def _sweep_entry(folder: Path):
-    """The ``experiments.sweep.json`` entry of an episode folder that lies in a sweep's ``episodes/`` folder."""
+    """The ``sweep.json`` entry of an episode folder that lies in a sweep's ``episodes/`` folder."""
     sweep_dir = folder.parent.parent
     if folder.parent.name != "episodes" or not (sweep_dir / "sweep.json").is_file():
         return None
@@ -203,7 +203,7 @@ def _sweep_entry(folder: Path):
 
 
 def collect(paths) -> tuple[list[EpisodeRecord], list[MissingEpisode]]:
-    """Episodes of the given episode and sweep folders (or their ``episode.json``/``experiments.sweep.json``), each once,
+    """Episodes of the given episode and sweep folders (or their ``episode.json``/``sweep.json``), each once,
     in the order given (a sweep in its spec's order), and the episodes that have no usable ``episode.json``
     (``MissingEpisode``): a sweep's episodes that failed or did not run, and folders without an episode.json
     or with an unreadable one. Such a folder never fails the whole report; a path that does not exist is an

@@ -109,7 +109,7 @@ def _check_existing(ep: EpisodeSpec, folder: Path, team) -> None:
 
 
 def _previous_workers(out: Path) -> dict:
-    """``{name: worker}`` from an earlier ``experiments.sweep.json`` (where its episodes ran), so a resumed sweep keeps it."""
+    """``{name: worker}`` from an earlier ``sweep.json`` (where its episodes ran), so a resumed sweep keeps it."""
     try:
         data = read_sweep(out)
     except InputError:
@@ -133,7 +133,7 @@ def run_sweep(spec: SweepSpec, out, *, workers: int | None = None, scheduler: st
     address such as ``tcp://10.0.0.5:8786`` instead of the local pool. ``on_start(to_run, skipped)`` is
     called once before running, ``on_result(result, counts)`` after each episode (``counts``: done, failed,
     to_run). Failed episodes do not stop the others; check ``SweepResult.ok``. On Ctrl-C the workers are
-    stopped, finished episodes are kept, ``experiments.sweep.json``/``summary.csv`` are written, and
+    stopped, finished episodes are kept, ``sweep.json``/``summary.csv`` are written, and
     ``KeyboardInterrupt`` propagates.
     """
     log = log or (lambda message: None)
@@ -185,7 +185,7 @@ def _make_folders(out: Path) -> Path:
 
 
 def _executor_text(to_run: list, scheduler: str | None, workers: int | None) -> str:
-    """Where the episodes run, as ``experiments.sweep.json`` records it."""
+    """Where the episodes run, as ``sweep.json`` records it."""
     if not to_run:
         return "none (every episode was complete)"
     if scheduler:
@@ -194,10 +194,10 @@ def _executor_text(to_run: list, scheduler: str | None, workers: int | None) -> 
 
 
 class _SweepState:
-    """Every episode's status in a running sweep, with what ``experiments.sweep.json`` and the caller are told of it.
+    """Every episode's status in a running sweep, with what ``sweep.json`` and the caller are told of it.
 
     ``status[name]`` is done, failed or pending; ``errors[name]`` the one-line error of a failed episode;
-    ``workers_seen[name]`` where a done episode ran (kept from an earlier ``experiments.sweep.json`` on a resume).
+    ``workers_seen[name]`` where a done episode ran (kept from an earlier ``sweep.json`` on a resume).
     """
 
     def __init__(self, spec: SweepSpec, out: Path):
@@ -240,7 +240,7 @@ class _SweepState:
         self.on_result = on_result
 
     def record(self, res: dict) -> None:
-        """One episode's result (``experiments.executors.run_episode_task``): its status, error file and ``experiments.sweep.json``."""
+        """One episode's result (``experiments.executors.run_episode_task``): its status, error file and ``sweep.json``."""
         name = res["name"]
         error_file = self.episodes_dir / f"{name}.error.json"
         if res["status"] == "done" and is_complete(self.episodes_dir / name):
@@ -264,7 +264,7 @@ class _SweepState:
             self.on_result(res, dict(self.counts))
 
     def write(self, finished: str | None = None) -> None:
-        """``experiments.sweep.json``: the spec, every episode with its status, counts, executor and versions."""
+        """``sweep.json``: the spec, every episode with its status, counts, executor and versions."""
         spec = self.spec
         entries = []
         for ep in self.episodes:
@@ -288,7 +288,7 @@ class _SweepState:
             "episodes": entries})
 
     def finish(self) -> None:
-        """The final ``experiments.sweep.json`` and ``summary.csv`` (also after an interruption)."""
+        """The final ``sweep.json`` and ``summary.csv`` (also after an interruption)."""
         names = [ep.name for ep in self.episodes]
         self.result.pending = [n for n in names if self.status[n] == "pending"]
         self.write(finished=_now())
@@ -296,7 +296,7 @@ class _SweepState:
 
 
 def write_summary(out: Path, folders) -> None:
-    """``out/summary.csv`` of the complete episodes (``experiments.results.summary_rows``, labels from ``experiments.sweep.json``)."""
+    """``out/summary.csv`` of the complete episodes (``experiments.results.summary_rows``, labels from ``sweep.json``)."""
 
     records = load_episodes([out], require=False) if list(folders) else []
     write_summary_csv(out / "summary.csv", records)

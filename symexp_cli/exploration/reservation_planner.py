@@ -20,10 +20,10 @@ at once, while the others keep executing theirs:
    when the map or the others' plans change.
 
 Each decision that gives a robot a plan is written under ``decisions/NNNN/`` in the stand-alone commands'
-formats: ``map.npz``, ``poses.json``, ``targets.sftd.json``, ``<id>.npz`` (the reach controller of each re-planned
-robot), ``reserved.npz`` (the plans it was planned against, ``symexp-joint/2``), ``formats.joint_file.npz`` (every robot's
+formats: ``map.npz``, ``poses.json``, ``targets.json``, ``<id>.npz`` (the reach controller of each re-planned
+robot), ``reserved.npz`` (the plans it was planned against, ``symexp-joint/2``), ``joint.npz`` (every robot's
 plan from then on) and ``decision.json``. ``symexp compose <id>.npz --reserved reserved.npz --order ...``
-reproduces ``formats.joint_file.npz``, and ``symexp verify joint.npz`` re-checks it (tests do both).
+reproduces ``joint.npz``, and ``symexp verify joint.npz`` re-checks it (tests do both).
 
 Beyond the paper: unknown cells that stay unknown after a robot stood in the target whose frontier window held
 them are *exhausted*: marked occupied in later decisions (only adds obstacles). Termination is honest: the

@@ -18,7 +18,7 @@ marks them occupied, so they stop attracting targets and the loop terminates; ma
 only adds obstacles (both already are obstacles for ``Obs_i``), so every guarantee is kept.
 
 Every round's artefacts are written under ``rounds/NNN/`` in the formats of the stand-alone commands
-(``map.npz``, ``poses.json``, ``targets.sftd.json``, ``<id>.npz``, ``formats.joint_file.npz``), so a round can be replayed with
+(``map.npz``, ``poses.json``, ``targets.json``, ``<id>.npz``, ``joint.npz``), so a round can be replayed with
 ``symexp targets``, ``symexp synth`` and ``symexp compose`` (tests do this).
 """
 

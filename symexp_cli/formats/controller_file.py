@@ -123,8 +123,8 @@ def validate_grid(arrays: dict, path=None, prefix: str = "") -> np.ndarray:
 
 
 def cell_index(grid, state) -> tuple | None:
-    """The cell index tuple of a concrete ``state`` (its first ``len(grid.shape)`` components) on ``symbolic.grid``,
-    or None outside it. ``symbolic.grid`` is anything with ``lower``, ``eta``, ``shape`` and ``periodic`` (a
+    """The cell index tuple of a concrete ``state`` (its first ``len(grid.shape)`` components) on ``grid``,
+    or None outside it. ``grid`` is anything with ``lower``, ``eta``, ``shape`` and ``periodic`` (a
     ``Controller``, a ``symbolic.grid.Grid``): cell ``floor((state - lower) / eta)``, periodic dimensions wrapped."""
     shape = tuple(int(n) for n in grid.shape)
     state = np.asarray(state, dtype=float)[: len(shape)]
@@ -140,7 +140,7 @@ def cell_index(grid, state) -> tuple | None:
 
 
 def flat_index(grid, state) -> int:
-    """The C-order flat index of ``cell_index(grid, state)`` over ``symbolic.grid.shape``, -1 outside the grid (how
+    """The C-order flat index of ``cell_index(grid, state)`` over ``grid.shape``, -1 outside the grid (how
     plan and joint files number their cells)."""
     cell = cell_index(grid, state)
     return -1 if cell is None else int(np.ravel_multi_index(cell, tuple(int(n) for n in grid.shape)))
@@ -148,7 +148,7 @@ def flat_index(grid, state) -> int:
 
 def value_at(grid, value: np.ndarray, state) -> int:
     """The value (worst-case steps to the target; 0 in it) at a concrete ``state`` of a value function
-    ``value`` over ``symbolic.grid`` (see ``cell_index``); -1 outside the grid or the winning domain."""
+    ``value`` over ``grid`` (see ``cell_index``); -1 outside the grid or the winning domain."""
     cell = cell_index(grid, state)
     return -1 if cell is None else int(np.asarray(value).reshape(tuple(int(n) for n in grid.shape))[cell])
 

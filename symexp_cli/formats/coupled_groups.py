@@ -2,7 +2,7 @@
 
 Robots ``a`` and ``b`` are *coupled* when their future masks come within ``d_ab``; the components of that
 graph are the groups of a joint game and the splits of the joint controller's lookup. One labelling serves
-the composition, the numpy-only loader ``formats.joint_file`` and the verifier, so it needs nothing but numpy; its plain
+the composition, the numpy-only loader ``joint_file`` and the verifier, so it needs nothing but numpy; its plain
 loops are also what the numba kernels compile (``numba.njit(component_labels)``).
 """
 

@@ -1,8 +1,8 @@
 """Joint controller files: the composed controller C_B of ``composition.compose`` as a ``.npz`` lookup table
 (paper section III-D; DESIGN section 2, "Joint controller").
 
-Like ``formats.controller_file``, this module needs nothing but numpy, so a ROS node can copy it (with ``formats.coupled_groups``,
-the one coupling-components rule, and ``formats.controller_file``, whose ``read_robot_fields`` reads each robot's grid)
+Like ``controller_file``, this module needs nothing but numpy, so a ROS node can copy it (with ``formats.coupled_groups``,
+the one coupling-components rule, and ``controller_file``, whose ``read_robot_fields`` reads each robot's grid)
 and run::
 
     from symexp_cli.joint import load_joint

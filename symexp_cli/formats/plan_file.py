@@ -1,6 +1,6 @@
 """Joint controller files of the reservation coordination, format ``symexp-joint/2`` (numpy only).
 
-A ROS node can copy this module with ``formats.controller_file`` (both import only numpy and the standard library; the robot
+A ROS node can copy this module with ``controller_file`` (both import only numpy and the standard library; the robot
 grid fields are read by ``formats.controller_file.read_robot_fields``) and run::
 
     from symexp_cli.plans import load_plans

@@ -17,7 +17,7 @@ def merge_maps(maps: Sequence[OccupancyMap], names: Sequence[str] | None = None)
 
     Occupied where any map says occupied; else free where any map says free; else unknown. All maps must
     share shape, resolution and origin (resolution equal to 1e-9 relative, origin to 1e-6 cells); the result
-    takes the first map's. ``sim.episode_files`` (e.g. file names) only label the maps in error messages.
+    takes the first map's. ``names`` (e.g. file names) only label the maps in error messages.
 
     >>> a = OccupancyMap(np.array([[0, -1, 1]]), 1.0, (0.0, 0.0))
     >>> b = OccupancyMap(np.array([[1, 0, -1]]), 1.0, (0.0, 0.0))

@@ -1,4 +1,4 @@
-"""Tube compaction: narrowing the tube of a robot's static closed loop (module ``reservations``).
+"""Tube compaction: narrowing the tube of a robot's static closed loop (``tubes``).
 
 Among the inputs of the controller ``C(x)`` (every successor of smaller value), each cell takes the one whose
 successor box lands nearest to where the cell's step goes on average, so the tube stays narrow and leaves
@@ -53,7 +53,7 @@ def _compact_step(cur, vinf, best, slot_ptr, slot_input, slot_succ, slot_check, 
 
 
 def compact_policy(setup: GameSetup, static, starts, obstacles_sat, max_steps: int = 10_000):
-    """A static policy with a narrow closed loop: from ``sim.starts`` forward, every cell of a step picks, among
+    """A static policy with a narrow closed loop: from ``starts`` forward, every cell of a step picks, among
     its inputs of the permissive controller C(x) (successors all of smaller value, so the values still rank
     every run), the one whose successors land nearest to where the step's cells go on average under
     ``best``: leading cells slow down, trailing and straying ones catch up, and the tube contracts.

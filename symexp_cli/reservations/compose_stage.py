@@ -20,7 +20,7 @@ from .tubes import plans_to_arrays
 
 def reservation_bases(controllers, team, occ_map, reserved: dict, reserved_path=None) -> dict:
     """``{id: ReachController}`` of the CTRL arguments (``ID=path``, or a file named ``<id>.npz``), each
-    made for ``occ_map``; every robot of ``robots.team`` needs a controller or a plan in ``reserved``, not both."""
+    made for ``occ_map``; every robot of ``team`` needs a controller or a plan in ``reserved``, not both."""
 
     bases = {}
     for spec in controllers:

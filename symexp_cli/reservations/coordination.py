@@ -1,4 +1,4 @@
-"""Coordination of a team by prioritized planning against time-indexed reservations (``reservations.tubes``):
+"""Coordination of a team by prioritized planning against time-indexed reservations (``tubes``, ``game``):
 the default of ``symexp compose`` and of the symbolic planner (``--coordination reservations``); the paper's
 distance-function composition stays available as ``--coordination paper`` (``composition.compose``).
 
@@ -6,7 +6,7 @@ distance-function composition stays available as ``--coordination paper`` (``com
 trying priority orders (robots with headings first, then longer trips first, then every other order for up
 to four robots) within a wall-time budget. Both only ever add a robot whose plan keeps ``d_ij`` from every
 plan made before it, so any set of plans they return is pairwise separated (module docstring of
-``reservations.tubes``).
+``tubes``).
 """
 
 from __future__ import annotations
@@ -168,7 +168,7 @@ def cell_box(grid: Grid, state) -> tuple:
 def plan_team(bases: dict, team, poses: dict, occ_map, reserved: dict | None = None, order=None,
               max_wall: float | None = None, first_speed: dict | None = None, log=None):
     """Plan the robots of ``bases`` (``{id: ReachController}``) against the plans ``reserved``
-    (``{id: Plan}``, re-based to step 0) and each other. Returns ``(plans, stats)`` with ``formats.plan_file`` in the
+    (``{id: Plan}``, re-based to step 0) and each other. Returns ``(plans, stats)`` with ``plans`` in the
     planning order; raises ``SymexpFailure`` when no order gives every robot a plan within ``max_wall``.
     """
     say = log or (lambda message: None)

@@ -1,4 +1,4 @@
-"""The time-indexed reach game of one robot against the reservations of others (module ``reservations``'s
+"""The time-indexed reach game of one robot against the reservations of others (``tubes``'s
 method; README, "Coordination by time-indexed reservations").
 
 A move of the robot at step ``k`` is allowed only if its hull stays at least ``d_ij`` (infinity norm) from
@@ -36,7 +36,7 @@ def rect_ranges(lower, eta, n, a, b, d):
 
 
 def paint_reservations(mask2d_stack, layer, boxes, grid: Grid, d: float):
-    """Mark, in ``mask2d_stack[layer]`` (or a 2-D mask when layer is None), the position cells of ``symbolic.grid``
+    """Mark, in ``mask2d_stack[layer]`` (or a 2-D mask when layer is None), the position cells of ``grid``
     closer than ``d`` to any of ``boxes`` ``(n, 4)``."""
     if len(boxes) == 0:
         return
@@ -50,7 +50,7 @@ def paint_reservations(mask2d_stack, layer, boxes, grid: Grid, d: float):
 
 
 def forbidden_cells(grid: Grid, reserved, horizon: int | None = None) -> tuple[np.ndarray, np.ndarray, int]:
-    """Position cells of ``symbolic.grid`` that a robot may not use because of the reservations ``reserved``
+    """Position cells of ``grid`` that a robot may not use because of the reservations ``reserved``
     (a list of ``(plan, d_ij)``, plans re-based to the same step 0).
 
     Returns ``(forb, forb_inf, K)``: ``forb`` bool ``(K, nx, ny)`` for steps ``0 .. K-1`` and ``forb_inf``

@@ -50,7 +50,7 @@ from ..symbolic.transitions import expand_successors, hull_cells, hull_offsets
 
 
 def plans_to_arrays(plans, d: np.ndarray, ids, order, map_digest: str, stats: dict | None = None) -> dict:
-    """The arrays of a joint file for ``formats.plan_file`` (``{id: reservations.Plan}``, all re-based to step 0)."""
+    """The arrays of a ``formats.plan_file`` joint file for ``plans`` (``{id: reservations.Plan}``, all re-based to step 0)."""
 
     out = {"format": np.array(FORMAT), "version": np.array(__version__), "coordination": np.array("reservations"),
            "ids": np.array(list(ids)), "order": np.array(list(order)), "d": np.asarray(d, dtype=float),

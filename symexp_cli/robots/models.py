@@ -3,7 +3,7 @@
 A model is one small class registered by name: the nominal post map ``f(x, u)`` (the state at the next
 sample) and ``motion`` (the physical robot between two samples, what the simulator integrates). What a
 model's *cells* can reach, the over-approximations the symbolic models are built from, is the symbolic
-core's business (``symbolic.reach``); the verifier has its own (``verify.controller.reach``).
+core's business (``symbolic.reach``); the verifier has its own (``verify.reach``).
 
 Every model here has the *translation structure* the synthesis relies on: each state component is updated as
 ``x_q + g_q(other components, u) + w_q``, so the successor box of a cell is the cell shifted by an offset box

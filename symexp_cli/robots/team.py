@@ -209,7 +209,7 @@ def load_team(path) -> Team:
 def load_poses(path, team: Team) -> dict[str, np.ndarray]:
     """Read a poses file (JSON if it ends in ``.json``, else YAML): ``{id: [x, y] | [x, y, theta]}``.
 
-    Returns a ``(3,)`` pose for every robot of ``robots.team``; a missing theta is the team start's theta. An id
+    Returns a ``(3,)`` pose for every robot of ``team``; a missing theta is the team start's theta. An id
     that is not in the team, a robot without a pose, or a malformed pose is an ``InputError`` naming the file.
     """
 

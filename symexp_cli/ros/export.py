@@ -28,7 +28,7 @@ the command. The last sample of each robot has the zero Twist.
 Per-decision artefacts: ``decisions/NNNN/`` (``decision.json`` with ``t`` and ``chosen`` {id: {rank, target,
 T, S, F}}, ``map.npz``) is preferred; the older ``rounds/NNN/`` layout takes the round's start time from the
 ``"type": "round"`` events of ``events.jsonl``, the choice from ``round.json`` and the boxes from
-``targets.sftd.json`` (the entry of the chosen rank). A planner that writes neither (the baselines) gives only
+``targets.json`` (the entry of the chosen rank). A planner that writes neither (the baselines) gives only
 the final map.
 """
 

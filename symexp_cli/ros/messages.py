@@ -1,6 +1,6 @@
 """ROS messages without ROS: build typed ``rosbags`` messages from symexp's arrays, and write bags.
 
-The ROS side of the interop (``ros.bags`` reads, ``ros.export`` writes, ``ros.rosbridge`` talks JSON) shares the
+The ROS side of the interop (``ros.bags`` reads, ``export`` writes, ``ros.rosbridge`` talks JSON) shares the
 conventions stated here once: times are simulated seconds turned into ``builtin_interfaces/Time``
 (``sec``, ``nanosec``) and bag timestamps in integer nanoseconds; the world frame is ``map``; robot
 ``R1``'s body frame is ``R1/base_link``; a planar pose ``(x, y, theta)`` is the position ``(x, y, 0)`` and

@@ -107,9 +107,9 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
                 name: str | None = None) -> dict:
     """Run one closed-loop exploration episode and write its folder; returns the ``episode.json`` content.
 
-    ``world``: the true map (unknown cells count as obstacles); ``robots.team``: a ``robots.team.Team``; ``planner``: a
+    ``world``: the true map (unknown cells count as obstacles); ``team``: a ``robots.team.Team``; ``planner``: a
     planner object (see the module docstring) or a name in ``experiments.planners.PLANNERS``; ``episode_dir``: the folder
-    to write (``prepare_episode_dir`` checks that it is new or empty). ``sim.starts``: ``{id: (3,) pose}``
+    to write (``prepare_episode_dir`` checks that it is new or empty). ``starts``: ``{id: (3,) pose}``
     (default: the team's); they are validated (``InputError`` naming ``starts_path`` or the team file).
     Ends when the planner says done
     ("complete"), at ``max_time`` simulated seconds ("max_time") or when for ``stall_limit`` seconds no robot

@@ -29,7 +29,7 @@ class Planner(Protocol):
 
     ``reset(team, world, rng, episode_dir)`` once before the first step:
 
-    * ``robots.team``: ``robots.team.Team`` (robots, d_ij, gamma, windows);
+    * ``team``: ``robots.team.Team`` (robots, d_ij, gamma, windows);
     * ``world``: ``WorldInfo``: the map frame only (shape, resolution, origin), the common sampling time,
       max_time_s and the robot ids; never the true map's contents;
     * ``rng``: ``numpy.random.Generator``, the planner's own child of the episode seed (use only this);
@@ -39,7 +39,7 @@ class Planner(Protocol):
     ``act(step, merged_map, poses) -> (inputs, done, info)`` at every sampling instant:
 
     * ``step``: int, the sampling instant k (time k * tau);
-    * ``merged_map``: ``maps.occupancy.occupancy.OccupancyMap``, the merge of the robots' maps after the scans at time k;
+    * ``merged_map``: ``maps.occupancy.OccupancyMap``, the merge of the robots' maps after the scans at time k;
     * ``poses``: list of ``(3,)`` float arrays (x, y, theta), in team order; a model's state is
       ``pose[:model.n]`` (omni robots: theta is carried along unchanged and means nothing);
     * ``inputs``: list of per-robot input vectors, shape ``(robot.model.m,)``, e.g. (v, omega) or (vx, vy);

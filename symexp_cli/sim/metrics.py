@@ -2,7 +2,7 @@
 
 ``ExploreBenchTracker`` is fed the merged map at every sampling instant of an episode
 (``sim.episode.run_episode``) and, at the end, the robots' own maps and path lengths; ``result`` returns the
-keys added to ``episode.json``'s ``sim.metrics`` (and so to ``summary.csv`` and the report):
+keys added to ``episode.json``'s ``metrics`` (and so to ``summary.csv`` and the report):
 
 * ``T90_s``, ``T99_s``: the simulated time (s) of the first sampling instant at which the merged map knows
   at least 90 % (99 %) of the *explorable* area as free; ``None`` if never reached. The explorable area is

@@ -75,7 +75,7 @@ def free_bounding_box(m: OccupancyMap):
 
 
 def auto_starts(world: OccupancyMap, team, seed: int, path=None) -> dict:
-    """``{id: array([x, y, theta])}``: one random valid start configuration for ``robots.team`` on ``world`` (module
+    """``{id: array([x, y, theta])}``: one random valid start configuration for ``team`` on ``world`` (module
     docstring), positions on cell centres, headings uniform in [-pi, pi). ``InputError`` (naming ``path``)
     when the free space has no room for the team at its distances."""
     (poses,) = random_start_sets(world, team, 1, seed, path=path, key="starts")

@@ -3,9 +3,9 @@
 beyond the paper; DESIGN section 3).
 
 The symbolic model is built from these boxes (``symbolic.abstraction``); SFTD's safety window too
-(``targets.sftd.windows``). They are sound for every point of the box and every disturbance within its bound:
+(``targets.windows``). They are sound for every point of the box and every disturbance within its bound:
 sampling the true dynamics (``tests/test_models.py``, ``tests/test_arc_model.py``) finds no escape. The
-verifier does not use this module (``verify.controller.reach`` is its own code).
+verifier does not use this module (``verify.reach`` is its own code).
 
 Because every model has translation structure (``robots.models``), the upper bound of a reach box computed
 from a half-open cell is a supremum that is never attained, which is what lets grids map boxes to cells with

@@ -33,7 +33,7 @@ _SENTINEL = np.iinfo(np.uint16).max
 
 @dataclass
 class ReachController:
-    """A solved reach game: ``value`` and ``best_input`` over ``symbolic.grid`` (shape ``symbolic.grid.shape``)."""
+    """A solved reach game: ``value`` and ``best_input`` over ``grid`` (shape ``grid.shape``)."""
 
     robot: object
     grid: Grid
@@ -157,7 +157,7 @@ def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bo
     free space's bounding box plus one cell (``symbolic.grid.grid_for_robot``). ``prune=False`` keeps every stencil
     (same values, slower; used to test that pruning is exact). ``progress(done, total)``, if given, is called
     as the fixed point settles cells (``total`` is the number of obstacle-free cells, an upper bound).
-    ``extra_obstacles``: bool ``(nx, ny)`` position cells of ``symbolic.grid`` that count as obstacles too (the cells
+    ``extra_obstacles``: bool ``(nx, ny)`` position cells of ``grid`` that count as obstacles too (the cells
     other robots reserve for ever, ``reservations.tubes``); adding obstacles only removes transitions, so the
     controller stays sound on the map alone.
     """

@@ -1,7 +1,7 @@
 """The transition relation of one robot's abstraction as numba kernels read it (paper Definition 3.3; the
 existence rule of ``symbolic.abstraction``): a *slot* is one pruned (heading cell, input) stencil, and a transition
 (cell, slot) exists iff its successor box lies in the grid and its checked box (with inter-sample safety the
-sweep box too) meets no obstacle. Cells are flat indices in C order over ``symbolic.grid.shape3``.
+sweep box too) meets no obstacle. Cells are flat indices in C order over ``grid.shape3``.
 
 A kernel decodes its cell once (``cell_ijk``) and asks ``transition_range`` for each slot of its heading
 cell: that is the per-cell lead-in of the kernels of ``composition.controlled_robot``.
@@ -191,7 +191,7 @@ def successor_buffer(tr):
 
 
 def pruned_transitions(robot, grid, inputs: np.ndarray, obstacles: np.ndarray, intersample: bool, method: str):
-    """The pruned abstraction of ``robot`` on ``symbolic.grid`` with position cells ``obstacles`` (bool ``(nx, ny)``)
+    """The pruned abstraction of ``robot`` on ``grid`` with position cells ``obstacles`` (bool ``(nx, ny)``)
     blocked: ``(Transitions, Stencils)``."""
     nx, ny, nk = grid.shape3
     stencils = successor_stencils(robot, grid, inputs, intersample=intersample, method=method)

@@ -107,7 +107,7 @@ class SFTDResult:
         return not any(self.targets[i] for i in self.ids)
 
     def to_json(self) -> dict:
-        """The ``targets.sftd.json`` document (``targets.target_file``, its format's owner)."""
+        """The ``targets.json`` document (``targets.target_file``, its format's owner)."""
 
         return document(self)
 
@@ -203,9 +203,9 @@ _TEAM = object()
 def detect_targets(occ_map, team, poses: dict, targets_per_robot: int | None = None,
                    first_speed=_TEAM, absent=(), informative: int = 0,
                    informative_spacing_m: float = INFORMATIVE_SPACING_M) -> SFTDResult:
-    """The SFTD (paper section III-A): ranked safe frontier targets for every robot of ``robots.team``.
+    """The SFTD (paper section III-A): ranked safe frontier targets for every robot of ``team``.
 
-    ``occ_map``: a ``maps.occupancy.OccupancyMap``; ``robots.team``: a ``robots.team.Team``; ``poses``: id -> ``(3,)`` pose (metres,
+    ``occ_map``: a ``maps.occupancy.OccupancyMap``; ``team``: a ``robots.team.Team``; ``poses``: id -> ``(3,)`` pose (metres,
     radians), already checked with ``check_poses``. ``targets_per_robot`` defaults to the team's.
     ``first_speed``: the speed bound of a plan's first step (``first_step_inputs_of``; default: the team's
     ``first_step_speed``, None: every input); ``S`` is computed for those inputs. ``absent``: ids of robots

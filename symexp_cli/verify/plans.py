@@ -14,7 +14,7 @@ Shares no code with ``reservations.tubes`` or ``reservations.coordination``: obs
   reservations, so a shrunken tube is rejected);
 
 and, for every pair of robots and every step (the last rows repeated for ever), the recomputed hulls of the
-two tubes are at least the file's d_ij apart (infinity norm); with ``robots.team`` the file's d_ij must be at least
+two tubes are at least the file's d_ij apart (infinity norm); with ``team`` the file's d_ij must be at least
 the team's, and in any case at least r_i + r_j. Then each robot reaches its target (values are a ranking
 function) and no two robots come closer than d_ij at any time, between samples included.
 """

@@ -2,7 +2,7 @@
 
 Synthesis over-approximates the successors of a cell with ``robots.models.Model.reach_box``; if that code were wrong
 (a sorting bug for negative speeds, a forgotten disturbance) a verifier that called it would accept the wrong
-controller it produced. ``verify.controller`` and ``verify.joint`` therefore recompute every box here, from the models'
+controller it produced. ``verify`` and ``verify.joint`` therefore recompute every box here, from the models'
 closed-form dynamics written out again and an interval arithmetic of this module's own (extrema of ``cos`` and
 ``sin`` found by enumerating the critical points ``k pi`` and ``pi / 2 + k pi`` inside the interval, products by
 taking the smaller and larger of the end-point products). Boxes are tight (exact ranges), so a sound

@@ -3,7 +3,7 @@
 Every frame shows, at one simulated time: the team's merged map then, the robots with their footprints (disc of
 their radius, heading tick), their trajectories so far, the targets chosen at the last decision with their
 T (brown), S (green) and F (red) windows, and the coverage so far (explored fraction over simulated time, from
-``sim.metrics.coverage_over_time``). Axes in metres, scale bar and legend as in ``episode.png`` (``viz.pictures``).
+``metrics.coverage_over_time``). Axes in metres, scale bar and legend as in ``episode.png`` (``viz.pictures``).
 
 The merged map over time comes from the episode's per-decision folders, preferred when present::
 

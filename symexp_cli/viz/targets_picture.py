@@ -18,7 +18,7 @@ _BROWN, _GREEN, _RED = (30, 70, 140), (40, 170, 40), (40, 40, 220)
 
 def render_targets(occ_map, result, poses: dict | None = None, radii: dict | None = None,
                    max_side: int = 1600) -> np.ndarray:
-    """The targets picture of ``result`` (a ``targets.sftd.sftd.SFTDResult``), BGR ``uint8``: the map (free white, occupied black, unknown grey) with each
+    """The targets picture of ``result`` (a ``targets.sftd.SFTDResult``), BGR ``uint8``: the map (free white, occupied black, unknown grey) with each
     robot's submap tinted, frontier cells, every target's ``T`` (brown), ``S`` (green) and ``F`` (red) boxes
     as in the paper's Fig. 1 (rank 1 solid and thicker, the others dashed) and the robots' footprints; axes in
     metres, a scale bar and a legend, cropped to the known area plus a margin (``viz.pictures``). Without
