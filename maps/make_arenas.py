@@ -56,15 +56,13 @@ def arena_blocks() -> tuple[OccupancyMap, str]:
     """The synthesis benchmark problem: 6 m x 6 m, walls 0.1 m, blocks [1.5,2]x[0,4] and [3.5,4]x[2,6]."""
     c = Canvas(6.0, 6.0)
     c.walls(0.0, 6.0, 0.0, 6.0)
-    c.box(1.5, 2.0, 0.0, 4.0)
-    c.box(3.5, 4.0, 2.0, 6.0)
-    description = (
-        "geometry: 6 m x 6 m arena, origin (0, 0), resolution 0.05 m (120 x 120 cells); outer walls 0.1 m thick "
-        "(cells whose centre is within 0.1 m of the border); two occupied blocks [1.5, 2.0] x [0, 4] and "
-        "[3.5, 4.0] x [2, 6] (metres); everything else free, no unknown cells. This is exactly the synthesis "
-        "benchmark problem."
-    )
-    return c.map(), description
+    for box in ((1.5, 2.0, 0.0, 4.0), (3.5, 4.0, 2.0, 6.0)):
+        c.box(*box)
+    return c.map(), " ".join("""
+        geometry: 6 m x 6 m arena, origin (0, 0), resolution 0.05 m (120 x 120 cells); outer walls 0.1 m thick
+        (cells whose centre is within 0.1 m of the border); two occupied blocks [1.5, 2.0] x [0, 4] and
+        [3.5, 4.0] x [2, 6] (metres); everything else free, no unknown cells. This is exactly the synthesis
+        benchmark problem.""".split())
 
 
 def arena_rooms() -> tuple[OccupancyMap, str]:
@@ -73,24 +71,18 @@ def arena_rooms() -> tuple[OccupancyMap, str]:
     c.box(-0.05, 5.05, -0.05, 4.05, UNKNOWN)  # everything unknown first; the arena is carved out below
     c.box(0.0, 5.0, 0.0, 4.0, FREE)
     c.walls(0.0, 5.0, 0.0, 4.0)
-    # West room | east part, wall x in [1.95, 2.05] with a doorway y in [1.4, 2.2].
-    c.box(1.95, 2.05, 0.0, 1.4)
-    c.box(1.95, 2.05, 2.2, 4.0)
-    # East part split into south-east and north-east rooms, wall y in [1.95, 2.05], doorway x in [3.3, 4.1].
-    c.box(2.05, 3.3, 1.95, 2.05)
-    c.box(4.1, 5.0, 1.95, 2.05)
-    # Box obstacles.
-    c.box(0.6, 1.1, 2.6, 3.1)
-    c.box(3.8, 4.3, 0.5, 0.9)
-    description = (
-        "geometry: 5 m x 4 m arena [0, 5] x [0, 4] inside a one-cell ring of unknown (205) cells, so the grid is "
-        "5.1 m x 4.1 m with origin (-0.05, -0.05), resolution 0.05 m (102 x 82 cells). Outer walls 0.1 m thick. "
-        "Three rooms: west [0, 2] x [0, 4], south-east [2, 5] x [0, 2], north-east [2, 5] x [2, 4]; partition "
-        "walls 0.1 m thick (x in [1.95, 2.05]; y in [1.95, 2.05] for x >= 2.05) with doorways 0.8 m wide "
-        "(west wall y in [1.4, 2.2]; east wall x in [3.3, 4.1]). Box obstacles [0.6, 1.1] x [2.6, 3.1] and "
-        "[3.8, 4.3] x [0.5, 0.9]."
-    )
-    return c.map(), description
+    walls = [(1.95, 2.05, 0.0, 1.4), (1.95, 2.05, 2.2, 4.0),   # west room | east part, doorway y in [1.4, 2.2]
+             (2.05, 3.3, 1.95, 2.05), (4.1, 5.0, 1.95, 2.05)]  # south-east | north-east, doorway x in [3.3, 4.1]
+    boxes = [(0.6, 1.1, 2.6, 3.1), (3.8, 4.3, 0.5, 0.9)]
+    for box in walls + boxes:
+        c.box(*box)
+    return c.map(), " ".join("""
+        geometry: 5 m x 4 m arena [0, 5] x [0, 4] inside a one-cell ring of unknown (205) cells, so the grid is
+        5.1 m x 4.1 m with origin (-0.05, -0.05), resolution 0.05 m (102 x 82 cells). Outer walls 0.1 m thick.
+        Three rooms: west [0, 2] x [0, 4], south-east [2, 5] x [0, 2], north-east [2, 5] x [2, 4]; partition
+        walls 0.1 m thick (x in [1.95, 2.05]; y in [1.95, 2.05] for x >= 2.05) with doorways 0.8 m wide
+        (west wall y in [1.4, 2.2]; east wall x in [3.3, 4.1]). Box obstacles [0.6, 1.1] x [2.6, 3.1] and
+        [3.8, 4.3] x [0.5, 0.9].""".split())
 
 
 def arena_corridor() -> tuple[OccupancyMap, str]:
@@ -114,15 +106,13 @@ def arena_corridor() -> tuple[OccupancyMap, str]:
     # Pillars 0.2 m x 0.2 m in the northern hall y in [2.7, 3.9].
     for x in (1.0, 3.0, 5.0):
         c.box(x - 0.1, x + 0.1, 3.2, 3.4)
-    description = (
-        "geometry: 6 m x 4 m arena, origin (0, 0), resolution 0.05 m (120 x 80 cells), outer walls 0.1 m thick. "
-        "An east-west corridor y in [1.4, 2.6] between walls y in [1.3, 1.4] and [2.6, 2.7]. South of it three "
-        "bays (x in [0.1, 1.95], [2.05, 3.95], [4.05, 5.9], y in [0.1, 1.3]) entered through 0.8 m doorways at "
-        "x in [0.6, 1.4], [2.6, 3.4], [4.6, 5.4]; north of it a hall y in [2.7, 3.9] entered through 0.8 m "
-        "doorways at x in [1.5, 2.3] and [3.9, 4.7], with pillars 0.2 m x 0.2 m centred at (1, 3.3), (3, 3.3), "
-        "(5, 3.3). No unknown cells."
-    )
-    return c.map(), description
+    return c.map(), " ".join("""
+        geometry: 6 m x 4 m arena, origin (0, 0), resolution 0.05 m (120 x 80 cells), outer walls 0.1 m thick.
+        An east-west corridor y in [1.4, 2.6] between walls y in [1.3, 1.4] and [2.6, 2.7]. South of it three
+        bays (x in [0.1, 1.95], [2.05, 3.95], [4.05, 5.9], y in [0.1, 1.3]) entered through 0.8 m doorways at
+        x in [0.6, 1.4], [2.6, 3.4], [4.6, 5.4]; north of it a hall y in [2.7, 3.9] entered through 0.8 m
+        doorways at x in [1.5, 2.3] and [3.9, 4.7], with pillars 0.2 m x 0.2 m centred at (1, 3.3), (3, 3.3),
+        (5, 3.3). No unknown cells.""".split())
 
 
 ARENAS = {"arena_blocks": arena_blocks, "arena_rooms": arena_rooms, "arena_corridor": arena_corridor}

@@ -126,6 +126,53 @@ _DR = np.array([1, -1, 0, 0, 1, 1, -1, -1], dtype=np.int64)
 _DC = np.array([0, 0, 1, -1, 1, -1, 1, -1], dtype=np.int64)
 
 
+@nb.njit(cache=True, inline="always")
+def _place(heap, pos, i, v):
+    """Put cell ``v`` at heap slot ``i`` (and remember where it is)."""
+    heap[i] = v
+    pos[v] = i
+
+
+@nb.njit(cache=True, inline="always")
+def _pop(heap, pos, key, size):
+    """Remove the root of the indexed binary heap ``heap[:size]`` (ordered by ``key``); returns ``(root, size)``."""
+    u = heap[0]
+    size -= 1
+    pos[u] = -1
+    if size > 0:
+        last = heap[size]
+        i = 0
+        while True:  # sift down
+            m = 2 * i + 1
+            if m >= size:
+                break
+            if m + 1 < size and key[heap[m + 1]] < key[heap[m]]:
+                m += 1
+            if key[heap[m]] >= key[last]:
+                break
+            _place(heap, pos, i, heap[m])
+            i = m
+        _place(heap, pos, i, last)
+    return u, size
+
+
+@nb.njit(cache=True, inline="always")
+def _push_or_decrease(heap, pos, key, size, v):
+    """Insert cell ``v`` (or move it up after its ``key`` decreased); returns the new size."""
+    i = pos[v]
+    if i < 0:
+        i = size
+        size += 1
+    while i > 0:  # sift up
+        p = (i - 1) // 2
+        if key[heap[p]] <= key[v]:
+            break
+        _place(heap, pos, i, heap[p])
+        i = p
+    _place(heap, pos, i, v)
+    return size
+
+
 @nb.njit(cache=True)
 def _search(trav, mult, res, start, goal, dr, dc):
     """A* (Dijkstra when ``goal < 0``) on an 8-connected grid with an indexed binary heap.
@@ -151,27 +198,7 @@ def _search(trav, mult, res, start, goal, dr, dc):
     pos[start] = 0
     size = 1
     while size > 0:
-        u = heap[0]
-        size -= 1
-        pos[u] = -1
-        if size > 0:
-            last = heap[size]
-            i = 0
-            while True:  # sift down
-                l = 2 * i + 1
-                if l >= size:
-                    break
-                m = l
-                if l + 1 < size and key[heap[l + 1]] < key[heap[l]]:
-                    m = l + 1
-                if key[heap[m]] < key[last]:
-                    heap[i] = heap[m]
-                    pos[heap[i]] = i
-                    i = m
-                else:
-                    break
-            heap[i] = last
-            pos[last] = i
+        u, size = _pop(heap, pos, key, size)
         closed[u] = True
         if u == goal:
             break
@@ -200,20 +227,7 @@ def _search(trav, mult, res, start, goal, dr, dc):
                     ay = abs(vr - gr)
                     h = res * (max(ax, ay) + diag * min(ax, ay))
                 key[v] = nd + h
-                i = pos[v]
-                if i < 0:
-                    i = size
-                    size += 1
-                while i > 0:  # sift up
-                    p = (i - 1) // 2
-                    if key[heap[p]] > key[v]:
-                        heap[i] = heap[p]
-                        pos[heap[i]] = i
-                        i = p
-                    else:
-                        break
-                heap[i] = v
-                pos[v] = i
+                size = _push_or_decrease(heap, pos, key, size, v)
     return dist, parent
 
 

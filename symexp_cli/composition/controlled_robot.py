@@ -49,6 +49,17 @@ from ..symbolic.transitions import (
 KIND_PROGRESS, KIND_WAIT, KIND_GOAL, KIND_PARK = 0, 1, 2, 3
 
 
+@nb.njit(cache=True, inline="always")
+def push_unseen(seen, stack, top, c):
+    """Depth- or breadth-first search bookkeeping: mark cell ``c`` and push it on ``stack[top]`` unless it was
+    seen; returns the new top."""
+    if not seen[c]:
+        seen[c] = True
+        stack[top] = c
+        top += 1
+    return top
+
+
 @dataclass
 class RobotController:
     """A per-robot reach controller in the form composition needs (from a file or from ``symbolic.synthesis``).
@@ -200,10 +211,7 @@ def _universe(tr, start, phi, goal_moves, wait_within):
     stack = np.empty(phi.shape[0], dtype=np.int64)
     buf = successor_buffer(tr)
     lo_hi = np.zeros(2, dtype=np.int64)
-    top = 0
-    seen[start] = True
-    stack[top] = start
-    top += 1
+    top = push_unseen(seen, stack, 0, start)
     while top > 0:
         top -= 1
         c = stack[top]
@@ -225,11 +233,7 @@ def _universe(tr, start, phi, goal_moves, wait_within):
                     continue
             successors(tr, i, j, k, s, buf)
             for q in range(count):
-                cc = buf[q]
-                if not seen[cc]:
-                    seen[cc] = True
-                    stack[top] = cc
-                    top += 1
+                top = push_unseen(seen, stack, top, buf[q])
     return seen
 
 
@@ -335,19 +339,13 @@ def _closure(start, mv_ptr, m_sp, m_succ):
     n = mv_ptr.shape[0] - 1
     seen = np.zeros(n, dtype=np.bool_)
     stack = np.empty(n, dtype=np.int64)
-    seen[start] = True
-    stack[0] = start
-    top = 1
+    top = push_unseen(seen, stack, 0, start)
     while top > 0:
         top -= 1
         l = stack[top]
         for m in range(mv_ptr[l], mv_ptr[l + 1]):
             for t in range(m_sp[m], m_sp[m + 1]):
-                s = m_succ[t]
-                if not seen[s]:
-                    seen[s] = True
-                    stack[top] = s
-                    top += 1
+                top = push_unseen(seen, stack, top, m_succ[t])
     return seen
 
 

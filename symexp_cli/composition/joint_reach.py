@@ -25,7 +25,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from .controlled_robot import KIND_PROGRESS
+from .controlled_robot import KIND_PROGRESS, push_unseen
 from .decoupling import components_of
 from .distance import pair_step_safe
 from .team_arrays import TeamArrays
@@ -430,11 +430,7 @@ def _enqueue(tab, t, seen, queue, tail):
     """Queue the state of slot ``t`` once; returns the new tail, or -1 if the state is missing or not won."""
     if tab[t, 0] == -1 or status_of(tab[t, 1]) != WON:
         return -1
-    if not seen[t]:
-        seen[t] = True
-        queue[tail] = t
-        tail += 1
-    return tail
+    return push_unseen(seen, queue, tail, t)
 
 
 @nb.njit(cache=True)

@@ -3,7 +3,7 @@
 The file needs nothing but numpy to use, so a ROS node can copy this one module (it imports only numpy and
 the standard library) and run::
 
-    from symexp_cli.controller import load
+    from symexp_cli.formats.controller_file import load
     ctrl = load("R1.npz")
     u = ctrl.input([x, y, theta])     # best input (v, omega), or None in the target / outside the domain
     k = ctrl.value([x, y, theta])     # worst-case steps to the target, 0 in it, -1 outside the domain
@@ -168,6 +168,24 @@ def read_robot_fields(obj, data: dict, prefix: str = "") -> None:
     obj.reach = str(data[prefix + "reach"])
 
 
+def read_team_fields(obj, data: dict) -> None:
+    """Set on ``obj`` what both joint formats store about the team: ``format``, ``ids``, the ``(n, n)``
+    separations ``d``, ``intersample``, ``map_digest`` and ``stats`` (JSON, ``{}`` when absent)."""
+    obj.format = str(data["format"])
+    obj.ids = [str(i) for i in data["ids"]]
+    n = len(obj.ids)
+    obj.d = np.asarray(data["d"], dtype=float).reshape(n, n)
+    obj.intersample = bool(data["intersample"])
+    obj.map_digest = str(data["map_digest"])
+    obj.stats = json.loads(str(data["stats"])) if "stats" in data else {}
+
+
+def find_sorted(keys: np.ndarray, key: int) -> int:
+    """Index of ``key`` in the sorted array ``keys``, -1 when absent (how joint and plan files look rows up)."""
+    i = int(np.searchsorted(keys, key))
+    return i if i < len(keys) and keys[i] == key else -1
+
+
 class Controller:
     """A loaded reach controller: lookups by concrete state. ``ValueError`` naming ``path`` and the key
     when ``data`` is not a valid controller file (``validate``)."""
@@ -200,8 +218,16 @@ class Controller:
         return None if index < 0 else self.inputs[index].copy()
 
 
-def load(path) -> Controller:
-    """Load a controller file written by ``symexp synth`` (numpy only; ``ValueError`` on a bad file)."""
+def npz_arrays(path, fmt: str | None = None, what: str = "symexp file") -> dict:
+    """The arrays of a ``.npz`` file (numpy only, no pickles); with ``fmt``, ``ValueError`` unless its
+    ``format`` is ``fmt``."""
     with np.load(path, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files}
-    return Controller(arrays, path)
+    if fmt is not None and str(arrays.get("format", "")) != fmt:
+        raise ValueError(f"{path}: not a {what} (format {arrays.get('format')!r})")
+    return arrays
+
+
+def load(path) -> Controller:
+    """Load a controller file written by ``symexp synth`` (numpy only; ``ValueError`` on a bad file)."""
+    return Controller(npz_arrays(path), path)

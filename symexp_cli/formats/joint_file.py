@@ -5,7 +5,7 @@ Like ``controller_file``, this module needs nothing but numpy, so a ROS node can
 the one coupling-components rule, and ``controller_file``, whose ``read_robot_fields`` reads each robot's grid)
 and run::
 
-    from symexp_cli.joint import load_joint
+    from symexp_cli.formats.joint_file import load_joint
     jc = load_joint("joint.npz")
     us = jc.inputs({"R1": [x1, y1, th1], "R2": [x2, y2], "R3": [x3, y3]})   # id -> input array, or None
     k = jc.value({...})             # worst-case steps until every robot is in its goal set, -1 outside
@@ -45,7 +45,7 @@ import math
 
 import numpy as np
 
-from .controller_file import flat_index, read_robot_fields
+from .controller_file import find_sorted, flat_index, npz_arrays, read_robot_fields, read_team_fields
 from .coupled_groups import components as coupling_components
 
 FORMAT = "symexp-joint/1"
@@ -79,8 +79,7 @@ class RobotPart:
         """Index of a flat cell in the universe, -1 if the robot can never be there."""
         if flat < 0:
             return -1
-        i = int(np.searchsorted(self.cells, flat))
-        return i if i < len(self.cells) and self.cells[i] == flat else -1
+        return find_sorted(self.cells, flat)
 
 
 class JointTable:
@@ -93,21 +92,16 @@ class JointTable:
         self.input = np.asarray(data[p + "input"], dtype=np.int32)
 
     def find(self, key: int) -> int:
-        i = int(np.searchsorted(self.keys, key))
-        return i if i < len(self.keys) and self.keys[i] == key else -1
+        return find_sorted(self.keys, key)
 
 
 class JointController:
     """A loaded joint controller: per-robot inputs and the joint value for concrete states."""
 
     def __init__(self, data: dict):
-        self.format = str(data["format"])
-        self.ids = [str(i) for i in data["ids"]]
+        read_team_fields(self, data)
         n = len(self.ids)
-        self.d = np.asarray(data["d"], dtype=float).reshape(n, n)
         self.gamma = float(data["gamma"])
-        self.intersample = bool(data["intersample"])
-        self.map_digest = str(data["map_digest"])
         self.block_lower = np.asarray(data["block_lower"], dtype=float)
         self.block_size = np.asarray(data["block_size"], dtype=float)
         self.block_shape = tuple(int(s) for s in data["block_shape"])
@@ -117,7 +111,6 @@ class JointController:
         self.robots = [RobotPart(data, q) for q in range(n)]
         self.tables = [JointTable(data, t) for t in range(int(data["n_tables"]))]
         self.table_of = {tab.robots: tab for tab in self.tables}
-        self.stats = json.loads(str(data["stats"])) if "stats" in data else {}
 
     # ------------------------------------------------------------------------------------------ geometry
     @property
@@ -256,8 +249,4 @@ def joint_arrays(ids, d, gamma: float, intersample: bool, map_digest: str, versi
 
 def load_joint(path) -> JointController:
     """Load a joint controller file written by ``symexp compose``."""
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {k: data[k] for k in data.files}
-    if str(arrays.get("format", "")) != FORMAT:
-        raise ValueError(f"{path}: not a symexp joint controller (format {arrays.get('format')!r})")
-    return JointController(arrays)
+    return JointController(npz_arrays(path, FORMAT, "symexp joint controller"))

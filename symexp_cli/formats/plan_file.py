@@ -3,7 +3,7 @@
 A ROS node can copy this module with ``controller_file`` (both import only numpy and the standard library; the robot
 grid fields are read by ``formats.controller_file.read_robot_fields``) and run::
 
-    from symexp_cli.plans import load_plans
+    from symexp_cli.formats.plan_file import load_plans
     jp = load_plans("joint.npz")
     u = jp.input("R1", k, [x, y, theta])   # input to apply at step k (k = 0 when the file was made), or None
     v = jp.value("R1", k, [x, y, theta])   # steps until R1 is parked in its target; -1 outside its tube
@@ -23,12 +23,11 @@ last step every row is parked for ever. ``symexp verify`` re-checks every row an
 
 from __future__ import annotations
 
-import json
 import math
 
 import numpy as np
 
-from .controller_file import flat_index, read_robot_fields
+from .controller_file import find_sorted, flat_index, npz_arrays, read_robot_fields, read_team_fields
 
 FORMAT = "symexp-joint/2"
 PARK = -1
@@ -67,22 +66,16 @@ class PlanTable:
         if cell < 0:
             return -1
         key = min(int(k), self.horizon) * self.ncells + cell
-        i = int(np.searchsorted(self.keys, key))
-        return i if i < len(self.keys) and self.keys[i] == key else -1
+        return find_sorted(self.keys, key)
 
 
 class JointPlans:
     """A loaded ``symexp-joint/2`` file."""
 
     def __init__(self, data: dict):
-        self.format = str(data["format"])
-        self.ids = [str(i) for i in data["ids"]]
+        read_team_fields(self, data)
         n = len(self.ids)
         self.order = [str(i) for i in data["order"]]
-        self.d = np.asarray(data["d"], dtype=float).reshape(n, n)
-        self.intersample = bool(data["intersample"])
-        self.map_digest = str(data["map_digest"])
-        self.stats = json.loads(str(data["stats"])) if "stats" in data else {}
         self.tables = [PlanTable(data, q) for q in range(n)]
 
     def table(self, rid: str) -> PlanTable:
@@ -105,8 +98,4 @@ class JointPlans:
 
 def load_plans(path) -> JointPlans:
     """Load a ``symexp-joint/2`` file (written by ``symexp compose`` or ``symexp simulate``)."""
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {k: data[k] for k in data.files}
-    if str(arrays.get("format", "")) != FORMAT:
-        raise ValueError(f"{path}: not a symexp reservation joint controller (format {arrays.get('format')!r})")
-    return JointPlans(arrays)
+    return JointPlans(npz_arrays(path, FORMAT, "symexp reservation joint controller"))

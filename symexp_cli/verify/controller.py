@@ -136,6 +136,24 @@ def obstacle_cells_direct(occ_map, grid: Grid, radius: float) -> np.ndarray:
     return out
 
 
+@nb.njit(cache=True, inline="always")
+def box_blocked(obstacles, a0, a1, b0, b1) -> bool:
+    """Whether the position cells ``a0..a1 x b0..b1`` (inclusive) leave the grid or meet an obstacle cell."""
+    nx, ny = obstacles.shape
+    for a in range(a0, a1 + 1):
+        for b in range(b0, b1 + 1):
+            if a < 0 or a >= nx or b < 0 or b >= ny or obstacles[a, b]:
+                return True
+    return False
+
+
+@nb.njit(cache=True, inline="always")
+def heading_cell(first, t, nk, periodic) -> int:
+    """The ``t``-th heading cell of a successor range starting at ``first`` (wrapped when periodic)."""
+    c = first + t
+    return c % nk if periodic else c
+
+
 @nb.njit(cache=True)
 def _check_successors(cells, values, first, last, hull_first, hull_last, shape3, periodic_k, obstacles):
     """Forward check of each domain cell; returns (index of the first failing cell or -1, reason code)."""
@@ -147,20 +165,13 @@ def _check_successors(cells, values, first, last, hull_first, hull_last, shape3,
             return n, 1  # successor box leaves the grid
         if not periodic_k and (first[n, 2] < 0 or last[n, 2] >= nk):
             return n, 1
-        for a in range(hull_first[n, 0], hull_last[n, 0] + 1):
-            for b in range(hull_first[n, 1], hull_last[n, 1] + 1):
-                if a < 0 or a >= nx or b < 0 or b >= ny or obstacles[a, b]:
-                    return n, 2  # successor box (or its hull with the cell) meets an obstacle
-        span = last[n, 2] - first[n, 2] + 1
-        if span > nk:
-            span = nk
+        if box_blocked(obstacles, hull_first[n, 0], hull_last[n, 0], hull_first[n, 1], hull_last[n, 1]):
+            return n, 2  # successor box (or its hull with the cell) meets an obstacle
+        span = min(last[n, 2] - first[n, 2] + 1, nk)
         for a in range(first[n, 0], last[n, 0] + 1):
             for b in range(first[n, 1], last[n, 1] + 1):
                 for t in range(span):
-                    c = first[n, 2] + t
-                    if periodic_k:
-                        c %= nk
-                    w = values[a, b, c]
+                    w = values[a, b, heading_cell(first[n, 2], t, nk, periodic_k)]
                     if w < 0 or w >= v:
                         return n, 3  # a successor outside the domain or without a smaller value
     return -1, 0

@@ -10,7 +10,7 @@ import numpy as np
 from ..robots.robot import robot_config_from_dict
 from ..symbolic.grid import Grid
 from . import reach as verify_reach
-from .controller import obstacle_cells_direct, sweep_cells
+from .controller import box_blocked, heading_cell, obstacle_cells_direct, sweep_cells
 
 # Why a pair is inadmissible (the ``reason`` codes of ``pair_successors``).
 PAIR_REASONS = {1: "the input is not one of the robot's inputs or outside its bounds",
@@ -129,25 +129,15 @@ def _enumerate(first, last, box, cell, cell_k, ok, obstacles, local_of, nx, ny, 
         if obstacles[cell[p, 0], cell[p, 1]]:
             code[p] = 3
             continue
-        blocked = False
-        for a in range(box[p, 0], box[p, 1] + 1):
-            for b in range(box[p, 2], box[p, 3] + 1):
-                if a < 0 or b < 0 or a >= nx or b >= ny or obstacles[a, b]:
-                    blocked = True
-        if blocked:
+        if box_blocked(obstacles, box[p, 0], box[p, 1], box[p, 2], box[p, 3]):
             code[p] = 3
             continue
-        span = last[p, 2] - first[p, 2] + 1
-        if span > nk:
-            span = nk
+        span = min(last[p, 2] - first[p, 2] + 1, nk)
         t = sp[p]
         for a in range(first[p, 0], last[p, 0] + 1):
             for b in range(first[p, 1], last[p, 1] + 1):
                 for s in range(span):
-                    kk = first[p, 2] + s
-                    if periodic_k:
-                        kk %= nk
-                    loc = local_of[(a * ny + b) * nk + kk]
+                    loc = local_of[(a * ny + b) * nk + heading_cell(first[p, 2], s, nk, periodic_k)]
                     if loc < 0:
                         code[p] = 4
                     succ[t] = loc
