@@ -48,7 +48,9 @@ class RobotConfig:
     """A validated robot configuration (DESIGN section 2, robot model).
 
     ``eta``, ``disturbance``, ``lower``, ``upper`` have one entry per state dimension; position bounds are
-    ``nan`` (the map decides them). ``inputs`` is the full input grid, one row per input.
+    ``nan`` (the map decides them). ``inputs`` is the full input grid, one row per input. ``localization``:
+    the bound ``[ex, ey, etheta]`` (m, m, rad) on the error of the pose estimate the robot acts on, per pose
+    component (the heading too for an omni robot: its scans are registered with it); 0 is an exact pose.
     """
 
     model: Model
@@ -64,6 +66,12 @@ class RobotConfig:
     sensor: SensorConfig
     source: dict = field(default_factory=dict, compare=False)
     path: str | None = None
+    localization: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @property
+    def localization_error(self) -> np.ndarray:
+        """The bound on ``|estimate - true|`` per state dimension of the model (``localization[:n]``)."""
+        return np.asarray(self.localization, dtype=float)[: self.model.n]
 
     @property
     def inputs(self) -> np.ndarray:
@@ -87,11 +95,15 @@ class RobotConfig:
         if "disturbance" in changes:
             changes["disturbance"] = np.asarray(changes["disturbance"], dtype=float)
             source["disturbance"] = [float(w) for w in changes["disturbance"]]
+        if "localization" in changes:
+            changes["localization"] = np.asarray(changes["localization"], dtype=float)
+            source["localization"] = [float(e) for e in changes["localization"]]
         return dataclasses.replace(self, source=source, **changes)
 
 
 # Sanity bounds of a robot file (config.check_number): beyond them a value is a typo, not a robot.
-ROBOT_KEYS = ("model", "radius", "eta", "states", "inputs", "disturbance", "sampling_time", "reach", "sensor")
+ROBOT_KEYS = ("model", "radius", "eta", "states", "inputs", "disturbance", "sampling_time", "reach", "sensor",
+              "localization")
 MAX_LENGTH_M = 1000.0       # radius, eta, disturbance, sensor range
 MAX_SAMPLING_TIME_S = 3600.0
 MAX_INPUT_MAGNITUDE = 100.0  # m/s or rad/s
@@ -115,6 +127,11 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
     eta = np.asarray(vector_at(data, "eta", n, path, positive=True, maximum=MAX_LENGTH_M), dtype=float)
     disturbance = np.asarray(vector_at(data, "disturbance", n, path, nonnegative=True, default=[0.0] * n,
                                        maximum=MAX_LENGTH_M), dtype=float)
+    localization = np.asarray(vector_at(data, "localization", 3, path, nonnegative=True, default=[0.0] * 3,
+                                        maximum=MAX_LENGTH_M), dtype=float)
+    if localization[2] >= math.pi / 4:
+        raise InputError(f"the heading error bound must be below pi/4 rad, got {localization[2]:g}", path,
+                         "localization")
 
     lower = np.full(n, np.nan)
     upper = np.full(n, np.nan)
@@ -222,7 +239,8 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
     source = json.loads(json.dumps(data, default=str))
     return RobotConfig(model=model, radius=radius, eta=eta, lower=lower, upper=upper, periodic=tuple(periodic),
                        input_axes=tuple(axes), disturbance=disturbance, sampling_time=tau, reach=reach,
-                       sensor=sensor, source=source, path=None if path is None else str(path))
+                       sensor=sensor, source=source, path=None if path is None else str(path),
+                       localization=localization)
 
 
 def load_robot(path) -> RobotConfig:
