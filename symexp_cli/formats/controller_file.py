@@ -3,7 +3,7 @@
 The file needs nothing but numpy to use, so a ROS node can copy this one module (it imports only numpy and
 the standard library) and run::
 
-    from symexp_cli.controller import load
+    from symexp_cli.formats.controller_file import load
     ctrl = load("R1.npz")
     u = ctrl.input([x, y, theta])     # best input (v, omega), or None in the target / outside the domain
     k = ctrl.value([x, y, theta])     # worst-case steps to the target, 0 in it, -1 outside the domain
@@ -123,8 +123,8 @@ def validate_grid(arrays: dict, path=None, prefix: str = "") -> np.ndarray:
 
 
 def cell_index(grid, state) -> tuple | None:
-    """The cell index tuple of a concrete ``state`` (its first ``len(grid.shape)`` components) on ``symbolic.grid``,
-    or None outside it. ``symbolic.grid`` is anything with ``lower``, ``eta``, ``shape`` and ``periodic`` (a
+    """The cell index tuple of a concrete ``state`` (its first ``len(grid.shape)`` components) on ``grid``,
+    or None outside it. ``grid`` is anything with ``lower``, ``eta``, ``shape`` and ``periodic`` (a
     ``Controller``, a ``symbolic.grid.Grid``): cell ``floor((state - lower) / eta)``, periodic dimensions wrapped."""
     shape = tuple(int(n) for n in grid.shape)
     state = np.asarray(state, dtype=float)[: len(shape)]
@@ -140,7 +140,7 @@ def cell_index(grid, state) -> tuple | None:
 
 
 def flat_index(grid, state) -> int:
-    """The C-order flat index of ``cell_index(grid, state)`` over ``symbolic.grid.shape``, -1 outside the grid (how
+    """The C-order flat index of ``cell_index(grid, state)`` over ``grid.shape``, -1 outside the grid (how
     plan and joint files number their cells)."""
     cell = cell_index(grid, state)
     return -1 if cell is None else int(np.ravel_multi_index(cell, tuple(int(n) for n in grid.shape)))
@@ -148,7 +148,7 @@ def flat_index(grid, state) -> int:
 
 def value_at(grid, value: np.ndarray, state) -> int:
     """The value (worst-case steps to the target; 0 in it) at a concrete ``state`` of a value function
-    ``value`` over ``symbolic.grid`` (see ``cell_index``); -1 outside the grid or the winning domain."""
+    ``value`` over ``grid`` (see ``cell_index``); -1 outside the grid or the winning domain."""
     cell = cell_index(grid, state)
     return -1 if cell is None else int(np.asarray(value).reshape(tuple(int(n) for n in grid.shape))[cell])
 
@@ -166,6 +166,24 @@ def read_robot_fields(obj, data: dict, prefix: str = "") -> None:
     obj.inputs = np.asarray(data[prefix + "inputs"], dtype=float)
     obj.intersample = bool(data[prefix + "intersample"])
     obj.reach = str(data[prefix + "reach"])
+
+
+def read_team_fields(obj, data: dict) -> None:
+    """Set on ``obj`` what both joint formats store about the team: ``format``, ``ids``, the ``(n, n)``
+    separations ``d``, ``intersample``, ``map_digest`` and ``stats`` (JSON, ``{}`` when absent)."""
+    obj.format = str(data["format"])
+    obj.ids = [str(i) for i in data["ids"]]
+    n = len(obj.ids)
+    obj.d = np.asarray(data["d"], dtype=float).reshape(n, n)
+    obj.intersample = bool(data["intersample"])
+    obj.map_digest = str(data["map_digest"])
+    obj.stats = json.loads(str(data["stats"])) if "stats" in data else {}
+
+
+def find_sorted(keys: np.ndarray, key: int) -> int:
+    """Index of ``key`` in the sorted array ``keys``, -1 when absent (how joint and plan files look rows up)."""
+    i = int(np.searchsorted(keys, key))
+    return i if i < len(keys) and keys[i] == key else -1
 
 
 class Controller:
@@ -200,8 +218,16 @@ class Controller:
         return None if index < 0 else self.inputs[index].copy()
 
 
-def load(path) -> Controller:
-    """Load a controller file written by ``symexp synth`` (numpy only; ``ValueError`` on a bad file)."""
+def npz_arrays(path, fmt: str | None = None, what: str = "symexp file") -> dict:
+    """The arrays of a ``.npz`` file (numpy only, no pickles); with ``fmt``, ``ValueError`` unless its
+    ``format`` is ``fmt``."""
     with np.load(path, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files}
-    return Controller(arrays, path)
+    if fmt is not None and str(arrays.get("format", "")) != fmt:
+        raise ValueError(f"{path}: not a {what} (format {arrays.get('format')!r})")
+    return arrays
+
+
+def load(path) -> Controller:
+    """Load a controller file written by ``symexp synth`` (numpy only; ``ValueError`` on a bad file)."""
+    return Controller(npz_arrays(path), path)
