@@ -1,16 +1,22 @@
-"""Benchmark: three-robot symbolic exploration of real building maps (issue "real buildings").
+"""Benchmark: three-robot exploration of real building maps, the symbolic planner beside frontier exploration
+with the same starts (issues "real buildings" and 23).
 
 Bundled maps (maps/): willow_full (58 x 47 m office), nav2_warehouse (30 x 50 m), aws_warehouse_002
-(31 x 30 m), aws_bookstore. Team: configs/teams/paper3.yaml (R1 unicycle, R2 and R3 omni, 8 m lidar).
-Starts: three footprint-free cells of the largest footprint-reachable region, the first nearest to the map's
-free-space centre, the others 1 m away along the free space (recorded in the JSON). Each episode runs in
-its own process (so peak RSS is that episode's), disturbances uniform within their bound.
+(31 x 30 m), aws_bookstore. Team: configs/teams/paper3.yaml (R1 unicycle, R2 and R3 omni, 8 m lidar; the
+shared stopping rule at its defaults). Starts: three footprint-free cells of the largest footprint-reachable
+region, the first nearest to the map's free-space centre, the others 1 m away along the free space (recorded
+in the JSON). Each episode runs in its own process (so peak RSS is that episode's), disturbances uniform
+within their bound, seed 0.
 
-Per episode: real-time factor (simulated s / wall s, synthesis included; target >= 2), explored fraction of
-the footprint-reachable free area (target >= 0.95), collisions (target 0), peak RSS (target <= 1 GB) and the
-distribution of decision times. Writes bench/results/explore_large.json.
+Per episode: termination, exploration time, T90, T99, path length, the time breakdown (mean per robot),
+real-time factor (simulated s / wall s, synthesis included; target >= 2 for symbolic), explored fraction of
+the footprint-reachable free area (target >= 0.95), collisions (target 0 for symbolic), peak RSS (target
+<= 1 GB) and the distribution of decision times. Per map, ``symbolic_vs_frontier``: whether the symbolic
+exploration time, T90 and T99 are at most frontier's and its path at most 1.25 times frontier's. Writes
+bench/results/explore_large.json.
 
-    $ .venv/bin/python bench/bench_explore_large.py [--max-time 1800] [--maps willow_full,...] [--jobs 2]
+    $ .venv/bin/python bench/bench_explore_large.py [--max-time 1800] [--maps willow_full,...]
+          [--planners symbolic,frontier] [--jobs 2]
 """
 
 from __future__ import annotations
@@ -61,7 +67,7 @@ def pick_starts(world, team) -> dict:
     return {rid: [round(float(p[0]), 3), round(float(p[1]), 3), 0.0] for rid, p in zip(team.ids, chosen)}
 
 
-def run_one(name: str, max_time: float, out: Path) -> dict:
+def run_one(name: str, planner: str, max_time: float, out: Path) -> dict:
     """One episode in this process (called in a child process)."""
     from symexp_cli.maps.map_files import load_map
     from symexp_cli.robots.team import load_team
@@ -71,7 +77,9 @@ def run_one(name: str, max_time: float, out: Path) -> dict:
     team = load_team(TEAM)
     starts = pick_starts(world, team)
     t0 = time.perf_counter()
-    ep = run_episode(world, team, "symbolic", out, seed=0, max_time=max_time,
+    from symexp_cli.experiments.planners import get_planner
+
+    ep = run_episode(world, team, get_planner(planner), out, seed=0, max_time=max_time,
                      starts={k: np.asarray(v, float) for k, v in starts.items()}, world_path=BUNDLED / MAPS[name])
     wall = time.perf_counter() - t0
     m = ep["metrics"]
@@ -81,8 +89,10 @@ def run_one(name: str, max_time: float, out: Path) -> dict:
         if e.get("type") == "decision":
             decisions.append(e["planning_s"])
     d = np.asarray(decisions) if decisions else np.zeros(1)
-    return {"map": name, "starts": starts, "termination": m["termination"],
-            "stuck_reason": m.get("stuck_reason"), "simulated_s": m["exploration_time_s"], "wall_s": round(wall, 2),
+    return {"map": name, "planner": planner, "starts": starts, "termination": m["termination"],
+            "stuck_reason": m.get("stuck_reason"), "simulated_s": m["exploration_time_s"], "T90_s": m["T90_s"],
+            "T99_s": m["T99_s"], "path_length_total_m": m["path_length_total_m"],
+            "time_breakdown_mean_s": m["time_breakdown_mean_s"], "wall_s": round(wall, 2),
             "real_time_factor": round(m["exploration_time_s"] / wall, 3) if wall else None,
             "explored_fraction": m["explored_fraction"], "explored_fraction_reachable": m["explored_fraction_reachable"],
             "robot_obstacle_collisions": m["robot_obstacle_collisions"],
@@ -93,18 +103,36 @@ def run_one(name: str, max_time: float, out: Path) -> dict:
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)}
 
 
+def compare(sym, front) -> dict | None:
+    """Symbolic against frontier on one map: each of exploration time, T90 and T99 at most frontier's (a
+    threshold never reached counts as infinitely late), and the path at most 1.25 times frontier's."""
+    if not sym or not front or "error" in sym or "error" in front:
+        return None
+
+    def late(r, key):
+        return float("inf") if r[key] is None else r[key]
+
+    out = {f"{k}<=frontier": late(sym, k) <= late(front, k) for k in ("simulated_s", "T90_s", "T99_s")}
+    out["path<=1.25x"] = sym["path_length_total_m"] <= 1.25 * front["path_length_total_m"]
+    out["path_ratio"] = round(sym["path_length_total_m"] / front["path_length_total_m"], 3)
+    return out
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--max-time", type=float, default=1800.0)
     parser.add_argument("--maps", default=",".join(MAPS))
+    parser.add_argument("--planners", default="symbolic,frontier")
     parser.add_argument("--jobs", type=int, default=1, help="episodes run at once (each is one process)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
+    parser.add_argument("--planner", help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
-        print(json.dumps(run_one(args.child, args.max_time, Path(args.out))))
+        print(json.dumps(run_one(args.child, args.planner, args.max_time, Path(args.out))))
         return
-    names = args.maps.split(",")
+    names = [(m, p) for m in args.maps.split(",") for p in args.planners.split(",")]
+    started = time.perf_counter()
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         running = {}
@@ -112,9 +140,10 @@ def main():
         while pending or running:
             while pending and len(running) < args.jobs:  # each episode in its own process, --jobs at a time
                 name = pending.pop(0)
-                logs = (open(Path(tmp) / f"{name}.out", "w"), open(Path(tmp) / f"{name}.err", "w"))
-                running[name] = (subprocess.Popen([sys.executable, __file__, "--child", name, "--out",
-                                                   str(Path(tmp) / name), "--max-time", str(args.max_time)],
+                tag = "-".join(name)
+                logs = (open(Path(tmp) / f"{tag}.out", "w"), open(Path(tmp) / f"{tag}.err", "w"))
+                running[name] = (subprocess.Popen([sys.executable, __file__, "--child", name[0], "--planner", name[1],
+                                                   "--out", str(Path(tmp) / tag), "--max-time", str(args.max_time)],
                                                   stdout=logs[0], stderr=logs[1], text=True), logs)
             done = [name for name, (proc, _) in running.items() if proc.poll() is not None]
             if not done:
@@ -124,12 +153,13 @@ def main():
                 proc, logs = running.pop(name)
                 for f in logs:
                     f.close()
-                stdout = (Path(tmp) / f"{name}.out").read_text()
-                stderr = (Path(tmp) / f"{name}.err").read_text()
+                stdout = (Path(tmp) / f"{'-'.join(name)}.out").read_text()
+                stderr = (Path(tmp) / f"{'-'.join(name)}.err").read_text()
                 if proc.returncode != 0:
-                    r = {"map": name, "error": stderr.strip().splitlines()[-1:]}
+                    r = {"map": name[0], "planner": name[1], "error": stderr.strip().splitlines()[-1:]}
                 else:
                     r = json.loads(stdout.strip().splitlines()[-1])
+                if "error" not in r and r["planner"] == "symbolic":  # the symbolic planner's own targets
                     r["targets_met"] = {"real_time_factor>=2": r["real_time_factor"] >= 2,
                                         "explored_reachable>=0.95": r["explored_fraction_reachable"] >= 0.95,
                                         "no_collisions": r["robot_obstacle_collisions"]
@@ -137,12 +167,15 @@ def main():
                                         "peak_rss<=1GB": r["peak_rss_mb"] <= 1024}
                 results[name] = r
                 print(json.dumps(r), file=sys.stderr)
-    results = [results[name] for name in names]
+    episodes = [results[name] for name in names]
+    comparison = {m: compare(results.get((m, "symbolic")), results.get((m, "frontier")))
+                  for m in args.maps.split(",")}
     out = ROOT / "bench" / "results" / "explore_large.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"benchmark": "explore_large", "team": str(TEAM.relative_to(ROOT)),
                                "machine_cores": os.cpu_count(), "jobs": args.jobs, "max_time_s": args.max_time,
-                               "episodes": results}, indent=2) + "\n")
+                               "wall_s": round(time.perf_counter() - started, 1), "episodes": episodes,
+                               "symbolic_vs_frontier": comparison}, indent=2) + "\n")
     print(f"wrote {out}")
 
 

@@ -37,3 +37,31 @@ def bundled_maps_dir() -> Path:
 def format_samples_dir() -> Path:
     """The ROS format fixtures (negate, yaw, ``mode: scale``) under ``tests/fixtures/format_samples``."""
     return FORMAT_SAMPLES
+
+
+def check_time_breakdown(episode_dir: Path, exact: bool = True) -> dict:
+    """The episode's per-robot time breakdown (``sim.time_breakdown``) against its own trajectory.csv, an
+    independent record of the inputs applied: every robot's classes sum to the episode's time; driving and
+    turning are the periods with a translating or only rotating input. ``exact``: every other period had the
+    zero input (the symbolic planner parks exactly; a baseline holding its place commands small corrections,
+    labelled ``no_plan``, so there only ``driving + turning <= moving periods`` holds). Returns the metrics."""
+    import csv
+    import json
+
+    episode = json.loads((episode_dir / "episode.json").read_text())
+    m = episode["metrics"]
+    rows: dict = {}
+    with open(episode_dir / "trajectory.csv", newline="") as fh:
+        for r in csv.DictReader(fh):
+            rows.setdefault(r["robot"], []).append(r)
+    for rid, classes in m["time_breakdown_s"].items():
+        applied = rows[rid][:-1]  # the last row of each robot is the end, with zero input
+        tau = episode["inputs"]["sampling_time_s"]
+        assert sum(classes.values()) == pytest.approx(m["exploration_time_s"]) == pytest.approx(len(applied) * tau)
+        driving = sum(1 for r in applied if float(r["v"]) != 0.0) * tau
+        turning = sum(1 for r in applied if float(r["v"]) == 0.0 and float(r["omega"]) != 0.0) * tau
+        if exact:
+            assert (classes["driving"], classes["turning"]) == pytest.approx((driving, turning)), rid
+        else:
+            assert classes["driving"] + classes["turning"] <= driving + turning + 1e-9, rid
+    return m

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from conftest import check_time_breakdown
 from symexp_cli.baselines.costmap import Costmap, cost_to_all, plan_path
 from symexp_cli.baselines.follower import lookahead_point, pure_pursuit
 from symexp_cli.baselines.frontier import FrontierPlanner
-from symexp_cli.maps.frontiers import frontier_clusters
 from symexp_cli.baselines.rrt import RRTPlanner, RRTTree, information_gain, mean_shift
 from symexp_cli.cli import main
 from symexp_cli.maps.map_files import load_map
@@ -66,15 +66,6 @@ def test_escape_from_the_lethal_zone():
     r, c = cm.cell(near_wall)
     assert not cm.traversable[r, c]
     assert plan_path(cm, near_wall, (10, 20)) is not None
-
-
-def test_frontier_clusters_drop_small_ones():
-    occ = np.full((20, 30), -1, dtype=np.int8)
-    occ[2:18, 2:20] = 0              # a known free block: its border is a frontier ring
-    occ[5, 25] = 0                   # an isolated free cell next to unknown: a 1-cell frontier
-    clusters = frontier_clusters(occ, min_cells=6)
-    assert len(clusters) == 1 and len(clusters[0]) == 2 * 16 + 2 * 18 - 4
-    assert len(frontier_clusters(occ, min_cells=1)) == 2
 
 
 def test_mean_shift_finds_the_blobs():
@@ -169,3 +160,5 @@ def test_baselines_explore_the_rooms_and_report_collisions(tmp_path, planner):
     assert (np.asarray(final.occ) == 0).sum() > 0.97 * 6914
     # The monitor never reports a footprint inside an obstacle: contacts stop robots where they begin.
     assert m["min_clearance_m"] >= -1e-9 and m["min_separation_m"] >= 0.226 - 1e-9
+    check_time_breakdown(out, exact=False)
+    assert m["time_breakdown_mean_s"]["waiting"] == 0 and episode["inputs"]["stopping_rule"]["min_frontier_m"] == 0.5

@@ -12,6 +12,7 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
+from conftest import check_time_breakdown
 from symexp_cli.cli import main
 from symexp_cli.experiments.planners import get_planner
 from symexp_cli.maps.map_files import load_map
@@ -59,11 +60,15 @@ def test_symbolic_episodes_are_safe_and_complete(tmp_path, world, team, seed):
     assert m["termination"] == "complete", m.get("stuck_reason")
     assert m["explored_fraction_reachable"] >= 0.99
     assert m["rounds"] >= 3 and len(list((tmp_path / "ep" / "decisions").iterdir())) >= 3
+    check_time_breakdown(tmp_path / "ep")
+    assert episode["inputs"]["stopping_rule"] == {"min_frontier_m": 0.5, "min_gain_m2": 0.1}
 
 
 def test_a_decision_replays_stage_by_stage_through_the_cli(tmp_path, world, team):
     """decisions/NNNN/ holds the stand-alone commands' files: targets, synth and compose from them give the
-    same results, and every joint file passes the independent verifier."""
+    same results, and every joint file passes the independent verifier. Hand-overs (a robot driving through
+    its target into its next decision) are decisions too: the verifier certifies their controller and plan,
+    and the controller wins from every cell the previous plan could end in (read from the files alone)."""
     starts = {k: np.asarray(v, float) for k, v in STARTS[1].items()}
     episode_dir = tmp_path / "ep"
     run_episode(world, team, get_planner("symbolic"), episode_dir, seed=3, max_time=40, starts=starts)
@@ -76,12 +81,21 @@ def test_a_decision_replays_stage_by_stage_through_the_cli(tmp_path, world, team
 
     folders = sorted((episode_dir / "decisions").iterdir())
     assert folders
+    records = {f: json.loads((f / "decision.json").read_text()) for f in folders}
     for folder in folders:
         cli("verify", folder / "joint.npz", "--map", folder / "map.npz", "--team", PAPER3)
-    record = None
+    handovers = [f for f in folders if records[f]["kind"] == "handover"]
+    assert handovers
+    for folder in handovers:
+        rid = records[folder]["robots"][0]
+        box = ",".join(repr(v) for v in records[folder]["chosen"][rid]["target"])
+        cli("verify", folder / f"{rid}.npz", "--map", folder / "map.npz", "--team", PAPER3, "--id", rid,
+            f"--target={box}")
+        _check_wins_from(folder / f"{rid}.npz", records[folder]["arrival"])
+    record = folder = None
     for folder in folders:  # a decision after the first round, made against driving robots
-        record = json.loads((folder / "decision.json").read_text())
-        if record["step"] > 0 and len(record["robots"]) == 1:
+        record = records[folder]
+        if record["step"] > 0 and len(record["robots"]) == 1 and record["kind"] == "target":
             break
     rid = record["robots"][0]
     absent = [a for rid_ in record["absent"] for a in ("--absent", rid_)]
@@ -104,6 +118,20 @@ def test_a_decision_replays_stage_by_stage_through_the_cli(tmp_path, world, team
         q = [str(i) for i in old["ids"]].index(rid)
         for key in ("k", "cell", "value", "action", "hull"):
             np.testing.assert_array_equal(new[f"r{q}_{key}"], old[f"r{q}_{key}"], err_msg=key)
+
+
+def _check_wins_from(controller_path, boxes):
+    """Every cell of the controller file's grid that meets one of the world ``boxes`` (lo..., hi..., half-open
+    cells) is in its winning domain (value >= 0)."""
+    with np.load(controller_path) as c:
+        lower, eta, shape, value = c["lower"], c["eta"], tuple(c["shape"]), c["value"].reshape(tuple(c["shape"]))
+    for b in np.asarray(boxes, dtype=float):
+        n = len(b) // 2
+        first = np.floor((b[:n] - lower) / eta + 1e-9).astype(int)
+        last = np.ceil((b[n:] - lower) / eta - 1e-9).astype(int) - 1
+        assert (first[:2] >= 0).all() and (last[:2] < np.asarray(shape[:2])).all(), b
+        idx = np.ix_(*[np.arange(f, l + 1) % s for f, l, s in zip(first, last, shape)])  # headings wrap
+        assert (value[idx] >= 0).all(), b
 
 
 def test_the_paper_coordination_is_still_available(tmp_path, world, team):
@@ -226,3 +254,28 @@ def test_a_fine_map_is_planned_coarsened_and_the_plans_hold_on_the_fine_map(tmp_
         with np.load(folder / "joint.npz") as arrays:
             verdict = verify_plans(JointPlans(dict(arrays)), fine, team, check_digest=False)
         assert verdict.ok, f"{folder.name}: {verdict.message}"
+
+
+# ------------------------------------------------------------------------------------- targets for the team
+def test_team_assignment_leaves_a_target_to_the_robot_that_gets_there_sooner():
+    """Two frontier targets in a 6 m corridor: the west one would reveal more. Alone the deciding robot (in
+    the middle) takes it; with a teammate standing next to it, the teammate does, and the deciding robot
+    gets the east one."""
+    from symexp_cli.exploration.candidates import Teammate, assign
+    from symexp_cli.maps.geodesic import geodesic_from
+
+    occ = np.ones((20, 140), np.int8)
+    occ[1:-1, 1:-1] = 0
+    occ[1:-1, 1:6] = -1      # a wide unknown area at the west end
+    occ[1:-1, 134:139] = -1  # a narrower one at the east end
+    occ[1:8, 134:139] = 1
+    known = OccupancyMap(occ, 0.05, (0.0, 0.0))
+    me = geodesic_from(known, 0.1, np.array([[3.5, 0.5]]))
+    items = [{"label": name, "rank": q, "center": (x, 0.5), "rc": (10, int(x / 0.05)),
+              "geodesic_m": float(me[10, int(x / 0.05)])} for q, (name, x) in enumerate((("west", 0.5), ("east", 6.5)))]
+    claimed = np.zeros(occ.shape, bool)
+    alone = assign(known, items, claimed, 3.0, 0.2, [], 8.0)
+    assert alone[0]["label"] == "west" and len(alone) == 2
+    mate = Teammate(start=(0.6, 0.5), delay_s=0.0, speed=0.2, dist=geodesic_from(known, 0.1, np.array([[0.6, 0.5]])))
+    shared = assign(known, items, claimed, 3.0, 0.2, [mate], 8.0)
+    assert [it["label"] for it in shared] == ["east"]

@@ -28,7 +28,7 @@ TINY = REPO / "configs" / "sweeps" / "tiny.yaml"
 ROOMS = REPO / "maps" / "arena_rooms" / "arena_rooms.yaml"
 DUO = REPO / "configs" / "teams" / "duo.yaml"
 PAPER3 = REPO / "configs" / "teams" / "paper3.yaml"
-FIGURES = ("fig2_comparison.png", "coverage.png", "synthesis_per_round.png")
+FIGURES = ("fig2_comparison.png", "coverage.png", "synthesis_per_round.png", "time_breakdown.png")
 
 
 def run(*args):
@@ -66,8 +66,15 @@ def test_report_on_a_sweep_and_an_episode(tmp_path, episodes):
     assert len(rows) == 5
     assert list(rows[0])[:5] == list(IDENTITY_COLUMNS)
     for column in ("exploration_time_s", "explored_fraction", "robot_robot_collisions",
-                   "robot_obstacle_collisions", "min_clearance_m", "rounds", "termination", "wall_s"):
+                   "robot_obstacle_collisions", "min_clearance_m", "rounds", "termination", "wall_s",
+                   "time_driving_s", "time_waiting_s", "time_no_plan_s", "time_decision_s"):
         assert column in rows[0]
+    for r in rows:  # the mean robot's classes add up to the episode's time
+        classes = sum(float(r[f"time_{c}_s"]) for c in ("driving", "turning", "waiting", "no_plan", "decision", "idle"))
+        assert abs(classes - float(r["exploration_time_s"])) < 1e-3
+    rules = {json.loads((f / "episode.json").read_text())["inputs"]["stopping_rule"]["min_frontier_m"]
+             for f in (sweep / "episodes").iterdir()}
+    assert rules == {0.3}  # the sweep spec's, over the team's default
     labels = {(r["map"], r["start_set"], r["planner"], r["seed"]) for r in rows}
     assert labels == {("rooms", "west", "frontier", "0"), ("rooms", "west", "rrt", "0"),
                       ("rooms", "r1", "frontier", "0"), ("rooms", "r1", "rrt", "0"),
@@ -83,7 +90,7 @@ def test_report_on_a_sweep_and_an_episode(tmp_path, episodes):
 
     page = (out / "report.html").read_text()
     sources = re.findall(r"""\b(?:src|href)\s*=\s*["']([^"']*)["']""", page)
-    assert len(sources) == 3 + 5
+    assert len(sources) == len(FIGURES) + 5
     assert all(s.startswith("data:image/png;base64,") for s in sources)
     assert "<link" not in page and "<script" not in page and "url(" not in page
     png = base64.b64decode(sources[0].split(",", 1)[1])

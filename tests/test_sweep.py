@@ -71,6 +71,8 @@ def test_bundled_specs_parse():
                      "rooms__r1__frontier__seed0", "rooms__r1__rrt__seed0"]
     again = load_sweep_spec(TINY)  # the random start set is drawn from its seed: the same every time
     assert again.maps[0].start_sets[1].poses == tiny.maps[0].start_sets[1].poses
+    # the stopping rule: the spec's min_frontier_m over the team's, the team's min_gain_m2
+    assert tiny.episodes()[0].task()["stopping_rule"] == {"min_frontier_m": 0.3, "min_gain_m2": 0.1}
 
     paper = load_sweep_spec(PAPER)
     assert [m.name for m in paper.maps] == ["arena_rooms", "arena_corridor", "arena_blocks"]
@@ -103,6 +105,7 @@ def _unreachable_map(tmp_path: Path) -> Path:
     ("random_without_seed", "maps[0].starts[1].seed", "missing key"),
     ("duplicate_start_sets", "maps[0].starts[1]", "used twice"),
     ("missing_map", "maps[0].path", "not found"),
+    ("bad_rule", "min_gain_m2", ">= 0"),
 ])
 def test_spec_validation_errors_name_file_and_key(tmp_path, case, key, words):
     data = yaml.safe_load(TINY.read_text())
@@ -135,6 +138,8 @@ def test_spec_validation_errors_name_file_and_key(tmp_path, case, key, words):
         m["starts"][1] = dict(west)
     elif case == "missing_map":
         m["path"] = str(tmp_path / "nowhere.yaml")
+    elif case == "bad_rule":
+        data["min_gain_m2"] = -1
     spec = tmp_path / "bad.yaml"
     spec.write_text(yaml.safe_dump(data, sort_keys=False))
     result = run("sweep", spec, "-o", tmp_path / "out")

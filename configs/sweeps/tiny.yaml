@@ -6,6 +6,7 @@ description: tiny sweep (tests)
 team: ../teams/duo.yaml        # R1 differential drive, R2 omnidirectional
 max_time: 40                   # simulated seconds per episode
 stall_limit: 30                # end as 'stalled' after 30 s without motion or map growth
+min_frontier_m: 0.3            # the stopping rule: frontier clusters shorter than this are done (team: 0.5)
 planners: [frontier, rrt]
 seeds: [0]
 maps:

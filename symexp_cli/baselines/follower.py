@@ -155,10 +155,11 @@ class GoalFollower:
         """``"complete"`` when the shared stopping rule says so (``maps.completion``); ``"stuck"`` when the
         planner has given up (``_gave_up``: no goal it would drive to) while open frontiers remain; else None."""
         positions = [p[:2] for p in poses]
-        if self.completion.due(step) and self.completion(merged, positions).complete:
+        given_up = self._blacklisted_cells(merged) if self.blacklist else None
+        if self.completion.due(step) and self.completion(merged, positions, given_up=given_up).complete:
             termination = "complete"
         elif self._gave_up(step):
-            found = self.completion(merged, positions, first_only=False)
+            found = self.completion(merged, positions, first_only=False, given_up=given_up)
             termination = "complete" if found.complete else "stuck"
             if not found.complete:
                 info["termination_detail"] = {"stuck_reason": "no_reachable_goal",
@@ -272,6 +273,22 @@ class GoalFollower:
             v = math.cos(pose[2]) * back[0] + math.sin(pose[2]) * back[1]
             return np.clip(np.array([v, 0.0]), self.lower[i], self.upper[i])
         return np.clip(back, self.lower[i], self.upper[i])
+
+    def _blacklisted_cells(self, merged) -> np.ndarray:
+        """``bool (rows, cols)``: the map cells within ``blacklist_radius_m`` of a blacklisted goal (what the
+        stopping rule counts as given up)."""
+        rows, cols = merged.occ.shape
+        r = int(np.ceil(self.params["blacklist_radius_m"] / merged.resolution)) + 1
+        out = np.zeros((rows, cols), dtype=bool)
+        for g in self.blacklist:
+            gr, gc = merged.cell_of(g[0], g[1])
+            r0, r1, c0, c1 = max(gr - r, 0), min(gr + r + 1, rows), max(gc - r, 0), min(gc + r + 1, cols)
+            if r0 >= r1 or c0 >= c1:
+                continue
+            xs, ys = merged.cell_center(np.arange(r0, r1)[:, None], np.arange(c0, c1)[None, :])
+            out[r0:r1, c0:c1] |= self._blacklisted(np.stack(np.broadcast_arrays(xs, ys), axis=-1).reshape(-1, 2)
+                                                   ).reshape(r1 - r0, c1 - c0)
+        return out
 
     def _blacklisted(self, xy) -> np.ndarray:
         """Which points ``(K, 2)`` lie within ``blacklist_radius_m`` of a goal reached or abandoned before."""

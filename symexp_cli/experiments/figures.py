@@ -1,5 +1,6 @@
 """The report's figures (paper section IV-B): Fig. 2 (exploration time and collisions per arena and planner),
-coverage over time, synthesis time per round, and episode thumbnails; matplotlib with the Agg backend."""
+where the time goes (a stacked bar per arena and planner), coverage over time, synthesis time per round, and
+episode thumbnails; matplotlib with the Agg backend."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
+from ..sim.time_breakdown import CLASSES
 from .results import first_seen, groups, is_finite_number
 
 PLANNER_COLOURS = {"symbolic": "#2ca02c", "frontier": "#1f77b4", "rrt": "#ff7f0e"}
@@ -110,6 +112,53 @@ def figure_comparison(records) -> bytes:
         ax.grid(axis="y", alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle("Comparison of the approaches per arena (bars: mean; lines: min to max)", fontsize=10)
+    return _png(fig)
+
+
+CLASS_COLOURS = {"driving": "#2ca02c", "turning": "#98df8a", "waiting": "#d62728", "no_plan": "#7f7f7f",
+                 "decision": "#ff7f0e", "idle": "#c7c7c7"}
+
+
+def figure_time_breakdown(records) -> bytes | None:
+    """Where the time goes: per arena (groups) and planner (bars) the mean over episodes of the per-robot mean
+    seconds driving, turning in place, waiting on a reservation, parked with no plan, in decision latency and
+    idle (``sim.time_breakdown``), stacked, so a bar is as high as the mean exploration time. PNG bytes, or
+    None when no episode records a breakdown."""
+
+    by = {}
+    for (m, planner), members in groups(records).items():
+        rows = [r.metrics["time_breakdown_mean_s"] for r in members
+                if isinstance(r.metrics.get("time_breakdown_mean_s"), dict)]
+        if rows:
+            by[(m, planner)] = {c: sum(float(row.get(c, 0.0)) for row in rows) / len(rows) for c in CLASSES}
+    if not by:
+        return None
+    Figure = require_matplotlib()
+    maps = [m for m in first_seen(records, "map") if any(k[0] == m for k in by)]
+    planners = [p for p in first_seen(records, "planner") if any(k[1] == p for k in by)]
+    fig = Figure(figsize=(max(5.0, 1.6 * len(maps) * len(planners) / 2 + 2.5), 3.8), layout="constrained")
+    ax = fig.subplots()
+    width = 0.8 / max(1, len(planners))
+    ticks, labels = [], []
+    for i, m in enumerate(maps):
+        for k, planner in enumerate(planners):
+            parts = by.get((m, planner))
+            if parts is None:
+                continue
+            xv = i - 0.4 + width * (k + 0.5)
+            bottom = 0.0
+            for c in CLASSES:
+                ax.bar(xv, parts[c], bottom=bottom, width=width * 0.92, color=CLASS_COLOURS[c],
+                       label=c.replace("_", " ") if (i, k) == (0, 0) else None)
+                bottom += parts[c]
+            ticks.append(xv)
+            labels.append(f"{planner}\n{m}")
+    ax.set_xticks(ticks)
+    ax.set_xticklabels(labels, fontsize=7)
+    ax.set_ylabel("simulated seconds per robot (mean)")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8, ncols=3)
+    ax.set_title("Where the time goes (bar height: mean exploration time)", fontsize=10)
     return _png(fig)
 
 

@@ -12,6 +12,7 @@ Outputs (all written atomically, ``fileio``)::
                                       metric, derived totals and the wall times (WALL_TIME_COLUMNS)
     REPORT/stats.csv                  metric, map, planner, n, mean, min, max
     REPORT/fig2_comparison.png        the three panels of Fig. 2
+    REPORT/time_breakdown.png         where the time goes: a stacked bar per arena and planner
     REPORT/coverage.png               explored fraction over simulated time, mean and min/max band
     REPORT/synthesis_per_round.png    seconds per round, for planners that report rounds
     REPORT/episodes/<name>.png        episode.png thumbnails
@@ -38,7 +39,14 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..fileio import all_or_nothing
-from .figures import figure_comparison, figure_coverage, figure_synthesis, require_matplotlib, thumbnail
+from .figures import (
+    figure_comparison,
+    figure_coverage,
+    figure_synthesis,
+    figure_time_breakdown,
+    require_matplotlib,
+    thumbnail,
+)
 from .results import (
     HEADLINE_METRICS,
     first_seen,
@@ -125,7 +133,8 @@ def _write_report(records, out: Path, missing, sources, outputs) -> dict:
     outputs.write_text(out / "stats.csv", _stats_csv(stats))
     written.append("stats.csv")
     figures = {"fig2_comparison.png": figure_comparison(records), "coverage.png": figure_coverage(records),
-               "synthesis_per_round.png": figure_synthesis(records)}
+               "synthesis_per_round.png": figure_synthesis(records),
+               "time_breakdown.png": figure_time_breakdown(records)}
     for rel, png in figures.items():
         if png is not None:
             save(rel, png)
@@ -187,6 +196,12 @@ def _summary_blocks(records, figures: dict, stats, sources) -> list:
     blocks.append(("h2", "Comparison (the paper's Fig. 2)"))
     blocks.append(("img", "fig2_comparison.png", "Fig. 2 style comparison", figures["fig2_comparison.png"]))
     blocks.append(_headline_table(records))
+    if figures["time_breakdown.png"] is not None:
+        blocks.append(("h2", "Where the time goes"))
+        blocks.append(("p", "Per robot, in simulated seconds: driving, turning in place, waiting on another robot's "
+                            "reservation, parked with no plan, decision latency and idle (summary.csv: "
+                            "time_<class>_s)."))
+        blocks.append(("img", "time_breakdown.png", "time breakdown", figures["time_breakdown.png"]))
     blocks.append(("h2", "Coverage over time"))
     if figures["coverage.png"] is not None:
         blocks.append(("img", "coverage.png", "coverage over time", figures["coverage.png"]))

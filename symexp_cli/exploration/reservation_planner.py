@@ -42,29 +42,22 @@ from scipy import ndimage
 
 from ..errors import SymexpFailure
 from ..fileio import write_json, write_npz
-from ..formats.controller_file import value_at
-from ..maps.footprint import footprint_halfwidth
 from ..maps.completion import CompletionCheck
-from ..maps.frontiers import frontier_cells
-from ..maps.geodesic import geodesic_from, path_to
+from ..maps.geodesic import geodesic_from
 from ..maps.map_files import save_npz
 from ..maps.merge import coarsen
 from ..maps.occupancy import OccupancyMap
-from ..reservations.coordination import cell_box, plan_robot
+from ..reservations.coordination import plan_robot
 from ..reservations.tubes import parked_plan, plans_to_arrays, rebase
 from ..symbolic.controller_files import controller_arrays
-from ..symbolic.domains import DEFAULT_MARGIN_M, domain_for, widen
-from ..symbolic.synthesis import synthesize
-from ..maps.gain import visible_mask, visible_unknown
 from ..targets.sftd import detect_targets
+from .candidates import Teammate, rank_targets, top_speed
+from .handover import arrival_boxes, covers, winning
+from .local_controller import reach_controller
+from .making_way import make_way, plan_with_yield
 
 REASONS = ("no_safe_target", "no_winning_controller", "no_joint_strategy")
-# Largest synthesis grid (cells, headings included) a widened or refined domain may have: with the game on
-# it, about 250 MB, so three robots' decisions stay within the 1 GB an episode may use on a building map.
-MAX_DOMAIN_CELLS = 1_500_000
-# A second halving only from grids up to this size: finer than that a failing candidate costs seconds per
-# attempt (R1 at 0.0125 m with 63 headings) and the robot retries it every few seconds.
-QUARTER_CELLS = 100_000
+_FROM_TARGET = object()  # a hand-over's first-step bound: the one its current target calls for
 
 
 class ReservationPlanner:
@@ -73,18 +66,19 @@ class ReservationPlanner:
     name = "symbolic"
 
     def __init__(self, intersample: bool = True, decision_wall: float = 20.0, max_target_m: float = 5.0,
-                 retry_s: float = 5.0, stuck_s: float = 30.0, candidates: int = 4, refine: bool = True,
+                 retry_s: float = 2.0, stuck_s: float = 30.0, replan_s: float = 2.0, candidates: int = 4, refine: bool = True,
                  targets_per_robot: int = 10, informative: int = 20, gain_range_m: float = 5.0,
-                 decision_cost_s: float = 8.0,
-                 planning_resolution_m: float = 0.05):
+                 decision_cost_s: float = 8.0, planning_resolution_m: float = 0.05, handover: bool = True,
+                 handover_s: float = 5.0):
         self.params = {"coordination": "reservations", "intersample": bool(intersample),
                        "decision_wall_s": float(decision_wall), "max_target_m": float(max_target_m),
-                       "retry_s": float(retry_s), "stuck_s": float(stuck_s),
+                       "retry_s": float(retry_s), "stuck_s": float(stuck_s), "replan_s": float(replan_s),
                        "candidates": int(candidates), "refine": bool(refine),
                        "targets_per_robot": int(targets_per_robot), "informative": int(informative),
                        "gain_range_m": float(gain_range_m),
                        "decision_cost_s": float(decision_cost_s),
-                       "planning_resolution_m": float(planning_resolution_m)}
+                       "planning_resolution_m": float(planning_resolution_m), "handover": bool(handover),
+                       "handover_s": float(handover_s)}
         self.deadline = None  # an episode's wall budget (time.monotonic()), set by the simulator
         self.trace = None     # a callable for debugging messages
 
@@ -94,6 +88,9 @@ class ReservationPlanner:
         self.tau = world.sampling_time
         self.episode_dir = Path(episode_dir)
         self.plans, self.t0, self.bases, self.chosen, self.goals = {}, {}, {}, {}, {}
+        self.maps, self.planned_at, self.document = {}, {}, None  # per robot: its plan's map, when last (re)planned
+        self.prepared: dict = {}  # per robot: its next decision, prepared while it drives (hand-over)
+        self.plan_no: dict = {}   # per robot: the decision that made its current plan
         self.last_try: dict = {}
         self.failure: dict = {}
         self.failures: dict = {}  # consecutive decisions without a plan, per robot
@@ -114,10 +111,17 @@ class ReservationPlanner:
             for e in team.robots:
                 self.plans[e.id] = parked_plan(e.id, e.robot, states[e.id], merged_map.digest)
                 self.t0[e.id] = step
+        positions = [s[:2] for s in states.values()]
+        if self.completion.due(step) and self.completion(merged_map, positions, given_up=self.exhausted).complete:
+            info["events"].append({"type": "exploration_complete"})
+            return self._done(info, "complete")
         known = int(np.count_nonzero(np.asarray(merged_map.occ) != -1))
         for e in team.robots:
             rid = e.id
-            if not self._finished(rid, step):
+            if not self._idle(rid, step, states[rid]):
+                if self.params["handover"]:
+                    self._prepare(rid, step, merged_map, states, info)
+                    self._drive_through(rid, step, merged_map, states, info)
                 continue
             key = (known, self.version, int(self.exhausted.sum()))
             last = self.last_try.get(rid)
@@ -130,15 +134,16 @@ class ReservationPlanner:
                 break
             self._arrived(rid, merged_map)
             self.last_try[rid] = (step, key)
-            self._decide(rid, step, merged_map, states, info)
+            if not self._hand_over(rid, step, states, info):
+                self._decide(rid, step, merged_map, states, info)
             known = int(np.count_nonzero(np.asarray(merged_map.occ) != -1))
-        done, termination = self._termination(step, merged_map, states, info)
+        self._replan_waiting(step, states, info)
         info["round"] = self.decisions
         info["planning_s"] = time.perf_counter() - t_act
         info["targets"] = {rid: list(c["target"]) for rid, c in self.chosen.items() if c}
-        if done:
-            info["termination"] = termination
-            return [np.zeros(e.robot.model.m) for e in team.robots], True, info
+        termination = self._stuck(step, merged_map, states, info)
+        if termination:
+            return self._done(info, termination)
         out, info["activity"] = [], {}
         for e in team.robots:
             u, v = self.plans[e.id].input_at(step - self.t0[e.id], states[e.id])
@@ -146,16 +151,141 @@ class ReservationPlanner:
                 raise SymexpFailure(f"robot {e.id} left its plan's tube at step {step}: a guarantee was violated "
                                     "(please report this)")
             out.append(u)
-            if self._finished(e.id, step):
-                info["activity"][e.id] = "no_plan"
-            elif v == 0:
-                info["activity"][e.id] = "decision"  # in its target before its plan's worst-case horizon
+            if v == 0:
+                info["activity"][e.id] = "no_plan"  # parked in its target or where it stands: nothing to do
             elif not np.any(u):
                 info["activity"][e.id] = "waiting"
         return out, False, info
 
-    def _finished(self, rid, step) -> bool:
-        return step - self.t0[rid] >= self.plans[rid].horizon
+    def _done(self, info, termination):
+        info["termination"] = termination
+        info.setdefault("round", self.decisions)
+        return [np.zeros(e.robot.model.m) for e in self.team.robots], True, info
+
+    # ------------------------------------------------------------------------------------------ hand-over
+    def _prepare(self, rid, step, merged_map, states, info) -> None:
+        """While ``rid`` drives and its plan has at most ``handover_s`` left in the worst case, prepare its next
+        decision from the set it will arrive in (``handover``): targets from its target's centre, and the
+        first reach controller whose winning domain covers every arrival cell under the first-step bound."""
+        decision = self.plan_no.get(rid)
+        k = step - self.t0[rid]
+        if rid not in self.bases or self.prepared.get(rid, {}).get("for") == decision:
+            return
+        value = self.plans[rid].input_at(k, states[rid])[1]
+        if value * self.tau > self.params["handover_s"] or (self.deadline and time.monotonic() > self.deadline):
+            return
+        self.prepared[rid] = {"for": decision}
+        t0 = time.perf_counter()
+        chosen = self.chosen[rid]
+        x0, x1, y0, y1 = chosen["target"]
+        at = np.asarray(states[rid], dtype=float).copy()
+        at[:2] = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+        boxes = arrival_boxes(rebase(self.plans[rid], k, states[rid]))
+        first_speed = self.team.first_step_speed if chosen.get("S") is not None else None
+        known = self._known_map(merged_map)
+        at_states = {**states, rid: at}
+        absent = self._absent(rid, step, states)
+        poses = {q: np.r_[v, [0.0] * (3 - len(v))] for q, v in at_states.items()}
+        document = detect_targets(known, self.team, poses, targets_per_robot=self.params["targets_per_robot"],
+                                  absent=absent, informative=self.params["informative"]).to_json()
+        candidates, _ = self._candidates(rid, step, known, at_states, document, absent)
+        robot = self.team.entry(rid).robot
+        for cand in candidates[:2]:
+            ctrl, eta = self._controller(robot, known, at, cand["box"], cand.get("refine", True),
+                                         wins=lambda c: covers(c, known, boxes, first_speed))
+            if ctrl is not None:
+                record = {"handover_from": decision, "arrival": np.round(boxes, 9).tolist()}
+                self.prepared[rid].update(ctrl=ctrl, cand={**cand, "kind": "handover", "record": record}, known=known,
+                                          document=document, eta=eta, first_speed=first_speed, absent=absent)
+                break
+        info["synthesis_s"] += time.perf_counter() - t0
+
+    def _hand_over(self, rid, step, states, info, first_speed=_FROM_TARGET) -> bool:
+        """Plan ``rid`` with its prepared next controller against the others' plans re-based to now (on
+        arrival: under the first-step bound); commit it as a ``handover`` decision. False when nothing was
+        prepared for its current plan or no plan exists (then it decides as usual)."""
+        prep = self.prepared.get(rid, {})
+        if "ctrl" not in prep or prep["for"] != self.plan_no.get(rid):
+            return False
+        t0 = time.perf_counter()
+        speed = prep["first_speed"] if first_speed is _FROM_TARGET else first_speed
+        others = self._others(rid, step, states)
+        plan, _ = plan_robot(rid, prep["ctrl"], states[rid], prep["known"],
+                             [(p, self.team.d_ij(rid, o)) for o, p in others.items()], speed,
+                             deadline=time.monotonic() + self.params["decision_wall_s"])
+        if plan is None or plan.horizon == 0:
+            return False
+        cand = prep["cand"]
+        cand = {**cand, "record": {**cand["record"], "on_arrival": first_speed is _FROM_TARGET}}
+        self._commit(rid, plan, prep["ctrl"], cand, step, prep["known"], states, prep["document"], others, {}, info,
+                     time.perf_counter() - t0, prep["eta"], prep["absent"])
+        return True
+
+    def _drive_through(self, rid, step, merged_map, states, info) -> None:
+        """Hand over before the target when it has lost its purpose (a transit waypoint, or a target whose
+        frontier window a scan has already cleared of unknown cells) and the robot's state is already winning
+        for the prepared controller: from its cell, without the first-step bound."""
+        prep = self.prepared.get(rid, {})
+        chosen = self.chosen.get(rid)
+        if "ctrl" not in prep or not chosen or not winning(prep["ctrl"], states[rid]):
+            return
+        if chosen.get("F") is not None and self._unknown_in(chosen["F"], merged_map):
+            return
+        self._hand_over(rid, step, states, info, first_speed=None)
+
+    @staticmethod
+    def _unknown_in(box, merged_map) -> bool:
+        """Whether the world box ``[[x0, y0], [x1, y1]]`` holds an unknown cell of the merged map."""
+        (x0, y0), (x1, y1) = box
+        r0, c0 = merged_map.cell_of(x0, y0)
+        r1, c1 = merged_map.cell_of(x1, y1)
+        occ = np.asarray(merged_map.occ)
+        return bool((occ[max(int(r0), 0):max(int(r1) + 1, 0), max(int(c0), 0):max(int(c1) + 1, 0)] == -1).any())
+
+    # ------------------------------------------------------------------------------------------ re-plans
+    def _replan_waiting(self, step, states, info) -> None:
+        """Re-plan each robot that stands waiting for another robot's reservation, to its same target against
+        the others' plans re-based to now, at most every ``replan_s``; the new plan is taken when it reaches
+        the target sooner in the worst case. The others' tubes shrink as they drive (a re-based tube starts
+        from the one cell the robot is in), so a wait that was needed against their worst case often no
+        longer is. A new plan keeps ``d_ij`` from every other
+        plan by construction, so the team stays separated; it is recorded and verified like any decision."""
+        for e in self.team.robots:
+            rid = e.id
+            k = step - self.t0[rid]
+            if rid not in self.bases or k < 1:
+                continue
+            u, value = self.plans[rid].input_at(k, states[rid])
+            if value <= 0 or np.any(u) or (step - self.planned_at[rid]) * self.tau < self.params["replan_s"]:
+                continue
+            if self.deadline is not None and time.monotonic() > self.deadline:
+                return
+            t0 = time.perf_counter()
+            others = self._others(rid, step, states)
+            known = self.maps[rid]
+            plan, _ = plan_robot(rid, self.bases[rid], states[rid], known,
+                                 [(p, self.team.d_ij(rid, o)) for o, p in others.items()], None,
+                                 deadline=time.monotonic() + self.params["decision_wall_s"])
+            self.planned_at[rid] = step
+            if plan is None or plan.value[0] >= value:
+                continue
+            c = self.chosen[rid]
+            cand = {"rank": c["rank"], "box": tuple(c["target"]), "T": c["T"], "S": c["S"], "F": c["F"],
+                    "towards": self.goals.get(rid), "label": "re-plan", "kind": "replan"}
+            self._commit(rid, plan, self.bases[rid], cand, step, known, states, self.document, others, {}, info,
+                         time.perf_counter() - t0, [float(x) for x in self.bases[rid].grid.eta[:2]], ())
+
+    def _absent(self, rid, step, states) -> tuple:
+        """Robots that failed their last decisions and stand still: they own no submap, the others explore
+        for them."""
+        return tuple(o for o in self.team.ids if o != rid and self.failures.get(o, 0) >= 2
+                     and self._idle(o, step, states[o]))
+
+    def _idle(self, rid, step, state) -> bool:
+        """True when the robot's plan is over or has brought it into its target (value 0): it is free for its
+        next decision at once, not only when its plan's worst-case horizon has passed."""
+        k = step - self.t0[rid]
+        return k >= self.plans[rid].horizon or self.plans[rid].input_at(k, state)[1] == 0
 
     def _arrived(self, rid, merged_map) -> None:
         """Unknown cells of the frontier window of the target a robot just reached are exhausted."""
@@ -206,15 +336,13 @@ class ReservationPlanner:
             deadline = min(deadline, self.deadline)
         entry = self.team.entry(rid)
         poses = {k: np.r_[v, [0.0] * (3 - len(v))] for k, v in states.items()}
-        # robots that failed their last decisions and stand still own no submap: the others explore for them
-        absent = tuple(o for o in self.team.ids if o != rid and self.failures.get(o, 0) >= 2
-                       and self._finished(o, step))
+        absent = self._absent(rid, step, states)
         for _ in range(3):  # targets from which nothing could be seen are exhausted: look again without them
             known = self._known_map(merged_map)
             found = detect_targets(known, self.team, poses, targets_per_robot=self.params["targets_per_robot"],
                                    absent=absent, informative=self.params["informative"])
             document = found.to_json()
-            candidates, blind = self._candidates(rid, known, states[rid], document)
+            candidates, blind = self._candidates(rid, step, known, states, document, absent)
             for box in blind:
                 self._exhaust(box, merged_map)
             if candidates or not blind:
@@ -230,7 +358,7 @@ class ReservationPlanner:
                 info["events"].append({"type": "decision_budget", "robot": rid, "reason": "wall budget spent"})
                 break
             info["status"] = f"{rid}: synthesizing target {cand['label']}"
-            base, eta_note = self._base(entry.robot, known, states[rid], cand["box"], cand.get("refine", True))
+            base, eta_note = self._controller(entry.robot, known, states[rid], cand["box"], cand.get("refine", True))
             attempts.append({"target": cand["label"], "eta": eta_note})
             if base is None:
                 continue
@@ -239,10 +367,16 @@ class ReservationPlanner:
                                      first_speed, deadline=deadline)
             replanned = {}
             if plan is None:
-                plan, replanned = self._with_yield(rid, base, step, known, states, others, first_speed, deadline)
+                plan, replanned = plan_with_yield(self.team, rid, base, states, known, others, self.bases, first_speed,
+                                                  deadline)
             if plan is None:
-                plan, replanned = self._make_way(rid, base, cand["box"], step, known, states, others, first_speed,
-                                                 deadline, info)
+                plan, replanned, moved = make_way(self.team, rid, base, cand["box"], states, known, others,
+                                                  {o for o, c in self.chosen.items() if c}, first_speed, deadline,
+                                                  self._controller, self._trace)
+                for other, (spot_base, spot) in moved.items():
+                    self.bases[other] = spot_base
+                    self.chosen[other] = {"rank": None, "target": list(spot), "T": None, "S": None, "F": None}
+                    info["events"].append({"type": "make_way", "robot": other, "for": rid, "target": list(spot)})
             if plan is None:
                 attempts[-1]["result"] = pinfo.get("result")
                 continue
@@ -254,258 +388,43 @@ class ReservationPlanner:
         self.chosen[rid] = None
         info["events"].append({"type": "no_plan", "robot": rid, "reason": reason, "attempts": attempts[:6]})
 
-    def _with_yield(self, rid, base, step, known, states, others, first_speed, deadline):
-        """Plan ``rid`` first and re-plan one robot that is still driving after it (same target)."""
-
-        for other in sorted(others, key=lambda o: -others[o].horizon):
-            if others[other].horizon == 0 or other not in self.bases:
-                continue
-            rest = {o: p for o, p in others.items() if o != other}
-            mine, _ = plan_robot(rid, base, states[rid], known,
-                                 [(p, self.team.d_ij(rid, o)) for o, p in rest.items()], first_speed, deadline=deadline,
-                                 step0=[(cell_box(self.bases[other].grid, states[other]), self.team.d_ij(rid, other))])
-            if mine is None:
-                continue
-            against = [(p, self.team.d_ij(other, o)) for o, p in rest.items()] + [(mine, self.team.d_ij(other, rid))]
-            theirs, _ = plan_robot(other, self.bases[other], states[other], known, against, None, deadline=deadline)
-            if theirs is not None:
-                return mine, {other: theirs}
-        return None, {}
-
-    def _make_way(self, rid, base, box, step, known, states, others, first_speed, deadline, info):
-        """When robots that stand idle block the way, send each in turn to a free spot off the robot's footprint
-        path (1 to 2.5 m away along its own geodesic), then plan the robot against that."""
-
-        me = self.team.entry(rid)
-        dist = geodesic_from(known, me.radius, np.asarray(states[rid])[None, :2])
-        goal = known.cell_of(0.5 * (box[0] + box[1]), 0.5 * (box[2] + box[3]))
-        path = path_to(dist, (int(goal[0]), int(goal[1])))
-        if not len(path):
-            return None, {}
-        px, py = known.cell_center(path[:, 0], path[:, 1])
-        path_xy = np.stack([px, py], axis=1)
-        for other in sorted(others, key=lambda o: np.abs(path_xy - states[o][:2]).max(axis=1).min()):
-            if others[other].horizon != 0 or self.chosen.get(other):
-                self._trace(f"make_way: {other} is busy (horizon {others[other].horizon})")
-                continue
-            entry = self.team.entry(other)
-            gap = self.team.d_ij(rid, other) + 2 * float(np.max(entry.robot.eta[:2])) + 0.1
-            if np.abs(path_xy - states[other][:2]).max(axis=1).min() > gap + 1.0:
-                self._trace(f"make_way: {other} is not near the path")
-                continue
-            slack = float(np.max(entry.robot.eta[:2]))
-            dj = geodesic_from(known, entry.radius + slack, np.asarray(states[other])[None, :2])
-            X, Y = known.cell_centers()
-            ok = np.isfinite(dj) & (dj >= 0.8) & (dj <= 2.5)
-            if not ok.any():
-                self._trace(f"make_way: {other} cannot move 0.8 m")
-                continue
-            rr, cc = np.nonzero(ok)
-            pts = np.stack([X[rr, cc], Y[rr, cc]], axis=1)
-            far = np.array([np.abs(path_xy - p).max(axis=1).min() > gap for p in pts])
-            if not far.any():
-                self._trace(f"make_way: no spot for {other} off the path ({len(pts)} spots)")
-                continue
-            order = np.argsort(dj[rr, cc][far])[:3]
-            for q in order:
-                x, y = pts[far][q]
-                w = 1.5 * slack
-                spot = (float(x) - w, float(x) + w, float(y) - w, float(y) + w)
-                spot_base, _ = self._base(entry.robot, known, states[other], spot)
-                if spot_base is None:
-                    self._trace(f"make_way: {other} cannot reach {spot}")
-                    continue
-                rest = {o: p for o, p in others.items() if o != other}
-                moved, _ = plan_robot(other, spot_base, states[other], known,
-                                      [(p, self.team.d_ij(other, o)) for o, p in rest.items()], None,
-                                      deadline=deadline)
-                if moved is None:
-                    self._trace(f"make_way: no plan for {other} to {spot}")
-                    continue
-                against = [(p, self.team.d_ij(rid, o)) for o, p in rest.items()] + [(moved, self.team.d_ij(rid, other))]
-                mine, _ = plan_robot(rid, base, states[rid], known, against, first_speed, deadline=deadline)
-                self._trace(f"make_way: {rid} after {other} moved to {spot}: {mine is not None}")
-                if mine is not None:
-                    self.bases[other] = spot_base
-                    self.chosen[other] = {"rank": None, "target": list(spot), "T": None, "S": None, "F": None}
-                    info["events"].append({"type": "make_way", "robot": other, "for": rid, "target": list(spot)})
-                    return mine, {other: moved}
-        return None, {}
-
     def _trace(self, message: str) -> None:
         if self.trace is not None:
             self.trace(message)
 
-    def _base(self, robot, known, state, box, refine: bool = True):
-        """A reach controller for ``box`` on a local domain holding ``state``: the domain, once widened, then
-        (``refine``) at half and a quarter of the position quantization on a tighter domain. Returns
-        ``(controller or None, eta used)``."""
+    def _controller(self, robot, known, state, box, refine: bool = True, wins=None):
+        """``local_controller.reach_controller`` with this planner's settings."""
+        return reach_controller(robot, known, state, box, intersample=self.params["intersample"],
+                                refine=refine and self.params["refine"], wins=wins)
 
-        domain = domain_for(known, robot, state, box)
-        tried, widened, halvings = [], False, 0
-        while True:
-            ctrl = synthesize(known, robot, box, grid=domain.grid, intersample=self.params["intersample"])
-            tried.append([float(e) for e in robot.eta[:2]])
-            if value_at(ctrl.grid, ctrl.value, state) >= 0:
-                ctrl.stats["window_margin"] = domain.margin
-                return ctrl, tried[-1]
-            if not widened:
-                widened = True
-                wider = widen(domain, known, robot, state, box)
-                if wider is not None and wider.grid.size <= MAX_DOMAIN_CELLS:
-                    domain = wider
-                    continue
-            if refine and self.params["refine"] and halvings < (2 if domain.grid.size <= QUARTER_CELLS else 1):
-                # between point obstacles (chair legs) only finer cells fit the inter-sample hulls
-                halvings += 1
-                eta = np.asarray(robot.eta, dtype=float).copy()
-                eta[:2] = eta[:2] / 2.0
-                finer = robot.with_overrides(eta=eta)
-                for margin in sorted({domain.margin, DEFAULT_MARGIN_M, 0.4}, reverse=True):
-                    w2 = domain_for(known, finer, state, box, margin=margin)  # the widest domain that fits
-                    if w2.grid.size <= MAX_DOMAIN_CELLS:
-                        robot, domain = finer, w2
-                        break
-                else:
-                    return None, tried[-1]
+    def _candidates(self, rid, step, known, states, document, absent) -> tuple[list, list]:
+        """``candidates.rank_targets`` for ``rid``, with the team: the other robots' targets claim what a
+        scan from there will see, and the robots still driving (or idle, if their last decision did not fail)
+        take part in the assignment from their current target, after the time their plan still needs."""
+        others = {o: c for o, c in self.chosen.items() if o != rid and c}
+        centres = [(0.5 * (c["target"][0] + c["target"][1]), 0.5 * (c["target"][2] + c["target"][3]))
+                   for c in others.values()]
+        windows = [c["F"] for c in others.values() if c.get("F") is not None]
+        mates = []
+        for e in self.team.robots:
+            o = e.id
+            if o == rid or o in absent or self.failures.get(o, 0) >= 1:
                 continue
-            return None, tried[-1]
-
-    def _candidates(self, rid, known, state, document) -> tuple[list, list]:
-        """``(targets to try, blind)``: targets best first, by information gain per time: the unknown cells a
-        scan from the target could reveal (``maps.gain``; cells other robots' targets will reveal do not count, so
-        robots spread out),
-        over the time to drive there along the footprint geodesic plus a fixed cost per decision. A target
-        farther than ``max_target_m`` is reached through a transit target on its path, so every synthesis
-        stays local; the robot keeps heading for it while it stays nearly the best (no dithering). ``blind``:
-        the frontier windows of targets from which no ray reaches any unknown cell (every line of sight is
-        blocked by known obstacles: grazing corners, the inside of walls); driving there would reveal
-        nothing, so their unknown cells are exhausted, as if a robot had stood there."""
-
-        entry = self.team.entry(rid)
-        targets = document["robots"].get(rid, [])
-        dist = geodesic_from(known, entry.radius, np.asarray(state)[None, :2])
-        res, (ox, oy) = known.resolution, known.origin
-        items, blind = [], []
-        for t in targets:
-            cx, cy = t["center"]
-            r, c = int(np.floor((cy - oy) / res)), int(np.floor((cx - ox) / res))
-            if not (0 <= r < dist.shape[0] and 0 <= c < dist.shape[1]) or not np.isfinite(dist[r, c]):
-                continue
-            (x0, y0), (x1, y1) = t["T"]
-            if x0 <= state[0] <= x1 and y0 <= state[1] <= y1:
-                continue  # standing in it already: nothing to drive to
-            items.append({"label": f"rank {t['rank']}", "rank": int(t["rank"]), "box": (x0, x1, y0, y1),
-                          "T": t["T"], "S": t["S"], "F": t["F"], "geodesic_m": float(dist[r, c]), "rc": (r, c),
-                          "center": (float(cx), float(cy))})
-        if items:
-            occ = np.asarray(known.occ)
-            reach = min(float(entry.robot.sensor.range), self.params["gain_range_m"])
-            others = [0.5 * np.array([c["target"][0] + c["target"][1], c["target"][2] + c["target"][3]])
-                      for o, c in self.chosen.items() if o != rid and c]
-            centers = np.array([it["center"] for it in items])
-            seen = visible_unknown(occ, res, known.origin, centers, reach)
-            blind = [it["F"] for it, g in zip(items, seen) if g == 0]
-            items = [it for it, g in zip(items, seen) if g > 0]
-            centers = centers[seen > 0]
-            claimed = visible_mask(occ, res, known.origin, np.array(others).reshape(-1, 2), reach)
-            gains = visible_unknown(occ, res, known.origin, centers.reshape(-1, 2), reach, claimed=claimed)
-            speed = self._speed(entry.robot)
-            goal = self.goals.get(rid)
-            for it, g in zip(items, gains):
-                it["gain"] = int(g)
-                it["score"] = g / (it["geodesic_m"] / speed + self.params["decision_cost_s"])
-                if goal is not None and max(abs(it["center"][0] - goal[0]), abs(it["center"][1] - goal[1])) < 1.0:
-                    it["score"] *= 1.5  # the target the robot is already heading for
-            items.sort(key=lambda it: (-it["score"], it["geodesic_m"], it["rank"]))
-        out = []
-        for it in items[: self.params["candidates"]]:
-            if it["geodesic_m"] <= self.params["max_target_m"]:
-                out.append(it)
-            elif not any(o.get("towards") is not None for o in out):
-                # a long hop at the coarse quantization, else a short one that may refine (narrow passages)
-                out.append({**self._transit(entry, known, dist, it, 0.8), "refine": False})
-                out.append(self._transit(entry, known, dist, it, 0.4))
-        if not out:
-            # stand where the robot's whole cell is clear, not just its centre: a controller can hold there
-            slack = min(float(np.max(entry.robot.eta[:2])), 0.05)  # half a coarse cell: refinement does the rest
-            visit = self._visit(entry, known, geodesic_from(known, entry.radius + slack, np.asarray(state)[None, :2]),
-                                slack)
-            if visit is not None:
-                reach = min(float(entry.robot.sensor.range), self.params["gain_range_m"])
-                x0, x1, y0, y1 = visit["box"]
-                centre = np.array([[0.5 * (x0 + x1), 0.5 * (y0 + y1)]])
-                if visible_unknown(np.asarray(known.occ), res, known.origin, centre, reach)[0] > 0:
-                    out.append(visit)
-                else:
-                    blind.append(visit["F"])
-        return out, blind
-
-    @staticmethod
-    def _speed(robot) -> float:
-        """The robot's top speed (m/s) from its input grid: the largest speed component."""
-        inputs = np.asarray(robot.inputs, dtype=float)
-        cols = [q for q, name in enumerate(robot.model.input_names) if name.startswith("v")]
-        return max(float(np.abs(inputs[:, cols]).max()) if cols else 0.0, 0.05)
-
-    def _transit(self, entry, known, dist, far, fraction: float) -> dict:
-        """A transit target on the footprint geodesic towards ``far``, ``fraction * max_target_m`` along: a box
-        two position cells wide each side of the path point (a waypoint needs no more precision)."""
-
-        cells = path_to(dist, far["rc"])
-        along = dist[cells[:, 0], cells[:, 1]]
-        q = int(np.searchsorted(along, fraction * self.params["max_target_m"]))
-        q = min(max(q, 1), len(cells) - 1)
-        px, py = known.cell_center(cells[q, 0], cells[q, 1])
-        w = max(2.0 * float(np.max(entry.robot.eta[:2])), 0.1)
-        return {"label": f"transit towards {far['label']}", "rank": None,
-                "box": (float(px) - w, float(px) + w, float(py) - w, float(py) + w),
-                "T": [[float(px) - w, float(py) - w], [float(px) + w, float(py) + w]], "S": None, "F": None,
-                "geodesic_m": float(along[q]), "towards": far["center"]}
-
-    def _visit(self, entry, known, dist, slack):
-        """Where no safe frontier target fits (the paper's target structure needs more room than there is), a
-        *visit*: the footprint cell nearest (by footprint geodesic) to a reachable frontier cell, to stand in
-        and scan. Its unknown cells left unseen afterwards are exhausted, like a target's frontier window."""
-
-
-        occ = np.asarray(known.occ)
-        front = frontier_cells(occ)
-        for other in self.chosen.values():  # not where another robot is going
-            if other and other.get("F") is not None:
-                (x0, y0), (x1, y1) = other["F"]
-                r0, c0 = known.cell_of(x0, y0)
-                r1, c1 = known.cell_of(x1, y1)
-                front[max(int(r0), 0):max(int(r1) + 1, 0), max(int(c0), 0):max(int(c1) + 1, 0)] = False
-        if not front.any():
-            return None
-        w = slack
-        h = footprint_halfwidth(entry.radius + w, known.resolution) + 1
-        near = ndimage.minimum_filter(np.where(np.isfinite(dist), dist, np.inf), size=2 * h + 1, mode="constant",
-                                      cval=np.inf)
-        score = np.where(front, near, np.inf)
-        if not np.isfinite(score).any():
-            return None
-        fr, fc = np.unravel_index(int(np.argmin(score)), score.shape)
-        r0, r1 = max(fr - h, 0), min(fr + h + 1, occ.shape[0])
-        c0, c1 = max(fc - h, 0), min(fc + h + 1, occ.shape[1])
-        win = dist[r0:r1, c0:c1]
-        wr, wc = np.unravel_index(int(np.argmin(np.where(np.isfinite(win), win, np.inf))), win.shape)
-        px, py = known.cell_center(r0 + wr, c0 + wc)
-        fx, fy = known.cell_center(fr, fc)
-        w *= 1.5
-        reach = entry.radius + w + 2 * known.resolution
-        return {"label": "visit a frontier", "rank": None,
-                "box": (float(px) - w, float(px) + w, float(py) - w, float(py) + w),
-                "T": [[float(px) - w, float(py) - w], [float(px) + w, float(py) + w]], "S": None,
-                "F": [[float(fx) - reach, float(fy) - reach], [float(fx) + reach, float(fy) + reach]],
-                "geodesic_m": float(score[fr, fc])}
+            start = centres[list(others).index(o)] if o in others else tuple(states[o][:2])
+            value = self.plans[o].input_at(step - self.t0[o], states[o])[1]
+            mates.append(Teammate(start=start, delay_s=max(value, 0) * self.tau, speed=top_speed(e.robot),
+                                  dist=geodesic_from(known, e.radius, np.asarray(start, float)[None, :])))
+        return rank_targets(self.team.entry(rid), known, states[rid], document["robots"].get(rid, []), self.params,
+                            self.team.stopping_rule, centres, windows, mates, self.goals.get(rid))
 
     def _commit(self, rid, plan, base, cand, step, known, states, document, others, replanned, info, planning_s,
                 eta_note, absent) -> None:
         self.plans[rid], self.t0[rid], self.bases[rid] = plan, step, base
+        self.maps[rid], self.planned_at[rid], self.document = known, step, document
+        self.plan_no[rid] = self.decisions + 1
         for other, p in replanned.items():
             self.plans[other], self.t0[other] = p, step
+            self.maps[other], self.planned_at[other], self.plan_no[other] = known, step, self.decisions + 1
         self.chosen[rid] = {"rank": cand["rank"], "target": list(cand["box"]), "T": cand["T"], "S": cand["S"],
                             "F": cand["F"]}
         self.goals[rid] = cand.get("towards")
@@ -528,42 +447,41 @@ class ReservationPlanner:
         write_npz(folder / "reserved.npz", **plans_to_arrays({o: self.plans[o] for o in rest}, d[np.ix_(sub, sub)],
                                                              rest, rest, known.digest))
         write_npz(folder / "joint.npz", **plans_to_arrays(self.plans, d, ids, rest + order, known.digest))
-        record = {"decision": self.decisions, "step": int(step), "t": round(step * self.tau, 9), "robots": order,
+        record = {"decision": self.decisions, "kind": cand.get("kind", "target"), "step": int(step),
+                  "t": round(step * self.tau, 9), "robots": order,
                   "order": order, "chosen": {rid: self.chosen[rid]}, "eta": eta_note,
                   "modes": {r: self.plans[r].mode for r in order},
                   "horizons": {r: self.plans[r].horizon for r in order}, "planning_s": round(planning_s, 4),
                   "first_speed": plan.first_speed, "geodesic_m": cand.get("geodesic_m"), "gain": cand.get("gain"),
                   "targets_per_robot": self.params["targets_per_robot"], "informative": self.params["informative"],
-                  "window_margin": base.stats.get("window_margin"), "absent": list(absent)}
+                  "window_margin": base.stats.get("window_margin"), "absent": list(absent), **cand.get("record", {})}
         write_json(folder / "decision.json", record)
         info["synthesis_s"] += planning_s
-        info["events"].append({"type": "decision", "decision": self.decisions, "robot": rid, "target": cand["label"],
+        info["events"].append({"type": "decision", "decision": self.decisions, "kind": record["kind"], "robot": rid,
+                               "target": cand["label"],
                                "mode": plan.mode, "horizon": plan.horizon, "eta": eta_note,
                                "replanned": list(replanned), "planning_s": round(planning_s, 4)})
 
     # ---------------------------------------------------------------------------------------- termination
-    def _termination(self, step, merged_map, states, info):
-        """``(done, termination)``: complete when the shared stopping rule says so (``maps.completion``, on the
-        merged map); stuck when every robot is idle with open frontiers left and nothing changed for
-        ``stuck_s``."""
+    def _stuck(self, step, merged_map, states, info):
+        """``"stuck"`` when every robot is idle with open frontiers left (the shared stopping rule,
+        ``maps.completion``) and nothing changed for ``stuck_s``, the reason and the open frontier area in
+        ``termination_detail``; ``"complete"`` if by then no frontier is open; else None."""
 
-        positions = [s[:2] for s in states.values()]
-        if self.completion.due(step) and self.completion(merged_map, positions).complete:
-            info["events"].append({"type": "exploration_complete"})
-            return True, "complete"
-        idle = all(self._finished(r, step) and not self.chosen.get(r) for r in self.plans)
+        idle = all(self._idle(r, step, states[r]) and not self.chosen.get(r) for r in self.plans)
         key = (self.version, int(np.count_nonzero(np.asarray(merged_map.occ) != -1)))
         if not idle or self.idle_since is None or self.idle_since[1] != key:
             self.idle_since = (step, key) if idle else None
-            return False, None
+            return None
         if (step - self.idle_since[0]) * self.tau < self.params["stuck_s"]:
-            return False, None
-        found = self.completion(merged_map, positions, first_only=False)
+            return None
+        found = self.completion(merged_map, [s[:2] for s in states.values()], first_only=False,
+                                given_up=self.exhausted)
         if found.complete:
             info["events"].append({"type": "exploration_complete"})
-            return True, "complete"
+            return "complete"
         reasons = [self.failure.get(r, "no_safe_target") for r in self.plans]
         reason = max(REASONS, key=lambda x: (reasons.count(x), REASONS.index(x)))
         info["events"].append({"type": "stuck", "reason": reason, "reachable_frontier_m2": found.area_m2})
         info["termination_detail"] = {"stuck_reason": reason, "reachable_frontier_m2": found.area_m2}
-        return True, "stuck"
+        return "stuck"

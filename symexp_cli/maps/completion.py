@@ -13,9 +13,10 @@ Exploration is **complete** when no *open* frontier cluster is left on the merge
   counts): frontier along the inside of a wall or a grazed corner that no line of sight reaches is done.
 
 ``min_frontier_m: 0`` with ``min_gain_m2: 0`` is the strict rule: every reachable frontier cell from which a
-scan could see an unknown cell must be explored. The rule reads the merged map alone, never a planner's own
-memory (the symbolic planner's exhausted cells, the baselines' blacklists), so ``complete`` means the same
-for every planner; a planner left with nothing to try while open clusters remain ends ``stuck``.
+scan could see an unknown cell must be explored. The rule reads the merged map and the unknown cells the
+planner has *given up* on after a robot stood next to them and they stayed unknown (the symbolic planner's
+exhausted cells, the baselines' blacklisted goals: what no scan from there reaches, such as the inside of a
+wall), which count as known; a planner left with nothing to try while open clusters remain ends ``stuck``.
 
 >>> occ = np.zeros((20, 40), np.int8); occ[:, 30:] = -1       # a room whose east part is unknown
 >>> open_frontiers(occ, 0.05, (0.0, 0.0), StoppingRule(), [(0.5, 0.5)], [0.1], [3.0]).complete
@@ -82,17 +83,20 @@ class CompletionCheck:
     def due(self, step: int) -> bool:
         return int(step) % self.period == 0
 
-    def __call__(self, merged_map, positions, first_only: bool = True) -> OpenFrontiers:
+    def __call__(self, merged_map, positions, first_only: bool = True, given_up=None) -> OpenFrontiers:
         return open_frontiers(merged_map.occ, merged_map.resolution, merged_map.origin, self.rule, positions,
-                              self.radii, self.scan_ranges, first_only=first_only)
+                              self.radii, self.scan_ranges, first_only=first_only, given_up=given_up)
 
 
 def open_frontiers(occ, resolution: float, origin, rule: StoppingRule, positions, radii, scan_ranges,
-                   first_only: bool = False) -> OpenFrontiers:
+                   first_only: bool = False, given_up=None) -> OpenFrontiers:
     """The open frontier clusters (module docstring) of the map ``occ`` (``int8 (rows, cols)``, row 0 = lowest
     y) for robots at ``positions`` (``(N, 2)`` world metres) with footprint ``radii`` and sensor
-    ``scan_ranges`` (m). ``first_only``: stop at the first open cluster (enough to tell ``complete``)."""
+    ``scan_ranges`` (m). ``given_up``: ``bool (rows, cols)``, unknown cells the planner has given up on (they
+    count as occupied). ``first_only``: stop at the first open cluster (enough to tell ``complete``)."""
     occ = np.asarray(occ)
+    if given_up is not None and (given_up & (occ == -1)).any():
+        occ = np.where(given_up & (occ == -1), np.int8(1), occ)
     min_cells = max(1, int(np.ceil(rule.min_frontier_m / resolution - 1e-9)))
     clusters = sorted(frontier_clusters(occ, min_cells), key=len, reverse=True)
     if not clusters:

@@ -1,0 +1,102 @@
+"""Making way when a robot has a reach controller but no plan against the others' reservations (beyond the
+paper; README, "Exploration episodes").
+
+Two moves, tried in turn by the planner (``exploration.reservation_planner``), each only ever adding plans
+that keep ``d_ij`` from every other plan (``reservations.coordination.plan_robot``):
+
+* ``plan_with_yield``: the robot is planned first and one robot that is still driving is re-planned after it,
+  to its same target (the earlier plan gives way);
+* ``make_way``: robots that stand idle in the way are sent, each in turn, to a free spot 0.8 to 2.5 m away
+  along their own footprint geodesic and off the robot's footprint path; then the robot is planned against
+  that."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..maps.geodesic import geodesic_from, path_to
+from ..reservations.coordination import cell_box, plan_robot
+
+
+def plan_with_yield(team, rid, base, states, known, others, bases, first_speed, deadline):
+    """``(plan of rid, {other: its new plan})`` with one driving robot re-planned after ``rid``, or
+    ``(None, {})``. ``others``: ``{id: plan}`` re-based to now; ``bases``: ``{id: reach controller}``."""
+
+    for other in sorted(others, key=lambda o: -others[o].horizon):
+        if others[other].horizon == 0 or other not in bases:
+            continue
+        rest = {o: p for o, p in others.items() if o != other}
+        mine, _ = plan_robot(rid, base, states[rid], known,
+                             [(p, team.d_ij(rid, o)) for o, p in rest.items()], first_speed, deadline=deadline,
+                             step0=[(cell_box(bases[other].grid, states[other]), team.d_ij(rid, other))])
+        if mine is None:
+            continue
+        against = [(p, team.d_ij(other, o)) for o, p in rest.items()] + [(mine, team.d_ij(other, rid))]
+        theirs, _ = plan_robot(other, bases[other], states[other], known, against, None, deadline=deadline)
+        if theirs is not None:
+            return mine, {other: theirs}
+    return None, {}
+
+
+def make_way(team, rid, base, box, states, known, others, busy, first_speed, deadline, controller_for,
+             trace=lambda message: None):
+    """Send an idle robot in the way aside (module docstring). ``busy``: ids of robots that have a target;
+    ``controller_for(robot, known, state, box) -> (controller or None, eta)`` synthesizes a spot's controller.
+    Returns ``(plan of rid, {other: its plan}, {other: (its controller, its spot box)})`` or
+    ``(None, {}, {})``."""
+
+    me = team.entry(rid)
+    dist = geodesic_from(known, me.radius, np.asarray(states[rid])[None, :2])
+    goal = known.cell_of(0.5 * (box[0] + box[1]), 0.5 * (box[2] + box[3]))
+    path = path_to(dist, (int(goal[0]), int(goal[1])))
+    if not len(path):
+        return None, {}, {}
+    px, py = known.cell_center(path[:, 0], path[:, 1])
+    path_xy = np.stack([px, py], axis=1)
+    for other in sorted(others, key=lambda o: np.abs(path_xy - states[o][:2]).max(axis=1).min()):
+        if others[other].horizon != 0 or other in busy:
+            trace(f"make_way: {other} is busy (horizon {others[other].horizon})")
+            continue
+        entry = team.entry(other)
+        gap = team.d_ij(rid, other) + 2 * float(np.max(entry.robot.eta[:2])) + 0.1
+        if np.abs(path_xy - states[other][:2]).max(axis=1).min() > gap + 1.0:
+            trace(f"make_way: {other} is not near the path")
+            continue
+        for spot in _spots(known, entry, states[other], path_xy, gap, trace):
+            spot_base, _ = controller_for(entry.robot, known, states[other], spot)
+            if spot_base is None:
+                trace(f"make_way: {other} cannot reach {spot}")
+                continue
+            rest = {o: p for o, p in others.items() if o != other}
+            moved, _ = plan_robot(other, spot_base, states[other], known,
+                                  [(p, team.d_ij(other, o)) for o, p in rest.items()], None, deadline=deadline)
+            if moved is None:
+                trace(f"make_way: no plan for {other} to {spot}")
+                continue
+            against = [(p, team.d_ij(rid, o)) for o, p in rest.items()] + [(moved, team.d_ij(rid, other))]
+            mine, _ = plan_robot(rid, base, states[rid], known, against, first_speed, deadline=deadline)
+            trace(f"make_way: {rid} after {other} moved to {spot}: {mine is not None}")
+            if mine is not None:
+                return mine, {other: moved}, {other: (spot_base, spot)}
+    return None, {}, {}
+
+
+def _spots(known, entry, state, path_xy, gap, trace) -> list[tuple]:
+    """Up to three spot boxes for ``entry``'s robot, nearest first: 0.8 to 2.5 m along its own footprint
+    geodesic (with a cell of slack) and farther than ``gap`` from the path ``path_xy``."""
+    slack = float(np.max(entry.robot.eta[:2]))
+    dj = geodesic_from(known, entry.radius + slack, np.asarray(state)[None, :2])
+    X, Y = known.cell_centers()
+    ok = np.isfinite(dj) & (dj >= 0.8) & (dj <= 2.5)
+    if not ok.any():
+        trace(f"make_way: {entry.id} cannot move 0.8 m")
+        return []
+    rr, cc = np.nonzero(ok)
+    pts = np.stack([X[rr, cc], Y[rr, cc]], axis=1)
+    far = np.array([np.abs(path_xy - p).max(axis=1).min() > gap for p in pts])
+    if not far.any():
+        trace(f"make_way: no spot for {entry.id} off the path ({len(pts)} spots)")
+        return []
+    w = 1.5 * slack
+    return [(float(x) - w, float(x) + w, float(y) - w, float(y) + w)
+            for x, y in pts[far][np.argsort(dj[rr, cc][far])[:3]]]
