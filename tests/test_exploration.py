@@ -274,8 +274,8 @@ def test_team_assignment_leaves_a_target_to_the_robot_that_gets_there_sooner():
     items = [{"label": name, "rank": q, "center": (x, 0.5), "rc": (10, int(x / 0.05)),
               "geodesic_m": float(me[10, int(x / 0.05)])} for q, (name, x) in enumerate((("west", 0.5), ("east", 6.5)))]
     claimed = np.zeros(occ.shape, bool)
-    alone = assign(known, items, claimed, 3.0, 0.2, [], 8.0)
+    alone = assign(known, items, claimed, 3.0, 5.0, [], 8.0)
     assert alone[0]["label"] == "west" and len(alone) == 2
-    mate = Teammate(start=(0.6, 0.5), delay_s=0.0, speed=0.2, dist=geodesic_from(known, 0.1, np.array([[0.6, 0.5]])))
-    shared = assign(known, items, claimed, 3.0, 0.2, [mate], 8.0)
+    mate = Teammate(start=(0.6, 0.5), delay_s=0.0, pace=5.0, dist=geodesic_from(known, 0.1, np.array([[0.6, 0.5]])))
+    shared = assign(known, items, claimed, 3.0, 5.0, [mate], 8.0)
     assert [it["label"] for it in shared] == ["east"]

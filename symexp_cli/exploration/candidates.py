@@ -2,8 +2,9 @@
 gain per time; README, "Exploration episodes").
 
 ``rank_targets`` scores the safe frontier targets of the SFTD (``targets.sftd``) by the unknown cells a scan
-from the target could reveal (``maps.gain``) over the time to get there: the footprint geodesic at top speed,
-the turn towards it for a robot with a heading (``turn_time``), and a fixed cost per decision. Targets are assigned **for the team** (``assign``): the robots that are still driving
+from the target could reveal (``maps.gain``) over the time to get there: the footprint geodesic at the robot's
+pace (seconds per metre: what its certified plans have taken so far in the worst case, its top speed until it
+has driven), the turn towards it for a robot with a heading (``turn_time``), and a fixed cost per decision. Targets are assigned **for the team** (``assign``): the robots that are still driving
 take part with their current target as start and their time left to it, the best (robot, target) pair goes
 first and claims what a scan from its target will see, and the deciding robot keeps only what no other robot
 gets sooner, so two robots do not head for the same unknown region and a far robot does not cross the map for
@@ -32,12 +33,12 @@ HEADING_BONUS = 1.5   # score factor of a target within 1 m of where the robot i
 class Teammate:
     """Another robot as the team assignment sees it: where it will decide next (``start``, world metres: its
     current target's centre, or where it stands), in how many seconds (``delay_s``), its geodesic distance
-    field from there (metres, on the known map) and its top speed."""
+    field from there (metres, on the known map) and its pace (seconds per metre)."""
 
     start: tuple
     delay_s: float
     dist: np.ndarray
-    speed: float
+    pace: float
 
 
 def top_speed(robot) -> float:
@@ -48,12 +49,13 @@ def top_speed(robot) -> float:
 
 
 def rank_targets(entry, known, state, targets, params, rule, claimed_centres=(), avoid_windows=(), teammates=(),
-                 goal=None):
+                 goal=None, pace=None):
     """``(targets to try, blind)`` for robot ``entry`` (a ``robots.team.RobotEntry``) standing in ``state`` on
     the known map: ``targets`` are its ``targets.json`` entries (its submap's, best SFTD rank first),
     ``claimed_centres`` the centres other robots are driving to and ``avoid_windows`` their frontier windows
     (a visit keeps out of them), ``teammates`` the ``Teammate`` robots the assignment weighs against (module
-    docstring), ``goal`` the far target the robot is heading for (or None). ``rule``: the team's stopping rule
+    docstring), ``goal`` the far target the robot is heading for (or None), ``pace`` its seconds per metre
+    (default: its top speed's). ``rule``: the team's stopping rule
     (``maps.completion.StoppingRule``): a target whose scan would reveal no more than ``min_gain_m2`` of what
     no other robot claims is not worth driving to, and a visit only goes to a frontier cluster at least
     ``min_frontier_m`` long, so the planner never chases what the rule says is done.
@@ -74,8 +76,8 @@ def rank_targets(entry, known, state, targets, params, rule, claimed_centres=(),
         blind = [it["F"] for it, g in zip(items, seen) if g == 0]
         items = [it for it, g in zip(items, seen) if g > 0]
         claimed = visible_mask(occ, res, known.origin, np.array(claimed_centres).reshape(-1, 2), reach)
-        items = assign(known, items, claimed, reach, top_speed(entry.robot), teammates, params["decision_cost_s"],
-                       goal)
+        pace = 1.0 / top_speed(entry.robot) if pace is None else pace
+        items = assign(known, items, claimed, reach, pace, teammates, params["decision_cost_s"], goal)
         items = [it for it in items if it["gain"] * known.resolution ** 2 > rule.min_gain_m2]
     out = []
     for it in items[: params["candidates"]]:
@@ -119,20 +121,20 @@ def _reachable(known, dist, state, targets) -> list[dict]:
     return items
 
 
-def assign(known, items, claimed, reach, speed, teammates, decision_cost_s, goal=None) -> list[dict]:
+def assign(known, items, claimed, reach, pace, teammates, decision_cost_s, goal=None) -> list[dict]:
     """The deciding robot's candidates, best first, after a greedy team assignment by information gain per
-    time (module docstring): repeatedly the (robot, target) pair of best score ``gain / (delay + geodesic /
-    speed + decision_cost_s)`` is assigned and its scan claims what it will see; a teammate's target is gone
+    time (module docstring): repeatedly the (robot, target) pair of best score ``gain / (delay + geodesic *
+    pace + decision_cost_s)`` is assigned and its scan claims what it will see; a teammate's target is gone
     for the deciding robot, whose own list is ranked by the gains left when it is served. Each returned item
     gets ``gain`` (cells) and ``score``."""
     occ, res = np.asarray(known.occ), known.resolution
     centers = np.array([it["center"] for it in items]).reshape(-1, 2)
     cells = np.array([it["rc"] for it in items], dtype=np.int64).reshape(-1, 2)
-    own_time = np.array([it["geodesic_m"] / speed + it.get("turn_s", 0.0) for it in items]) + decision_cost_s
+    own_time = np.array([it["geodesic_m"] * pace + it.get("turn_s", 0.0) for it in items]) + decision_cost_s
     times = [own_time]
     for mate in teammates:
         d = mate.dist[cells[:, 0], cells[:, 1]] if len(cells) else np.zeros(0)
-        times.append(np.where(np.isfinite(d), mate.delay_s + d / mate.speed + decision_cost_s, np.inf))
+        times.append(np.where(np.isfinite(d), mate.delay_s + d * mate.pace + decision_cost_s, np.inf))
     bonus = np.ones(len(items))
     if goal is not None:
         bonus[np.abs(centers - np.asarray(goal, float)).max(axis=1) < 1.0] = HEADING_BONUS

@@ -4,8 +4,8 @@ paper; README, "Exploration episodes").
 Two moves, tried in turn by the planner (``exploration.reservation_planner``), each only ever adding plans
 that keep ``d_ij`` from every other plan (``reservations.coordination.plan_robot``):
 
-* ``plan_with_yield``: the robot is planned first and one robot that is still driving is re-planned after it,
-  to its same target (the earlier plan gives way);
+* ``plan_with_yield``: the robot is planned first and the robots that are still driving are re-planned after
+  it, to their same targets (one of them, else all of them in turn: the earlier plans give way);
 * ``make_way``: robots that stand idle in the way are sent, each in turn, to a free spot 0.8 to 2.5 m away
   along their own footprint geodesic and off the robot's footprint path; then the robot is planned against
   that."""
@@ -19,22 +19,29 @@ from ..reservations.coordination import cell_box, plan_robot
 
 
 def plan_with_yield(team, rid, base, states, known, others, bases, first_speed, deadline):
-    """``(plan of rid, {other: its new plan})`` with one driving robot re-planned after ``rid``, or
-    ``(None, {})``. ``others``: ``{id: plan}`` re-based to now; ``bases``: ``{id: reach controller}``."""
+    """``(plan of rid, {other: its new plan})`` with robots that are still driving re-planned after ``rid``,
+    or ``(None, {})``: first one of them (the longest plan first), then all of them in turn. ``others``:
+    ``{id: plan}`` re-based to now; ``bases``: ``{id: reach controller}``."""
 
-    for other in sorted(others, key=lambda o: -others[o].horizon):
-        if others[other].horizon == 0 or other not in bases:
-            continue
-        rest = {o: p for o, p in others.items() if o != other}
+    driving = sorted((o for o in others if others[o].horizon > 0 and o in bases), key=lambda o: -others[o].horizon)
+    for group in [[o] for o in driving] + ([driving] if len(driving) > 1 else []):
+        rest = {o: p for o, p in others.items() if o not in group}
         mine, _ = plan_robot(rid, base, states[rid], known,
                              [(p, team.d_ij(rid, o)) for o, p in rest.items()], first_speed, deadline=deadline,
-                             step0=[(cell_box(bases[other].grid, states[other]), team.d_ij(rid, other))])
+                             step0=[(cell_box(bases[o].grid, states[o]), team.d_ij(rid, o)) for o in group])
         if mine is None:
             continue
-        against = [(p, team.d_ij(other, o)) for o, p in rest.items()] + [(mine, team.d_ij(other, rid))]
-        theirs, _ = plan_robot(other, bases[other], states[other], known, against, None, deadline=deadline)
-        if theirs is not None:
-            return mine, {other: theirs}
+        made = {rid: mine}
+        for q, other in enumerate(group):
+            against = [(p, team.d_ij(other, o)) for o, p in {**rest, **made}.items()]
+            later = [(cell_box(bases[o].grid, states[o]), team.d_ij(other, o)) for o in group[q + 1:]]
+            theirs, _ = plan_robot(other, bases[other], states[other], known, against, None, deadline=deadline,
+                                   step0=later)
+            if theirs is None:
+                break
+            made[other] = theirs
+        else:
+            return made.pop(rid), made
     return None, {}
 
 

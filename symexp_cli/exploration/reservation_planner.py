@@ -1,35 +1,34 @@
 """The exploration loop without a round barrier (paper section III and Problem 2.4, coordinated by
 reservations; ``--coordination paper`` gives the paper's rounds, ``exploration.round_planner``).
 
-Every robot has a plan at all times (``reservations.tubes.Plan``; at the start, and whenever it has nothing to do,
-it is parked where it stands). A robot whose plan has ended (it is parked in its target) gets a **decision**
-at once, while the others keep executing theirs:
+Every robot has a plan at all times (``reservations.tubes.Plan``; at the start, and whenever it has nothing to
+do, it is parked where it stands). A robot gets a **decision** as soon as it is in its target (not only when
+its plan's worst-case horizon has passed), while the others keep executing theirs:
 
-1. safe frontier targets on the merged map (``targets.sftd.detect_targets``: ``targets_per_robot`` ranked ones and
-   ``informative`` more next to large unknown areas; the paper's exhausted-window rule below), scored by
-   information gain per time (``maps.gain``: unknown cells a scan from the target could reveal and no other robot's
-   target claims, over the footprint-geodesic driving time plus a cost per decision); targets farther than
-   ``max_target_m`` are reached through a transit target on that path first, so every synthesis stays local.
-   The map is coarsened conservatively to about ``planning_resolution_m`` first (``maps.merge.coarsen``) when it is
-   finer; targets from which no line of sight reaches an unknown cell are exhausted instead;
-2. for each candidate, a reach controller on a local window (``symbolic.domains``), widened once and then refined to
-   half and a quarter of the quantization when the robot's state is not winning;
-3. a plan against the other robots' current plans, re-based to now (``reservations.coordination.plan_robot``); if none
-   exists, the robot is planned first and one robot that is still driving is re-planned after it;
+1. safe frontier targets on the merged map (``targets.sftd.detect_targets``: ``targets_per_robot`` ranked ones
+   and ``informative`` more next to large unknown areas), assigned for the team by information gain per time
+   (``exploration.candidates``); the map is coarsened conservatively to about ``planning_resolution_m`` first
+   (``maps.merge.coarsen``) when it is finer;
+2. for each candidate, a reach controller on a local domain (``exploration.local_controller``);
+3. a plan against the other robots' current plans, re-based to now (``reservations.coordination.plan_robot``);
+   if none exists, the robots still driving give way or idle robots step aside (``exploration.making_way``);
 4. otherwise the robot stays parked (always safe: every other plan keeps away from its cell) and tries again
-   when the map or the others' plans change.
+   ``retry_s`` later.
 
-Each decision that gives a robot a plan is written under ``decisions/NNNN/`` in the stand-alone commands'
+While a robot drives, its next decision is prepared from the set it will arrive in and it drives through its
+target into it (``exploration.handover``); a robot that waits for another's reservation is re-planned when
+the others' tubes have shrunk (``_replan_waiting``). Each decision that gives a robot a plan (``kind``:
+``target``, ``handover`` or ``replan``) is written under ``decisions/NNNN/`` in the stand-alone commands'
 formats: ``map.npz``, ``poses.json``, ``targets.json``, ``<id>.npz`` (the reach controller of each re-planned
 robot), ``reserved.npz`` (the plans it was planned against, ``symexp-joint/2``), ``joint.npz`` (every robot's
 plan from then on) and ``decision.json``. ``symexp compose <id>.npz --reserved reserved.npz --order ...``
 reproduces ``joint.npz``, and ``symexp verify joint.npz`` re-checks it (tests do both).
 
 Beyond the paper: unknown cells that stay unknown after a robot stood in the target whose frontier window held
-them are *exhausted*: marked occupied in later decisions (only adds obstacles). Termination is honest: the
-episode is ``complete`` only when no frontier cell is reachable by a footprint on the known map; when robots
-are idle with reachable frontiers left and nothing changes for ``stuck_s`` simulated seconds, it ends
-``stuck`` with the reason (no safe target, no winning controller, no joint strategy).
+them are *exhausted*: marked occupied in later decisions (only adds obstacles). Termination is the stopping
+rule every planner shares (``maps.completion``): ``complete`` when no open frontier cluster is left; when the
+robots are idle with open frontiers left and nothing changes for ``stuck_s`` simulated seconds, ``stuck``
+with the reason (no safe target, no winning controller, no joint strategy).
 """
 
 from __future__ import annotations
@@ -38,7 +37,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
 from ..errors import SymexpFailure
 from ..fileio import write_json, write_npz
@@ -68,7 +66,7 @@ class ReservationPlanner:
     def __init__(self, intersample: bool = True, decision_wall: float = 20.0, max_target_m: float = 5.0,
                  retry_s: float = 2.0, stuck_s: float = 30.0, replan_s: float = 2.0, candidates: int = 4, refine: bool = True,
                  targets_per_robot: int = 10, informative: int = 20, gain_range_m: float = 5.0,
-                 decision_cost_s: float = 8.0, planning_resolution_m: float = 0.05, handover: bool = True,
+                 decision_cost_s: float = 2.0, planning_resolution_m: float = 0.05, handover: bool = True,
                  handover_s: float = 5.0):
         self.params = {"coordination": "reservations", "intersample": bool(intersample),
                        "decision_wall_s": float(decision_wall), "max_target_m": float(max_target_m),
@@ -91,6 +89,7 @@ class ReservationPlanner:
         self.maps, self.planned_at, self.document = {}, {}, None  # per robot: its plan's map, when last (re)planned
         self.prepared: dict = {}  # per robot: its next decision, prepared while it drives (hand-over)
         self.plan_no: dict = {}   # per robot: the decision that made its current plan
+        self.driven: dict = {}    # per robot: (worst-case seconds, geodesic metres) of its plans so far
         self.last_try: dict = {}
         self.failure: dict = {}
         self.failures: dict = {}  # consecutive decisions without a plan, per robot
@@ -227,10 +226,12 @@ class ReservationPlanner:
         for the prepared controller: from its cell, without the first-step bound."""
         prep = self.prepared.get(rid, {})
         chosen = self.chosen.get(rid)
-        if "ctrl" not in prep or not chosen or not winning(prep["ctrl"], states[rid]):
+        if "ctrl" not in prep or not chosen or (step - prep.get("tried", -10 ** 9)) * self.tau < self.params["replan_s"]:
             return
-        if chosen.get("F") is not None and self._unknown_in(chosen["F"], merged_map):
+        if not winning(prep["ctrl"], states[rid]) or (chosen.get("F") is not None
+                                                       and self._unknown_in(chosen["F"], merged_map)):
             return
+        prep["tried"] = step
         self._hand_over(rid, step, states, info, first_speed=None)
 
     @staticmethod
@@ -412,16 +413,25 @@ class ReservationPlanner:
                 continue
             start = centres[list(others).index(o)] if o in others else tuple(states[o][:2])
             value = self.plans[o].input_at(step - self.t0[o], states[o])[1]
-            mates.append(Teammate(start=start, delay_s=max(value, 0) * self.tau, speed=top_speed(e.robot),
+            mates.append(Teammate(start=start, delay_s=max(value, 0) * self.tau, pace=self._pace(o),
                                   dist=geodesic_from(known, e.radius, np.asarray(start, float)[None, :])))
         return rank_targets(self.team.entry(rid), known, states[rid], document["robots"].get(rid, []), self.params,
-                            self.team.stopping_rule, centres, windows, mates, self.goals.get(rid))
+                            self.team.stopping_rule, centres, windows, mates, self.goals.get(rid), self._pace(rid))
+
+    def _pace(self, rid) -> float:
+        """Seconds per metre the robot's certified plans have taken in the worst case (their horizon over the
+        geodesic length of their trip), over its decisions so far; its top speed's before it has driven 1 m."""
+        seconds, metres = self.driven.get(rid, (0.0, 0.0))
+        return seconds / metres if metres >= 1.0 else 1.0 / top_speed(self.team.entry(rid).robot)
 
     def _commit(self, rid, plan, base, cand, step, known, states, document, others, replanned, info, planning_s,
                 eta_note, absent) -> None:
         self.plans[rid], self.t0[rid], self.bases[rid] = plan, step, base
         self.maps[rid], self.planned_at[rid], self.document = known, step, document
         self.plan_no[rid] = self.decisions + 1
+        if cand.get("geodesic_m"):
+            seconds, metres = self.driven.get(rid, (0.0, 0.0))
+            self.driven[rid] = (seconds + plan.horizon * self.tau, metres + float(cand["geodesic_m"]))
         for other, p in replanned.items():
             self.plans[other], self.t0[other] = p, step
             self.maps[other], self.planned_at[other], self.plan_no[other] = known, step, self.decisions + 1

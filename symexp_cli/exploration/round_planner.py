@@ -7,7 +7,8 @@ Each round: merge the robots' maps (the simulator hands the merged map), find sa
 whose winning domain holds the robot (``symbolic.synthesis.synthesize``, III-B; lower ranks when it does not), compose
 them with the corrected distance conditions into a joint controller (``composition.compose.compose``, III-C/D), and
 execute it until every robot is in its goal set; then sense and repeat until no robot has a safe target it
-can reach.
+can reach. The episode then ends by the stopping rule every planner shares (``maps.completion``):
+``complete`` when no open frontier is left, else ``stuck``.
 
 A robot without a safe frontier target in a round gets a *parking* target, the box ``pose +- tau_win``
 around where it stands, so it keeps a controller (and its guarantees) while the others explore.
@@ -36,6 +37,7 @@ from ..errors import SymexpFailure
 from ..fileio import write_json, write_npz
 from ..formats.controller_file import value_at
 from ..formats.joint_file import JointController
+from ..maps.completion import CompletionCheck
 from ..maps.map_files import save_npz
 from ..maps.occupancy import OccupancyMap
 from ..symbolic.controller_files import controller_arrays
@@ -67,6 +69,8 @@ class RoundPlanner:
         self.round_targets = {}
         self.frontier_windows = []
         self.exhausted = np.zeros(world.shape, dtype=bool)
+        self.completion = CompletionCheck(team.stopping_rule, [e.radius for e in team.robots],
+                                          [e.robot.sensor.range for e in team.robots], world.shape)
 
     # ------------------------------------------------------------------------------------------------ act
     def act(self, step, merged_map, poses):
@@ -78,6 +82,7 @@ class RoundPlanner:
             done, round_info = self._new_round(merged_map, states)
             info = {"round": self.round, "planning_s": time.perf_counter() - t0, **round_info}
             if done:
+                self._ending(merged_map, states, info)
                 return [np.zeros(e.robot.model.m) for e in self.team.robots], True, info
         inputs = self.joint.inputs(self._model_states(states))
         out = []
@@ -89,6 +94,19 @@ class RoundPlanner:
             out.append(np.asarray(u, dtype=float))
         info["targets"] = self.round_targets
         return out, False, info
+
+    def _ending(self, merged_map, states, info) -> None:
+        """How an episode that the paper's loop ends ("till no safe exploration targets can be found") ends by
+        the stopping rule every planner shares (``maps.completion``): ``complete`` when no open frontier is
+        left, else ``stuck`` (no joint strategy, or no safe target while open frontiers remain)."""
+        found = self.completion(merged_map, [s[:2] for s in states.values()], first_only=False,
+                                given_up=self.exhausted)
+        reason = info.pop("termination", "no_safe_target")
+        if found.complete:
+            info["termination"] = "complete"
+            return
+        info["termination"] = "stuck"
+        info["termination_detail"] = {"stuck_reason": reason, "reachable_frontier_m2": found.area_m2}
 
     def _model_states(self, states: dict) -> dict:
         return {e.id: states[e.id][: e.robot.model.n] for e in self.team.robots}

@@ -14,4 +14,6 @@ planner.
 * ``raster``: summed-area tables with the scalar and batched box sums, distance to obstacles.
 * ``footprint``: cells where a robot's box footprint fits, and the free area a footprint can reach.
 * ``geodesic``: footprint-geodesic fields and paths, submaps by geodesic distance, narrowest passages.
-* ``frontiers``: frontier cells and the ones a footprint can touch."""
+* ``frontiers``: frontier cells and their clusters.
+* ``gain``: information gain of a viewpoint (the unknown cells a scan from there could reveal).
+* ``completion``: the stopping rule every planner shares (when exploration is done)."""

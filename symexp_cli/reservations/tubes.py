@@ -150,8 +150,23 @@ class Plan:
         return u, int(self.value[r])
 
 
+_STENCILS: dict = {}  # what the stencils depend on -> Stencils, oldest first
+_STENCILS_KEPT = 16
+
+
 def stencils_for(robot, grid: Grid, inputs, intersample: bool, method: str) -> Stencils:
-    return successor_stencils(robot, grid, np.asarray(inputs, dtype=float), intersample=intersample, method=method)
+    """``symbolic.abstraction.successor_stencils`` of the robot on ``grid``, remembered: they depend on the
+    model, the cell size and the heading cells, never on where the grid lies (translation structure), and a
+    plan is re-based, re-planned and handed over many times on grids of one robot."""
+    inputs = np.asarray(inputs, dtype=float)
+    key = (robot.to_json(), np.asarray(robot.disturbance, float).tobytes(), float(robot.sampling_time),
+           tuple(grid.eta), grid.shape3[2], tuple(grid.lower[2:]), tuple(grid.periodic), inputs.tobytes(),
+           bool(intersample), method)
+    if key not in _STENCILS:
+        if len(_STENCILS) >= _STENCILS_KEPT:
+            _STENCILS.pop(next(iter(_STENCILS)))
+        _STENCILS[key] = successor_stencils(robot, grid, inputs, intersample=intersample, method=method)
+    return _STENCILS[key]
 
 
 def row_hulls(grid: Grid, cells: np.ndarray, actions: np.ndarray, hoff: np.ndarray) -> np.ndarray:

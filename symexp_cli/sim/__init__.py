@@ -7,6 +7,7 @@ sections III and IV).
 * ``monitor``: the independent safety monitor (exact distances to the true obstacles).
 * ``starts``: valid start configurations (Remark 3.14).
 * ``metrics``: Explore-Bench metrics of an episode.
+* ``time_breakdown``: where each robot's time goes (driving, turning, waiting, no plan, decision latency).
 * ``episode``: the closed loop of one episode, its limits and signals.
 * ``episode_files``: the episode folder (episode.json, trajectory.csv, events.jsonl, maps, picture).
 

@@ -1,8 +1,7 @@
-"""Safe frontier targets (paper section III-A) and what a target is worth.
+"""Safe frontier targets (paper section III-A).
 
 * ``windows``: the target, safety and frontier windows T, S, F of a candidate (eqs. 3-5) and their box tests.
 * ``sftd``: the Safe Frontier Target Detector: submaps, candidates, ranking.
-* ``gain``: information gain of a viewpoint (unknown cells a scan could reveal).
 * ``target_file``: ``targets.json``, its one owner.
 
 May import: ``symbolic``, ``robots``, ``maps`` and the root helpers."""
