@@ -39,13 +39,14 @@ from .common import emit_json, json_option, log
                    "against them (what simulate's decisions/NNNN/reserved.npz holds).")
 @click.option("--order", help="(reservations) Planning order, e.g. R2,R1 (default: try orders, best first).")
 @click.option("--max-wall", type=float, help="Wall-time budget in seconds; exit 1 when it runs out.")
-@click.option("--first-speed", type=float,
-              help="(reservations) Largest speed component (m/s) of the CTRL robots' first step: they stand in "
-                   "a target whose safety window was computed for such inputs (decision.json's first_speed).")
+@click.option("--first-speed", "first_speeds", multiple=True, metavar="[ID=]V",
+              help="(reservations) Largest speed component (m/s) of a CTRL robot's first step: it stands in a "
+                   "target whose safety window was computed for such inputs. ID=V for one robot (repeat it; "
+                   "decision.json's first_speeds), V for every CTRL robot.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Joint controller .npz.")
 @json_option
 def compose(controllers, team_path, poses_path, targets_path, map_path, max_combinations, intersample, wait,
-            strategy, max_states, coordination, reserved_path, order, max_wall, first_speed, output, as_json):
+            strategy, max_states, coordination, reserved_path, order, max_wall, first_speeds, output, as_json):
     """Compose per-robot controllers into one joint controller.
 
     Every robot reaches its target, touches no obstacle, and every pair keeps ||p_i - p_j||_inf >= d_ij at
@@ -74,9 +75,8 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
 
     check_number(max_combinations, "--max-combinations", integer=True, minimum=1)
     check_number(max_states, "--max-states", integer=True, minimum=1)
-    if first_speed is not None:
-        check_number(first_speed, "--first-speed", nonnegative=True)
     team = load_team(team_path)
+    first_speed = _first_speeds(first_speeds, team, team_path)
     for spec in controllers:  # ID=path with an id the team does not have: name the id, not a missing file
         head, sep, tail = str(spec).partition("=")
         if sep and head not in team.ids and re.fullmatch(r"[A-Za-z0-9_]+", head) and not Path(spec).exists():
@@ -119,6 +119,29 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
     else:
         log(f"wrote {output}: groups {summary['groups']}, every robot in its goal within "
             f"{summary['start_value']} steps ({summary['explored_states']} joint states explored)")
+
+
+def _first_speeds(values, team, team_path) -> dict | float | None:
+    """``--first-speed`` values: ``V`` (every CTRL robot) or ``ID=V`` (one robot each); a dict, a number or None."""
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..config import check_number_text
+    from ..errors import InputError
+
+    if not values:
+        return None
+    per_robot, every = {}, None
+    for text in values:
+        rid, sep, number = str(text).rpartition("=")
+        value = check_number_text(number, "--first-speed", nonnegative=True)
+        if not sep:
+            every = value
+        elif rid not in team.ids:
+            raise InputError(f"robot id {rid!r} is not in the team {team.ids}", team_path, "--first-speed")
+        else:
+            per_robot[rid] = value
+    if every is not None and per_robot:
+        raise click.BadParameter("give either one speed for every robot or ID=V per robot", param_hint="--first-speed")
+    return per_robot or every
 
 
 def _compose_reservations(controllers, team, poses, map_path, reserved_path, order, max_wall, first_speed, output,

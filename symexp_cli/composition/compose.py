@@ -266,6 +266,10 @@ def compose(controllers: dict, team, poses: dict, occ_map=None, targets: dict | 
     """
     say = log or (lambda message: None)
     ids = list(team.ids)
+    inexact = [e.id for e in team.robots if e.robot.localization.any()]
+    if inexact:
+        raise InputError(f"the paper's composition assumes exact poses; robot(s) {inexact} have a localization "
+                         "error bound (use --coordination reservations)", team.path, "localization")
     if levels is None:
         levels = [lv for lv in MOVE_LEVELS if wait or not lv["wait"]]
         if not wait:

@@ -100,11 +100,21 @@ class ReservationPlanner:
         self.exhausted = np.zeros(world.shape, dtype=bool)
         self.idle_since = None
         self.version = 0  # bumps whenever a plan changes, so idle robots know when to try again
+        # A robot given the zero input stays exactly where it is, so while it rests the state it was in when it
+        # stopped still bounds where it truly is; its estimate keeps moving within the localization error. Plans
+        # are looked up with that state (the "belief") while a robot with a localization error rests.
+        self.belief: dict = {}
+        self.resting: dict = {}
+        self.fresh_bases: dict = {}  # controllers made in this decision for robots re-planned after the deciding one
 
     # ------------------------------------------------------------------------------------------------ act
     def act(self, step, merged_map, poses):
         team = self.team
         states = {e.id: np.asarray(p, dtype=float)[: e.robot.model.n] for e, p in zip(team.robots, poses)}
+        for e in team.robots:
+            if self.resting.get(e.id) and e.robot.localization_error.any():
+                states[e.id] = self.belief[e.id]
+            self.belief[e.id] = states[e.id]
         info = {"events": [], "synthesis_s": 0.0}
         t_act = time.perf_counter()
         if not self.plans:
@@ -143,6 +153,7 @@ class ReservationPlanner:
                 raise SymexpFailure(f"robot {e.id} left its plan's tube at step {step}: a guarantee was violated "
                                     "(please report this)")
             out.append(u)
+            self.resting[e.id] = not np.any(u != 0.0)
         return out, False, info
 
     def _finished(self, rid, step) -> bool:
@@ -192,6 +203,7 @@ class ReservationPlanner:
 
     def _decide(self, rid, step, merged_map, states, info) -> None:
         t0 = time.perf_counter()
+        self.fresh_bases.clear()
         deadline = time.monotonic() + self.params["decision_wall_s"]
         if self.deadline is not None:
             deadline = min(deadline, self.deadline)
@@ -254,12 +266,19 @@ class ReservationPlanner:
             rest = {o: p for o, p in others.items() if o != other}
             mine, _ = plan_robot(rid, base, states[rid], known,
                                  [(p, self.team.d_ij(rid, o)) for o, p in rest.items()], first_speed, deadline=deadline,
-                                 step0=[(cell_box(self.bases[other].grid, states[other]), self.team.d_ij(rid, other))])
+                                 step0=[(cell_box(self.bases[other].grid, states[other],
+                                                  self.team.entry(other).robot.localization_error),
+                                         self.team.d_ij(rid, other))])
             if mine is None:
                 continue
             against = [(p, self.team.d_ij(other, o)) for o, p in rest.items()] + [(mine, self.team.d_ij(other, rid))]
-            theirs, _ = plan_robot(other, self.bases[other], states[other], known, against, None, deadline=deadline)
+            # the re-planned robot's controller is made on this decision's map, so the decision replays
+            fresh, _ = self._base(self.team.entry(other).robot, known, states[other], self.bases[other].target)
+            if fresh is None:
+                continue
+            theirs, _ = plan_robot(other, fresh, states[other], known, against, None, deadline=deadline)
             if theirs is not None:
+                self.fresh_bases[other] = fresh
                 return mine, {other: theirs}
         return None, {}
 
@@ -317,7 +336,7 @@ class ReservationPlanner:
                 mine, _ = plan_robot(rid, base, states[rid], known, against, first_speed, deadline=deadline)
                 self._trace(f"make_way: {rid} after {other} moved to {spot}: {mine is not None}")
                 if mine is not None:
-                    self.bases[other] = spot_base
+                    self.fresh_bases[other] = spot_base
                     self.chosen[other] = {"rank": None, "target": list(spot), "T": None, "S": None, "F": None}
                     info["events"].append({"type": "make_way", "robot": other, "for": rid, "target": list(spot)})
                     return mine, {other: moved}
@@ -497,6 +516,7 @@ class ReservationPlanner:
         self.plans[rid], self.t0[rid], self.bases[rid] = plan, step, base
         for other, p in replanned.items():
             self.plans[other], self.t0[other] = p, step
+            self.bases[other] = self.fresh_bases.pop(other)
         self.chosen[rid] = {"rank": cand["rank"], "target": list(cand["box"]), "T": cand["T"], "S": cand["S"],
                             "F": cand["F"]}
         self.goals[rid] = cand.get("towards")
@@ -523,7 +543,9 @@ class ReservationPlanner:
                   "order": order, "chosen": {rid: self.chosen[rid]}, "eta": eta_note,
                   "modes": {r: self.plans[r].mode for r in order},
                   "horizons": {r: self.plans[r].horizon for r in order}, "planning_s": round(planning_s, 4),
-                  "first_speed": plan.first_speed, "geodesic_m": cand.get("geodesic_m"), "gain": cand.get("gain"),
+                  "first_speed": plan.first_speed,
+                  "first_speeds": {r: self.plans[r].first_speed for r in order},
+                  "geodesic_m": cand.get("geodesic_m"), "gain": cand.get("gain"),
                   "targets_per_robot": self.params["targets_per_robot"], "informative": self.params["informative"],
                   "window_margin": base.stats.get("window_margin"), "absent": list(absent)}
         write_json(folder / "decision.json", record)

@@ -32,7 +32,7 @@ import numpy as np
 
 from ..composition.compose import compose
 from ..composition.controlled_robot import RobotController
-from ..errors import SymexpFailure
+from ..errors import InputError, SymexpFailure
 from ..fileio import write_json, write_npz
 from ..formats.controller_file import value_at
 from ..formats.joint_file import JointController
@@ -60,6 +60,11 @@ class RoundPlanner:
         self.exhausted = None
 
     def reset(self, team, world, rng, episode_dir) -> None:
+        inexact = [e.id for e in team.robots if e.robot.localization.any()]
+        if inexact:
+            raise InputError(f"the paper's composition (--coordination paper) assumes exact poses; robot(s) "
+                             f"{inexact} have a localization error bound (use --coordination reservations)",
+                             team.path, "localization")
         self.team = team
         self.episode_dir = Path(episode_dir)
         self.round = 0

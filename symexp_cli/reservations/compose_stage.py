@@ -47,6 +47,7 @@ def reservation_bases(controllers, team, occ_map, reserved: dict, reserved_path=
 def plan_reservations(bases: dict, team, poses: dict, occ_map, reserved: dict, order=None, max_wall=None,
                       first_speed=None, log=None, started: float | None = None) -> tuple[dict, dict]:
     """Plan the robots of ``bases`` against ``reserved`` and each other (``reservations.coordination.plan_team``).
+    ``first_speed``: the first-step speed bound of every robot (a number), or ``{id: bound}`` (None: free).
 
     Returns ``(arrays, summary)``: the arrays of the symexp-joint/2 file (``formats.plan_file``) holding every robot's
     plan, reserved ones included, and the summary line without ``output``. ``compose_s`` counts from
@@ -54,7 +55,8 @@ def plan_reservations(bases: dict, team, poses: dict, occ_map, reserved: dict, o
 
     t0 = time.perf_counter() if started is None else started
     plans, stats = plan_team(bases, team, poses, occ_map, reserved=reserved, order=order, max_wall=max_wall,
-                             first_speed={r: first_speed for r in bases}, log=log)
+                             first_speed=first_speed if isinstance(first_speed, dict)
+                             else {r: first_speed for r in bases}, log=log)
     ids = list(team.ids)
     everyone = {**reserved, **plans}
     d = np.array([[0.0 if a == b else team.d_ij(a, b) for b in ids] for a in ids])

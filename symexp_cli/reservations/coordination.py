@@ -22,7 +22,7 @@ from ..formats.controller_file import value_at
 from ..formats.plan_file import FORMAT, JointPlans
 from ..maps.raster import summed_area_table
 from ..robots.robot import first_step_inputs, robot_config_from_dict
-from ..symbolic.abstraction import obstacle_cells, target_mask
+from ..symbolic.abstraction import localization_of, obstacle_cells, target_mask
 from ..symbolic.grid import Grid
 from ..symbolic.synthesis import ReachController, synthesize
 from .compaction import compact_policy
@@ -56,9 +56,10 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
     obstacles = obstacle_cells(occ_map, grid, robot.radius)
     stencils = stencils_for(robot, grid, inputs, base.intersample, base.method)
     slots = stencil_slots(stencils, nk)
+    e = localization_of(robot, grid)
     setup = GameSetup(grid=grid, obstacles=obstacles, stencils=stencils, slots=slots,
                       first_slots=stencil_slots(stencils, nk, first_ok) if first_ok is not None else slots,
-                      target_cells=target_mask(grid, base.target, obstacles).reshape(-1))
+                      target_cells=target_mask(grid, base.target, obstacles, e=e).reshape(-1), localization=e)
     vinf = base.value.reshape(-1).astype(np.int64)
     best = base.best_input.reshape(-1).astype(np.int64)
     info = {"robot": pid, "reserved": len(reserved), "horizon_others": int(K), "resynthesized": False}
@@ -158,11 +159,13 @@ def candidate_orders(bases: dict, poses: dict, ids: list[str], limit: int = 24) 
     return out
 
 
-def cell_box(grid: Grid, state) -> tuple:
-    """``(xmin, xmax, ymin, ymax)`` of the grid cell holding a concrete state (where a robot may be)."""
+def cell_box(grid: Grid, state, e=None) -> tuple:
+    """``(xmin, xmax, ymin, ymax)`` of the grid cell holding a concrete state, grown by the localization error
+    ``e`` (positions) when given: where a robot whose estimate that is may truly be."""
     idx = grid.cell_of(np.asarray(state, dtype=float)[: grid.ndim])
     lo, hi = grid.cell_box(idx)
-    return (float(lo[0, 0]), float(hi[0, 0]), float(lo[0, 1]), float(hi[0, 1]))
+    ex, ey = (0.0, 0.0) if e is None else (float(e[0]), float(e[1]))
+    return (float(lo[0, 0]) - ex, float(hi[0, 0]) + ex, float(lo[0, 1]) - ey, float(hi[0, 1]) + ey)
 
 
 def plan_team(bases: dict, team, poses: dict, occ_map, reserved: dict | None = None, order=None,
@@ -183,7 +186,8 @@ def plan_team(bases: dict, team, poses: dict, occ_map, reserved: dict | None = N
         failed = None
         for q, rid in enumerate(seq):
             against = [(p, team.d_ij(rid, other)) for other, p in {**reserved, **made}.items()]
-            later = [(cell_box(bases[o].grid, poses[o]), team.d_ij(rid, o)) for o in seq[q + 1:]]
+            later = [(cell_box(bases[o].grid, poses[o], bases[o].robot.localization_error), team.d_ij(rid, o))
+                     for o in seq[q + 1:]]
             say(f"compose: planning {rid} against {len(against)} reservation(s) (order {'>'.join(seq)})")
             plan, info = plan_robot(rid, bases[rid], poses[rid], occ_map, against, first_speed.get(rid),
                                     deadline=deadline, step0=later)

@@ -18,7 +18,7 @@ import numba as nb
 import numpy as np
 
 from ..maps.raster import box_sum, box_sums, summed_area_table
-from ..symbolic.abstraction import Stencils, prune_stencils
+from ..symbolic.abstraction import Stencils, grown_obstacles, prune_stencils
 from ..symbolic.grid import Grid
 from ..symbolic.transitions import expand_successors, hull_cells, hull_offsets
 from .tubes import EPS, PARK, forward
@@ -82,10 +82,10 @@ def move_worst(i, j, h, succ, check, sat, values, local_of, use_local, shape3, p
     ``use_local``, else by the flat cell."""
     nx, ny, nk = shape3
     ax, bx, ay, by, ak, bk = succ[0], succ[1], succ[2], succ[3], succ[4], succ[5]
-    hx0 = i + min(check[0], ax, 0)
-    hx1 = i + max(check[1], bx, 0)
-    hy0 = j + min(check[2], ay, 0)
-    hy1 = j + max(check[3], by, 0)
+    hx0 = i + min(check[0], 0)
+    hx1 = i + max(check[1], 0)
+    hy0 = j + min(check[2], 0)
+    hy1 = j + max(check[3], 0)
     if hx0 < 0 or hy0 < 0 or hx1 >= nx or hy1 >= ny:
         return -1
     if box_sum(sat, hx0, hx1, hy0, hy1) != 0:
@@ -212,6 +212,7 @@ class GameSetup:
     slots: tuple
     first_slots: tuple
     target_cells: np.ndarray  # bool over the flat grid: cells wholly in the target and obstacle-free
+    localization: np.ndarray | None = None  # the robot's localization error per grid dimension (None: 0)
 
 
 def stencil_slots(stencils: Stencils, nk: int, allowed: np.ndarray | None = None):
@@ -306,8 +307,11 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
     park_ok[K] = target & (vinf[cells] == 0)
     ci = cells // (nk * ny)
     cj = (cells // nk) % ny
+    # a robot at rest is truly within its localization error of its cell: waiting there must keep that clear
+    e = setup.localization if setup.localization is not None else np.zeros(grid.ndim)
+    forb_wait = np.stack([grown_obstacles(f, grid, e) for f in forb]) if e.any() and K else forb
     for k in range(K - 1, -1, -1):
-        park_ok[k] = park_ok[k + 1] & target & ~forb[k][ci, cj]
+        park_ok[k] = park_ok[k + 1] & target & ~forb_wait[k][ci, cj]
     static_act = np.where(vinf[cells] > 0, best[cells], PARK).astype(np.int64)
     h = cells % nk
     moving = static_act >= 0
@@ -337,7 +341,7 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
             sl, layer_mode, order = setup.slots, 0, np.nonzero(inside)[0].astype(np.int64)
         else:
             sl, layer_mode, order = setup.slots, 1, everywhere
-        _layer(V[k + 1], V[k], A[k], order, cells, local_of, park_ok[k], forb[k], sats[k], sl[0], sl[1], sl[2],
+        _layer(V[k + 1], V[k], A[k], order, cells, local_of, park_ok[k], forb_wait[k], sats[k], sl[0], sl[1], sl[2],
                sl[3], static_act, static_succ, static_check, layer_mode, k > 0, (nx, ny, nk), periodic_k)
     if K == 0 and vinf[start_cell] < 0:
         return None

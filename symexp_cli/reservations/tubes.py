@@ -44,7 +44,7 @@ import numpy as np
 
 from .. import __version__
 from ..formats.plan_file import FORMAT, PARK
-from ..symbolic.abstraction import Stencils, successor_stencils
+from ..symbolic.abstraction import Stencils, grown_cell_offsets, localization_of, successor_stencils
 from ..symbolic.grid import Grid, grid_for_robot
 from ..symbolic.transitions import expand_successors, hull_cells, hull_offsets
 
@@ -154,13 +154,21 @@ def stencils_for(robot, grid: Grid, inputs, intersample: bool, method: str) -> S
     return successor_stencils(robot, grid, np.asarray(inputs, dtype=float), intersample=intersample, method=method)
 
 
-def row_hulls(grid: Grid, cells: np.ndarray, actions: np.ndarray, hoff: np.ndarray) -> np.ndarray:
-    """World hull boxes ``(R, 4)`` of rows: the cell box when parked, else the cell plus its move's hull."""
-    i, j, off = hull_cells(grid.shape3, cells, actions, hoff)
+def row_hulls(grid: Grid, cells: np.ndarray, actions: np.ndarray, hoff: np.ndarray, park_off=None) -> np.ndarray:
+    """World hull boxes ``(R, 4)`` of rows: when parked the cells ``park_off`` around the cell (default the cell
+    box; with a localization error the cells the grown cell meets: ``park_offsets``), else the cell plus its
+    move's hull."""
+    i, j, off = hull_cells(grid.shape3, cells, actions, hoff, park_off)
     ex, ey = grid.eta[0], grid.eta[1]
     lx, ly = grid.lower[0], grid.lower[1]
     return np.stack([lx + (i + off[:, 0]) * ex, lx + (i + off[:, 1] + 1) * ex,
                      ly + (j + off[:, 2]) * ey, ly + (j + off[:, 3] + 1) * ey], axis=1)
+
+
+def park_offsets(robot, grid: Grid) -> np.ndarray:
+    """Cell offsets ``(x0, x1, y0, y1)`` of where a robot at rest in a cell truly is: the cell grown by its
+    localization error (``symbolic.abstraction.grown_cell_offsets``; the cell itself without an error)."""
+    return grown_cell_offsets(grid, localization_of(robot, grid))
 
 
 def forward(grid: Grid, stencils: Stencils, start_cell: int, policy, max_steps: int = 100_000):
@@ -194,7 +202,7 @@ def make_plan(pid, robot, grid, target, inputs, intersample, method, digest, sta
     k, c, v, a = rows
     order = np.lexsort((c, k))
     k, c, v, a = k[order], c[order], v[order], a[order]
-    hull = row_hulls(grid, c, a.astype(np.int64), hull_offsets(stencils))
+    hull = row_hulls(grid, c, a.astype(np.int64), hull_offsets(stencils), park_offsets(robot, grid))
     return Plan(id=pid, robot=robot, grid=grid, target=tuple(float(t) for t in target), inputs=np.asarray(inputs),
                 intersample=bool(intersample), method=method, map_digest=digest,
                 start=np.asarray(start, dtype=float)[: grid.ndim].copy(), k=k, cell=c, value=v, action=a, hull=hull,
@@ -240,7 +248,8 @@ def parked_plan(pid, robot, state, map_digest: str = "") -> Plan:
                  np.zeros((1, 4)))
     cell = probe.flat_cell(plan_state)
     probe.cell[0] = cell
-    probe.hull = row_hulls(grid, probe.cell, probe.action.astype(np.int64), np.zeros((grid.shape3[2], 1, 4), np.int64))
+    probe.hull = row_hulls(grid, probe.cell, probe.action.astype(np.int64), np.zeros((grid.shape3[2], 1, 4), np.int64),
+                           park_offsets(robot, grid))
     lo, hi = probe.hull[0, [0, 2]], probe.hull[0, [1, 3]]
     probe.target = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
     probe.mode = "park"

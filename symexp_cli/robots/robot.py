@@ -51,6 +51,8 @@ class RobotConfig:
     ``nan`` (the map decides them). ``inputs`` is the full input grid, one row per input. ``localization``:
     the bound ``[ex, ey, etheta]`` (m, m, rad) on the error of the pose estimate the robot acts on, per pose
     component (the heading too for an omni robot: its scans are registered with it); 0 is an exact pose.
+    ``localization_rate`` (optional, m/s, m/s, rad/s): a bound on how fast that error changes (a smooth
+    localizer); None: the error may jump anywhere within its bound from one sample to the next.
     """
 
     model: Model
@@ -67,11 +69,22 @@ class RobotConfig:
     source: dict = field(default_factory=dict, compare=False)
     path: str | None = None
     localization: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    localization_rate: np.ndarray | None = None
 
     @property
     def localization_error(self) -> np.ndarray:
         """The bound on ``|estimate - true|`` per state dimension of the model (``localization[:n]``)."""
         return np.asarray(self.localization, dtype=float)[: self.model.n]
+
+    @property
+    def localization_step(self) -> np.ndarray:
+        """The largest change of the estimate's error between two sampling instants, per state dimension:
+        ``localization_rate * sampling_time``, never more than ``2 * localization_error`` (what the error
+        bound alone allows; the default when the robot file gives no rate)."""
+        twice = 2.0 * self.localization_error
+        if self.localization_rate is None:
+            return twice
+        return np.minimum(np.asarray(self.localization_rate, dtype=float)[: self.model.n] * self.sampling_time, twice)
 
     @property
     def inputs(self) -> np.ndarray:
@@ -95,15 +108,16 @@ class RobotConfig:
         if "disturbance" in changes:
             changes["disturbance"] = np.asarray(changes["disturbance"], dtype=float)
             source["disturbance"] = [float(w) for w in changes["disturbance"]]
-        if "localization" in changes:
-            changes["localization"] = np.asarray(changes["localization"], dtype=float)
-            source["localization"] = [float(e) for e in changes["localization"]]
+        for key in ("localization", "localization_rate"):
+            if key in changes and changes[key] is not None:
+                changes[key] = np.asarray(changes[key], dtype=float)
+                source[key] = [float(e) for e in changes[key]]
         return dataclasses.replace(self, source=source, **changes)
 
 
 # Sanity bounds of a robot file (config.check_number): beyond them a value is a typo, not a robot.
 ROBOT_KEYS = ("model", "radius", "eta", "states", "inputs", "disturbance", "sampling_time", "reach", "sensor",
-              "localization")
+              "localization", "localization_rate")
 MAX_LENGTH_M = 1000.0       # radius, eta, disturbance, sensor range
 MAX_SAMPLING_TIME_S = 3600.0
 MAX_INPUT_MAGNITUDE = 100.0  # m/s or rad/s
@@ -132,6 +146,10 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
     if localization[2] >= math.pi / 4:
         raise InputError(f"the heading error bound must be below pi/4 rad, got {localization[2]:g}", path,
                          "localization")
+    rate = data.get("localization_rate")
+    if rate is not None:
+        rate = np.asarray(vector_at(data, "localization_rate", 3, path, nonnegative=True, maximum=MAX_LENGTH_M),
+                          dtype=float)
 
     lower = np.full(n, np.nan)
     upper = np.full(n, np.nan)
@@ -240,7 +258,7 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
     return RobotConfig(model=model, radius=radius, eta=eta, lower=lower, upper=upper, periodic=tuple(periodic),
                        input_axes=tuple(axes), disturbance=disturbance, sampling_time=tau, reach=reach,
                        sensor=sensor, source=source, path=None if path is None else str(path),
-                       localization=localization)
+                       localization=localization, localization_rate=rate)
 
 
 def load_robot(path) -> RobotConfig:

@@ -59,14 +59,21 @@ def obstacle_cells(occ_map, grid: Grid, radius: float) -> np.ndarray:
     return (counts > 0) | out_x[:, None] | out_y[None, :]
 
 
-def target_mask(grid: Grid, box, obstacles: np.ndarray, heading=None) -> np.ndarray:
+def target_mask(grid: Grid, box, obstacles: np.ndarray, heading=None, e=None) -> np.ndarray:
     """Cells ``(nx, ny, nk)`` wholly inside the target box ``(xmin, xmax, ymin, ymax)`` and obstacle-free.
 
     A cell is in the target only if every state of it is, so reaching the cell means reaching the set.
-    ``heading`` is an optional ``(min, max)`` interval; by default any heading is in the target.
+    ``heading`` is an optional ``(min, max)`` interval; by default any heading is in the target. With a
+    localization error ``e`` (per dimension) the cell grown by ``e`` must be inside and obstacle-free: an
+    estimate in the cell then puts the true state in the target.
     """
     nx, ny, nk = grid.shape3
+    e = np.zeros(grid.ndim) if e is None else np.asarray(e, dtype=float)
     xmin, xmax, ymin, ymax = (float(b) for b in box)
+    xmin, xmax, ymin, ymax = xmin + e[0], xmax - e[0], ymin + e[1], ymax - e[1]
+    if heading is not None and grid.ndim > 2:
+        heading = (heading[0] + e[2], heading[1] - e[2])
+    obstacles = grown_obstacles(obstacles, grid, e)
 
     def inside(q, lo, hi):
         cell_lo = grid.lower[q] + grid.eta[q] * np.arange(grid.shape3[q])
@@ -78,6 +85,62 @@ def target_mask(grid: Grid, box, obstacles: np.ndarray, heading=None) -> np.ndar
     else:
         mask = np.broadcast_to(mask, (nx, ny, nk))
     return mask & ~obstacles[:, :, None]
+
+
+def localization_of(robot, grid: Grid) -> np.ndarray:
+    """The robot's localization error bound per dimension of ``grid`` (``robots.robot.RobotConfig``; 0 for a
+    robot configuration without one)."""
+    e = np.zeros(grid.ndim)
+    bound = np.asarray(getattr(robot, "localization_error", np.zeros(grid.ndim)), dtype=float)
+    e[: min(grid.ndim, len(bound))] = bound[: grid.ndim]
+    return e
+
+
+def localization_step_of(robot, grid: Grid) -> np.ndarray:
+    """The largest change of the robot's estimate error between two samples, per grid dimension
+    (``RobotConfig.localization_step``: twice the error bound unless the robot file bounds its rate)."""
+    m = np.zeros(grid.ndim)
+    step = getattr(robot, "localization_step", None)
+    if step is not None:
+        step = np.asarray(step, dtype=float)
+        m[: min(grid.ndim, len(step))] = step[: grid.ndim]
+    return m
+
+
+def grown_cell_offsets(grid: Grid, e) -> np.ndarray:
+    """Position cell offsets ``(x0, x1, y0, y1)`` of the cells meeting a cell grown by the error ``e``: where
+    the robot may truly be while its estimate is in the cell (half-open cells: a grown face that lands on a
+    cell boundary does not reach over it). ``(0, 0, 0, 0)`` for ``e = 0``."""
+    out = np.zeros(4, dtype=np.int64)
+    for q in range(2):
+        out[2 * q] = int(np.floor(-e[q] / grid.eta[q]))
+        out[2 * q + 1] = int(np.ceil((grid.eta[q] + e[q]) / grid.eta[q])) - 1
+    return out
+
+
+def _cells_of(lo, hi, grid: Grid) -> np.ndarray:
+    """Position cell offsets ``(N, 4)`` covering boxes ``[lo, hi]`` given relative to the cell at the origin."""
+    out = np.zeros((len(lo), 4), dtype=np.int64)
+    for q in range(2):
+        out[:, 2 * q] = np.floor(lo[:, q] / grid.eta[q])
+        out[:, 2 * q + 1] = np.maximum(np.ceil(hi[:, q] / grid.eta[q]) - 1, out[:, 2 * q])
+    return out
+
+
+def grown_obstacles(obstacles: np.ndarray, grid: Grid, e) -> np.ndarray:
+    """Position cells ``(nx, ny)`` whose cell grown by the error ``e`` meets an obstacle cell (or leaves the
+    grid): where a robot whose estimate is in the cell may truly be in an obstacle."""
+    x0, x1, y0, y1 = grown_cell_offsets(grid, e)
+    if x0 == x1 == y0 == y1 == 0:
+        return obstacles
+    nx, ny = obstacles.shape
+    sat = summed_area_table(obstacles)
+    i, j = np.arange(nx), np.arange(ny)
+    a0, a1 = np.clip(i + x0, 0, nx - 1), np.clip(i + x1, 0, nx - 1)
+    b0, b1 = np.clip(j + y0, 0, ny - 1), np.clip(j + y1, 0, ny - 1)
+    hits = box_sums(sat, a0[:, None], a1[:, None], b0[None, :], b1[None, :])
+    outside = ((i + x0 < 0) | (i + x1 >= nx))[:, None] | ((j + y0 < 0) | (j + y1 >= ny))[None, :]
+    return (hits > 0) | outside
 
 
 @dataclass(frozen=True)
@@ -105,6 +168,7 @@ def successor_stencils(robot, grid: Grid, inputs: np.ndarray, intersample: bool 
     nx, ny, nk = grid.shape3
     nu = len(inputs)
     ndim = grid.ndim
+    e = localization_of(robot, grid)
     k_idx = np.repeat(np.arange(nk), nu)
     u_rep = np.tile(inputs, (nk, 1))
     lo = np.zeros((nk * nu, ndim))
@@ -113,21 +177,31 @@ def successor_stencils(robot, grid: Grid, inputs: np.ndarray, intersample: bool 
     if ndim > 2:
         lo[:, 2] = grid.lower[2] + k_idx * grid.eta[2]
         hi[:, 2] = lo[:, 2] + grid.eta[2]
+    lo, hi = lo - e, hi + e  # the true states of a cell the estimate is in
     rlo, rhi = reach_box(robot.model, lo, hi, u_rep, robot.sampling_time, robot.disturbance, method)
+    # The next estimate: the cell moved by the true motion, plus the change of the error, at most ``m`` (2 e:
+    # within e of the next true state, which lies in the reach box of the grown cell; less for a smooth
+    # localizer). The reach box of the grown cell is the cell's motion grown by e, so shift its faces back.
+    m = localization_step_of(robot, grid)
+    s_lo, s_hi = rlo + (e - m), rhi - (e - m)
     succ = np.zeros((nk * nu, 6), dtype=np.int64)
     for q in range(2):
-        succ[:, 2 * q] = np.floor(rlo[:, q] / grid.eta[q])
-        succ[:, 2 * q + 1] = np.maximum(np.ceil(rhi[:, q] / grid.eta[q]) - 1, succ[:, 2 * q])
+        succ[:, 2 * q] = np.floor(s_lo[:, q] / grid.eta[q])
+        succ[:, 2 * q + 1] = np.maximum(np.ceil(s_hi[:, q] / grid.eta[q]) - 1, succ[:, 2 * q])
     if ndim > 2:
-        first = np.floor((rlo[:, 2] - grid.lower[2]) / grid.eta[2]).astype(np.int64)
-        last = np.maximum(np.ceil((rhi[:, 2] - grid.lower[2]) / grid.eta[2]).astype(np.int64) - 1, first)
+        first = np.floor((s_lo[:, 2] - grid.lower[2]) / grid.eta[2]).astype(np.int64)
+        last = np.maximum(np.ceil((s_hi[:, 2] - grid.lower[2]) / grid.eta[2]).astype(np.int64) - 1, first)
         succ[:, 4] = first - k_idx
         succ[:, 5] = last - k_idx
         if grid.periodic[2]:
             full = last - first + 1 >= nk
             succ[full, 4] = 0
             succ[full, 5] = nk - 1
-    check = succ[:, :4].copy()
+    check = _cells_of(rlo, rhi, grid) if e.any() else succ[:, :4].copy()
+    if e.any():  # the true current positions: the cell grown by the error
+        own = grown_cell_offsets(grid, e)
+        check = np.stack([np.minimum(check[:, 0], own[0]), np.maximum(check[:, 1], own[1]),
+                          np.minimum(check[:, 2], own[2]), np.maximum(check[:, 3], own[3])], axis=1)
     if intersample:
         # every position between the samples (the model's sweep box: for the arc model more than the hull of
         # the cell and the successor box), and the successor box itself

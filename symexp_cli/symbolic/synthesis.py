@@ -25,7 +25,8 @@ import numpy as np
 from .. import budget
 from ..maps.raster import box_sum, summed_area_table
 from ..provenance import peak_rss_mb
-from .abstraction import all_stencil_slots, obstacle_cells, prune_stencils, successor_stencils, target_mask
+from .abstraction import (all_stencil_slots, localization_of, obstacle_cells, prune_stencils, successor_stencils,
+                          target_mask)
 from .grid import Grid, grid_for_robot
 
 _SENTINEL = np.iinfo(np.uint16).max
@@ -175,7 +176,7 @@ def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bo
         obstacles = obstacles | np.asarray(extra_obstacles, dtype=bool)
 
     sat = summed_area_table(obstacles)
-    tmask = target_mask(grid, target, obstacles)
+    tmask = target_mask(grid, target, obstacles, e=localization_of(robot, grid))
     stencils = successor_stencils(robot, grid, inputs, intersample=intersample, method=method)
     if prune:
         ptr, kept = prune_stencils(stencils, nk)

@@ -19,17 +19,18 @@ from .abstraction import Stencils, prune_stencils, successor_stencils
 
 
 def hull_offsets(stencils: Stencils) -> np.ndarray:
-    """Per (heading cell, input): cell offsets ``(x0, x1, y0, y1)`` of the hull of a move (source cell,
-    successor box and the inter-sample check box together)."""
-    s, c = stencils.succ.astype(np.int64), stencils.check.astype(np.int64)
-    return np.stack([np.minimum(np.minimum(s[..., 0], c[..., 0]), 0), np.maximum(np.maximum(s[..., 1], c[..., 1]), 0),
-                     np.minimum(np.minimum(s[..., 2], c[..., 2]), 0), np.maximum(np.maximum(s[..., 3], c[..., 3]), 0)],
-                    axis=-1)
+    """Per (heading cell, input): cell offsets ``(x0, x1, y0, y1)`` of the hull of a move: every position the
+    robot may truly be in during the step (the stencil's check box: the source cell, grown by the
+    localization error if there is one, the successor box and the positions between the samples) and the
+    source cell itself. Without a localization error the check box holds the successor box."""
+    c = stencils.check.astype(np.int64)
+    return np.stack([np.minimum(c[..., 0], 0), np.maximum(c[..., 1], 0),
+                     np.minimum(c[..., 2], 0), np.maximum(c[..., 3], 0)], axis=-1)
 
 
-def hull_cells(shape3, cells: np.ndarray, actions: np.ndarray, hoff: np.ndarray):
-    """``(i, j, off)``: the position cell of each row and its move's hull offsets (``hull_offsets``; zero when
-    parked), ``off`` ``(R, 4)`` = ``[di_lo, di_hi, dj_lo, dj_hi]``."""
+def hull_cells(shape3, cells: np.ndarray, actions: np.ndarray, hoff: np.ndarray, park_off=None):
+    """``(i, j, off)``: the position cell of each row and its move's hull offsets (``hull_offsets``;
+    ``park_off`` when parked, default the cell itself), ``off`` ``(R, 4)`` = ``[di_lo, di_hi, dj_lo, dj_hi]``."""
     nx, ny, nk = shape3
     h = cells % nk
     j = (cells // nk) % ny
@@ -37,6 +38,8 @@ def hull_cells(shape3, cells: np.ndarray, actions: np.ndarray, hoff: np.ndarray)
     off = np.zeros((len(cells), 4), dtype=np.int64)
     moving = actions >= 0
     off[moving] = hoff[h[moving], actions[moving]]
+    if park_off is not None:
+        off[~moving] = np.asarray(park_off, dtype=np.int64)
     return i, j, off
 
 

@@ -130,9 +130,10 @@ def cells_in_box(sat: np.ndarray, shape, resolution: float, origin, box: np.ndar
 
 def target_windows(robot, tau_win: float) -> list[float]:
     """Target half-widths tried, largest first: the team's ``tau_win``, then smaller ones where the clearance
-    is small, down to the robot's largest position quantization (so ``T`` still holds a whole cell)."""
-    floor = float(np.max(robot.eta[:2]))
-    out = [float(tau_win)]
+    is small, down to the robot's largest position quantization plus its localization error (so ``T`` shrunk
+    by the error still holds a whole cell: an estimate there puts the robot in ``T``)."""
+    floor = float(np.max(robot.eta[:2])) + float(np.max(robot.localization[:2]))
+    out = [max(float(tau_win), floor) if robot.localization[:2].any() else float(tau_win)]
     for t in (0.1, 0.075, 0.05):
         if t < out[-1] - 1e-12 and t >= floor - 1e-12:
             out.append(t)

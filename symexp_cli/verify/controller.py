@@ -5,11 +5,19 @@ summed-area tables), and every successor box is recomputed cell by cell with the
 sweep boxes (``verify.reach``, written independently of ``robots.models``; no stencils, no translation structure,
 no pruning). A controller passes iff
 
-* the map digest matches the map it is checked against,
+* the map digest matches the map it is checked against, and the grid covers the robot's state space (a
+  periodic dimension has exactly ``round(period / eta)`` cells that cover the period, the non-position bounds
+  are the robot's: ``grid_geometry_problem``),
 * every cell with value 0 lies wholly inside the target box and every domain cell is obstacle-free,
 * every cell with value v > 0 has an admissible stored input whose successor box stays in the grid, meets no
   obstacle (nor does the sweep box of the motion between the samples, when the file says inter-sample
   safety), and contains only cells of value in [0, v - 1].
+
+With a localization error ``e`` (the robot acts on an estimate within ``e`` of its true state) every cell
+stands for the true states of its box grown by ``e``: the value-0 cells grown by ``e`` lie in the target, the
+grown cell of a domain cell, its reach box and its sweep box meet no obstacle, and the successors are the cells
+the estimate can move to: the cell moved by the true motion, grown by the largest change of the error between
+two samples (``2 e``, or less when the robot file bounds the error's rate).
 
 What is certified. Without a specification the file is only checked against itself (the model, target and
 flags it stores): *self-consistent only*. With a ``Specification`` (the user's robot file, optionally a
@@ -90,6 +98,12 @@ def weaker_than(stored: RobotConfig, ctrl: Controller, spec: Specification) -> s
         if col.min(initial=0.0) < axis.min() - 1e-9 or col.max(initial=0.0) > axis.max() + 1e-9:
             return (f"input {name} in the file spans [{col.min():g}, {col.max():g}], outside the robot's "
                     f"[{axis.min():g}, {axis.max():g}]")
+    if np.any(stored.localization < user.localization - tol):
+        return (f"localization error bound {stored.localization.tolist()} in the file, below the robot's "
+                f"{user.localization.tolist()}")
+    if np.any(stored.localization_step < user.localization_step - tol):
+        return (f"the file assumes the localization error changes by at most {stored.localization_step.tolist()} "
+                f"per step, the robot's by up to {user.localization_step.tolist()}")
     if spec.intersample and not ctrl.intersample:
         return "inter-sample safety is off in the file (sampling instants only) but required"
     if spec.target is not None:
@@ -98,6 +112,49 @@ def weaker_than(stored: RobotConfig, ctrl: Controller, spec: Specification) -> s
         if x0 < u0 - 1e-9 or x1 > u1 + 1e-9 or y0 < v0 - 1e-9 or y1 > v1 + 1e-9:
             return f"target {list(ctrl.target)} in the file is not inside the required {list(spec.target)}"
     return None
+
+
+def grid_geometry_problem(grid: Grid, robot: RobotConfig) -> str | None:
+    """Why ``grid`` does not cover the robot's state space, or None: its periodic flags are the robot's; a
+    periodic dimension has exactly ``round(period / eta)`` cells, which cover the period; every non-position
+    dimension starts at the robot's lower bound and ``lower + eta * shape`` is its upper bound. (A grid with 62
+    heading cells of 2 pi / 63 leaves a band of headings that every lookup would take for cell 0.)"""
+    if grid.ndim != robot.model.n:
+        return f"the grid has {grid.ndim} dimensions, the robot's model {robot.model.n}"
+    names = robot.model.state_names
+    for q in range(grid.ndim):
+        if bool(grid.periodic[q]) != bool(robot.periodic[q]):
+            return f"dimension {names[q]} is {'' if grid.periodic[q] else 'not '}periodic in the file, not in the robot"
+    for q in range(2, grid.ndim):
+        lo, hi, eta, n = float(robot.lower[q]), float(robot.upper[q]), float(grid.eta[q]), int(grid.shape[q])
+        span = hi - lo
+        tol = 1e-9 * max(1.0, abs(span))
+        if abs(float(grid.lower[q]) - lo) > tol:
+            return f"{names[q]} cells start at {float(grid.lower[q]):g}, the robot's bound is {lo:g}"
+        if grid.periodic[q] and n != int(round(span / eta)):
+            return (f"{names[q]} has {n} cells of {eta:.6g}, but its period {span:.6g} needs "
+                    f"{int(round(span / eta))}")
+        if abs(eta * n - span) > tol:
+            return f"{names[q]}'s {n} cells of {eta:.6g} cover {eta * n:.6g}, not the robot's {span:.6g}"
+    return None
+
+
+def box_cells(grid: Grid, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """First and last position cells ``(N, 2)`` (inclusive, half-open cells) meeting the world boxes
+    ``[lo, hi]`` (``(N, >=2)``)."""
+    first = np.floor((lo[:, :2] - grid.lower[:2]) / grid.eta[:2]).astype(np.int64)
+    last = np.maximum(np.ceil((hi[:, :2] - grid.lower[:2]) / grid.eta[:2]).astype(np.int64) - 1, first)
+    return first, last
+
+
+def grown_cells(grid: Grid, idx, e) -> tuple[np.ndarray, np.ndarray]:
+    """First and last position cells ``(N, 2)`` meeting the cells ``idx`` grown by ``e``: a true position is
+    in ``[lo - e, hi + e)`` for an estimate in ``[lo, hi)``. Counted in cells from the cell's own index (its
+    faces are cell boundaries, which world coordinates would put on either side)."""
+    idx = np.asarray(idx, dtype=np.int64)[:, :2]
+    below = np.array([int(np.floor(-e[q] / grid.eta[q])) for q in range(2)])
+    above = np.array([int(np.ceil((grid.eta[q] + e[q]) / grid.eta[q])) - 1 for q in range(2)])
+    return idx + below, idx + above
 
 
 def obstacle_cells_direct(occ_map, grid: Grid, radius: float) -> np.ndarray:
@@ -177,17 +234,19 @@ def _check_successors(cells, values, first, last, hull_first, hull_last, shape3,
     return -1, 0
 
 
-def sweep_cells(name, grid: Grid, idx, lo, hi, u, tau, w) -> tuple[np.ndarray, np.ndarray]:
-    """First and last position cells ``(N, 2)`` (inclusive) of the sweep boxes of cells ``idx``.
+def sweep_cells(name, grid: Grid, idx, lo, hi, u, tau, w, e=None) -> tuple[np.ndarray, np.ndarray]:
+    """First and last position cells ``(N, 2)`` (inclusive) of the sweep boxes of cells ``idx`` (their
+    positions grown by the localization error ``e``; ``lo``, ``hi`` hold the non-position bounds).
 
     The sweep box includes the cell itself, whose upper faces are cell boundaries exactly, where the world
     coordinates ``lower + (i + 1) eta`` may round either way. Positions enter the dynamics additively, so
     the box is computed for the cell moved to the origin (``[0, eta)``, exact) and shifted back by index.
     """
+    ex, ey = (0.0, 0.0) if e is None else (float(e[0]), float(e[1]))
     rel_lo = lo.copy()
     rel_hi = hi.copy()
-    rel_lo[:, :2] = 0.0
-    rel_hi[:, :2] = grid.eta[:2]
+    rel_lo[:, 0], rel_lo[:, 1] = -ex, -ey
+    rel_hi[:, 0], rel_hi[:, 1] = grid.eta[0] + ex, grid.eta[1] + ey
     slo, shi = verify_reach.sweep_box(name, rel_lo, rel_hi, u, tau, w)
     first = np.floor(slo[:, :2] / grid.eta[:2]).astype(np.int64)
     last = np.maximum(np.ceil(shi[:, :2] / grid.eta[:2]).astype(np.int64) - 1, first)
@@ -225,10 +284,17 @@ def _verify(ctrl: Controller, occ_map, check_digest: bool, spec: Specification |
     if robot.model.name not in verify_reach.MODEL_NAMES:
         return Verdict(False, 0, f"model {robot.model.name!r} has no independent reach check")
     grid = Grid(lower=ctrl.lower, eta=ctrl.eta, shape=ctrl.shape, periodic=ctrl.periodic)
+    problem = grid_geometry_problem(grid, robot) or grid_geometry_problem(grid, stored)
+    if problem is not None:
+        return Verdict(False, 0, f"the controller's grid does not fit the robot: {problem}")
     nx, ny, nk = grid.shape3
     values = ctrl.values.reshape(nx, ny, nk)
     best = ctrl.best_input.reshape(nx, ny, nk)
     obstacles = obstacle_cells_direct(occ_map, grid, robot.radius)
+    # the file's error bound (at least the user's, checked above): every cell stands for its grown box, and
+    # the error changes by at most ``step`` between two samples
+    e = np.asarray(stored.localization, dtype=float)[: grid.ndim].copy()
+    step = np.asarray(stored.localization_step, dtype=float)[: grid.ndim].copy()
 
     def fail(reason, idx, extra=None):
         cell = tuple(int(c) for c in idx[: grid.ndim])
@@ -238,11 +304,16 @@ def _verify(ctrl: Controller, occ_map, check_digest: bool, spec: Specification |
 
     domain = np.argwhere(values >= 0)
     in_obstacle = obstacles[domain[:, 0], domain[:, 1]]
+    if e.any():  # the true position may be anywhere in the grown cell
+        g0, g1 = grown_cells(grid, domain, e)
+        in_obstacle = np.array([box_blocked(obstacles, a0, a1, b0, b1) for (a0, b0), (a1, b1) in zip(g0, g1)],
+                               dtype=bool) if len(domain) else in_obstacle
     if in_obstacle.any():
         return fail("a cell of the winning domain meets an obstacle", domain[np.argmax(in_obstacle)])
 
     zero = domain[values[domain[:, 0], domain[:, 1], domain[:, 2]] == 0]
     lo0, hi0 = grid.cell_box(zero[:, : grid.ndim])
+    lo0, hi0 = lo0 - e, hi0 + e
     for xmin, xmax, ymin, ymax in targets:
         if not all(math.isfinite(t) for t in (xmin, xmax, ymin, ymax)):
             return Verdict(False, 0, f"target box {[xmin, xmax, ymin, ymax]} is not finite")
@@ -266,17 +337,24 @@ def _verify(ctrl: Controller, occ_map, check_digest: bool, spec: Specification |
     if not ok_u.all():
         return fail("stored input outside the robot's input bounds", cells[np.argmin(ok_u)])
     lo, hi = grid.cell_box(cells[:, : grid.ndim])
+    lo, hi = lo - e, hi + e  # the true states of the cell
     # the verifier's own boxes (verify_reach), exact, whatever reach method synthesis used
     name, tau, w = robot.model.name, robot.sampling_time, robot.disturbance
     rlo, rhi = verify_reach.reach_box(name, lo, hi, u, tau, w)
-    first = np.floor((rlo - grid.lower) / grid.eta).astype(np.int64)
-    last = np.maximum(np.ceil((rhi - grid.lower) / grid.eta).astype(np.int64) - 1, first)
+    # the next estimate: the estimate moved by the true motion (the reach box of the grown cell less the
+    # growth) plus the change of the error (at most ``step``, never more than 2 e)
+    first = np.floor((rlo + e - step - grid.lower) / grid.eta).astype(np.int64)
+    last = np.maximum(np.ceil((rhi - e + step - grid.lower) / grid.eta).astype(np.int64) - 1, first)
     if grid.ndim == 2:
         first = np.concatenate([first, np.zeros((len(first), 1), np.int64)], axis=1)
         last = np.concatenate([last, np.zeros((len(last), 1), np.int64)], axis=1)
-    hull_first, hull_last = first[:, :2].copy(), last[:, :2].copy()
+    # where the robot truly is: the next true positions, the grown cell and (inter-sample) the sweep box
+    hull_first, hull_last = box_cells(grid, rlo, rhi)
+    if e.any():
+        g0, g1 = grown_cells(grid, cells, e)
+        hull_first, hull_last = np.minimum(hull_first, g0), np.maximum(hull_last, g1)
     if ctrl.intersample:
-        s_first, s_last = sweep_cells(name, grid, cells[:, : grid.ndim], lo, hi, u, tau, w)
+        s_first, s_last = sweep_cells(name, grid, cells[:, : grid.ndim], lo, hi, u, tau, w, e)
         hull_first = np.minimum(np.minimum(hull_first, cells[:, :2]), s_first)
         hull_last = np.maximum(np.maximum(hull_last, cells[:, :2]), s_last)
     periodic_k = bool(grid.ndim > 2 and grid.periodic[2])

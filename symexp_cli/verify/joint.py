@@ -308,6 +308,10 @@ def verify_joint(jc: JointController, occ_map, team=None, check_digest: bool = T
     """Re-check every guarantee of a loaded joint controller on ``occ_map`` from scratch (see the module)."""
     if jc.format != FORMAT:
         return Verdict(False, 0, f"not a joint controller (format {jc.format!r})")
+    inexact = [rid for rid, part in zip(jc.ids, jc.robots) if any(float(v) for v in part.model.get("localization", [0]))]
+    if inexact:
+        return Verdict(False, 0, f"robot(s) {inexact} act on estimates with a localization error, which the paper's "
+                                 "composition (symexp-joint/1) does not model")
     try:
         d, gamma = _team_parameters(jc, occ_map, team, check_digest)
         robots = [RobotMoves(part, occ_map) for part in jc.robots]

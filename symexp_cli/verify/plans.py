@@ -12,6 +12,16 @@ Shares no code with ``reservations.tubes`` or ``reservations.coordination``: obs
   every successor cell has a row at the next step with a smaller value;
 * the stored hull of every row contains the recomputed one (a later plan uses the stored hulls as
   reservations, so a shrunken tube is rejected);
+* its grid covers its robot's state space (``verify.controller.grid_geometry_problem``).
+
+With a localization error ``e`` (the file's robot acts on estimates within ``e``) a row's cell stands for the
+true states of its box grown by ``e``: the recomputed hull of a moving row is the grown cell with its reach and
+sweep boxes, its successors are the cells the estimate can move to (the cell moved by the true motion, grown by
+the largest change of the error between two samples: ``2 e`` unless the robot file bounds its rate), the hull
+of a row at rest is
+the grown cell and a value-0 row's grown cell lies in the target. A robot at rest stays exactly where it is,
+so while it rests it keeps looking its rows up with the state it stopped in (its row's cell at the next step,
+as the file's waiting and parked rows say), whatever its estimate does meanwhile.
 
 and, for every pair of robots and every step (the last rows repeated for ever), the recomputed hulls of the
 two tubes are at least the file's d_ij apart (infinity norm); with ``team`` the file's d_ij must be at least
@@ -27,7 +37,7 @@ import numpy as np
 
 from ..robots.robot import robot_config_from_dict
 from ..symbolic.grid import Grid
-from .controller import Verdict, obstacle_cells_direct
+from .controller import Verdict, grid_geometry_problem, obstacle_cells_direct
 from .reach import reach_box, sweep_box
 
 EPS = 1e-9
@@ -47,11 +57,21 @@ def _check_robot(jp, q, occ_map, team):
         entry = team.entry(rid) if rid in team.ids else None
         if entry is None:
             return f"robot {rid} is not in the team"
-        mine = {k: v for k, v in t.model.items() if k not in ("eta", "reach")}
-        theirs = {k: v for k, v in entry.robot.source.items() if k not in ("eta", "reach")}
+        mine = {k: v for k, v in t.model.items() if k not in ("eta", "reach", "localization")}
+        theirs = {k: v for k, v in entry.robot.source.items() if k not in ("eta", "reach", "localization")}
         if json.dumps(mine, sort_keys=True) != json.dumps(theirs, sort_keys=True):
             return f"robot {rid}: the file's robot model differs from the team's ({entry.path})"
+        if np.any(robot.localization < entry.robot.localization - 1e-12) or np.any(
+                robot.localization_step < entry.robot.localization_step - 1e-12):
+            return (f"robot {rid}: localization error bound {robot.localization.tolist()} (changing by "
+                    f"{robot.localization_step.tolist()} per step) in the file, below the team's "
+                    f"{entry.robot.localization.tolist()} ({entry.robot.localization_step.tolist()})")
     grid = Grid(lower=t.lower, eta=t.eta, shape=t.shape, periodic=t.periodic)
+    problem = grid_geometry_problem(grid, robot)
+    if problem is not None:
+        return f"robot {rid}: its grid does not fit the robot: {problem}"
+    e = np.asarray(robot.localization, dtype=float)[: grid.ndim]
+    step = np.asarray(robot.localization_step, dtype=float)[: grid.ndim]
     nx, ny, nk = grid.shape3
     n = len(t.k)
     if n == 0:
@@ -72,6 +92,7 @@ def _check_robot(jp, q, occ_map, team):
     i = t.cell // (nk * ny)
     idx = np.stack([i, j, h], axis=1)[:, : grid.ndim]
     lo, hi = grid.cell_box(idx)
+    lo, hi = lo - e, hi + e  # the true states of each row's cell
     if np.any(obstacles[i, j]):
         return f"robot {rid}: a row's cell meets an obstacle"
     horizon = t.horizon
@@ -121,14 +142,14 @@ def _check_robot(jp, q, occ_map, team):
         hlo = np.minimum(np.minimum(lo[moving], rlo), slo)
         hhi = np.maximum(np.maximum(hi[moving], rhi), shi)
         recomputed[moving] = np.stack([hlo[:, 0], hhi[:, 0], hlo[:, 1], hhi[:, 1]], axis=1)
-        first_c = np.floor((rlo - grid.lower) / grid.eta).astype(np.int64)
-        last_c = np.maximum(np.ceil((rhi - grid.lower) / grid.eta).astype(np.int64) - 1, first_c)
+        first_c = np.floor((rlo + e - step - grid.lower) / grid.eta).astype(np.int64)
+        last_c = np.maximum(np.ceil((rhi - e + step - grid.lower) / grid.eta).astype(np.int64) - 1, first_c)
         # the cells the hull meets: the source cell (known exactly) and the cells of the reach and sweep
         # boxes under the half-open rule, nudged inward by 1e-9 of a cell against floating-point noise on cell
         # boundaries (far inside the reach code's outward rounding of 1e-9 m)
         src = np.stack([i[moving], j[moving]], axis=1)
-        blo = np.minimum(rlo, slo)[:, :2]
-        bhi = np.maximum(rhi, shi)[:, :2]
+        blo = np.minimum(np.minimum(rlo, slo), lo[moving])[:, :2]
+        bhi = np.maximum(np.maximum(rhi, shi), hi[moving])[:, :2]
         hf = np.minimum(np.floor((blo - grid.lower[:2]) / grid.eta[:2] + 1e-9).astype(np.int64), src)
         hl = np.maximum(np.ceil((bhi - grid.lower[:2]) / grid.eta[:2] - 1e-9).astype(np.int64) - 1, src)
         for r in range(len(moving)):
