@@ -243,3 +243,13 @@ def test_every_subpackage_says_what_it_holds_and_may_import():
         assert doc, f"{m} has no docstring"
         if path.name == "__init__.py" and m not in ("", "cli", "baselines"):
             assert "May import" in doc, f"{m}'s docstring does not state its import rule"
+
+
+def test_every_subpackage_is_installed():
+    """A non-editable install ships only the packages pyproject.toml lists: every subpackage must be there."""
+    import re
+
+    text = (PACKAGE.parent / "pyproject.toml").read_text()
+    listed = set(re.findall(r'"(symexp_cli[.\w]*)"', re.search(r"^packages = \[(.*?)\]", text, re.M | re.S).group(1)))
+    packages = {"symexp_cli" + ("." + m if m else "") for m, p in MODULES.items() if p.name == "__init__.py"}
+    assert packages <= listed, sorted(packages - listed)
