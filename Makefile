@@ -4,8 +4,13 @@
 PYTHON ?= python3
 VENV ?= .venv
 VPY := $(VENV)/bin/python
-export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
-export MPLCONFIGDIR ?= $(CURDIR)/.numba_cache/mpl
+# An environment variable set to the empty string counts as unset (make's ?= would keep the empty value).
+ifeq ($(strip $(NUMBA_CACHE_DIR)),)
+export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
+endif
+ifeq ($(strip $(MPLCONFIGDIR)),)
+export MPLCONFIGDIR := $(CURDIR)/.numba_cache/mpl
+endif
 OUT ?= out
 SYMEXP ?= $(VPY) -m symexp_cli
 

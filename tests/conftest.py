@@ -1,17 +1,17 @@
 """Shared test fixtures: where the bundled maps, the ROS format fixtures and ``../shared/maps`` live.
 
 NUMBA_CACHE_DIR is pointed at a writable temporary folder before anything imports numba, so ``cache=True``
-kernels work on read-only checkouts and CI runners.
+kernels work on read-only checkouts and CI runners; set to the empty string it counts as unset (like every
+environment variable symexp reads).
 """
 
 import os
 import tempfile
 from pathlib import Path
 
-os.environ.setdefault(
-    "NUMBA_CACHE_DIR",
-    os.path.join(tempfile.gettempdir(), f"symexp-test-numba-{os.getuid() if hasattr(os, 'getuid') else 'user'}"),
-)
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    os.environ["NUMBA_CACHE_DIR"] = os.path.join(
+        tempfile.gettempdir(), f"symexp-test-numba-{os.getuid() if hasattr(os, 'getuid') else 'user'}")
 os.makedirs(os.environ["NUMBA_CACHE_DIR"], exist_ok=True)
 
 import pytest  # noqa: E402

@@ -1,5 +1,5 @@
 """-q/-v before and after the subcommand (the verbosity lives in the click context), the planner's status
-line in `simulate`, and compose's progress lines."""
+line and its no_plan events in `simulate`, and compose's progress lines."""
 
 from __future__ import annotations
 
@@ -23,17 +23,17 @@ def run(*args):
 def test_quiet_and_verbose_work_before_and_after_the_subcommand(tmp_path):
     out = tmp_path / "m.npz"
     normal = run("ingest", PARTIAL, "-o", out)
-    assert normal.exit_code == 0 and "free 64.6 %" in normal.stderr and "wrote" not in normal.stderr
+    assert normal.exit_code == 0 and "free 64.6 %" in normal.stderr and f"wrote {out}" in normal.stderr
+    assert "digest" not in normal.stderr
     for args in (("-q", "ingest", PARTIAL, "-o", out), ("ingest", PARTIAL, "-o", out, "-q"),
                  ("ingest", "-q", PARTIAL, "-o", out)):
-        res = run(*args)
+        res = run(*args, "--overwrite")
         assert res.exit_code == 0 and res.stderr == "", args
-    for args in (("-v", "ingest", PARTIAL, "-o", out), ("ingest", PARTIAL, "-o", out, "-v"),
-                 ("ingest", PARTIAL, "-o", out, "--verbose")):
-        res = run(*args)
-        assert res.exit_code == 0 and f"wrote {out}" in res.stderr, args
+    for args in (("-v", "targets", PARTIAL), ("targets", PARTIAL, "-v"), ("targets", PARTIAL, "--verbose")):
+        res = run(*args, "--team", REPO / "configs/teams/paper3.yaml", "-o", tmp_path / "t.json", "--overwrite")
+        assert res.exit_code == 0 and "symexp targets: R1: " in res.stderr, args
     assert verbosity() == 0  # nothing leaks out of a command: no global state
-    assert run("ingest", PARTIAL, "-o", out).stderr == normal.stderr
+    assert run("ingest", PARTIAL, "-o", out, "--overwrite").stderr == normal.stderr
 
 
 class _Narrating:
@@ -65,6 +65,42 @@ def test_simulate_prints_the_planners_status_when_it_changes(tmp_path, monkeypat
     quiet = run("simulate", ROOMS, "--team", REPO / "configs/teams/duo.yaml", "--planner", "frontier",
                 "--max-time", "6", "-o", tmp_path / "ep2", "-q")
     assert quiet.exit_code == 0 and quiet.stderr == ""
+
+
+class _Stuck:
+    """The frontier planner, except that R2 reports no plan at steps 2 and 4 (as the symbolic planner does)."""
+
+    def __init__(self, factory):
+        self.inner = factory("frontier")
+        self.name = "frontier"
+
+    def reset(self, *args):
+        return self.inner.reset(*args)
+
+    def act(self, step, merged, poses):
+        inputs, done, info = self.inner.act(step, merged, poses)
+        info = dict(info or {})
+        info["status"] = "R2: synthesizing target rank 7"
+        if step in (2, 4):
+            info["events"] = [{"type": "no_plan", "robot": "R2", "reason": "no_winning_controller",
+                               "attempts": [{"target": "rank 7"}, {"target": "rank 8"}]}]
+        return inputs, done, info
+
+
+def test_simulate_says_when_a_robot_has_no_plan_and_why(tmp_path, monkeypatch):
+    real = planners.get_planner
+    monkeypatch.setattr(planners, "get_planner", lambda name, **kw: _Stuck(real) if name == "frontier"
+                        else real(name, **kw))
+    res = run("simulate", ROOMS, "--team", REPO / "configs/teams/duo.yaml", "--planner", "frontier",
+              "--max-time", "6", "-o", tmp_path / "ep")
+    assert res.exit_code == 0, res.output
+    lines = [ln for ln in res.stderr.splitlines() if "R2" in ln]
+    why = "R2: no plan, no target has a controller that reaches it from here (tried rank 7, rank 8)"
+    assert lines == ["frontier: t = 1 s: R2: synthesizing target rank 7",
+                     f"frontier: t = 3 s: {why}; it stays parked and tries again later",
+                     "frontier: t = 3 s: R2: synthesizing target rank 7",  # its next attempt is news again
+                     f"frontier: t = 5 s: {why}; it stays parked and tries again later",
+                     "frontier: t = 5 s: R2: synthesizing target rank 7"], res.stderr
 
 
 def test_compose_says_when_its_search_starts(tmp_path):

@@ -258,7 +258,7 @@ def test_same_seed_same_episode_and_the_folder_is_complete(tmp_path):
     assert not (first / "decisions").exists()  # the frontier planner writes no decisions
     assert (first / "episode.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     header = (first / "trajectory.csv").read_text().splitlines()[0]
-    assert header == "t,robot,x,y,theta,v,omega"
+    assert header == "t,robot,x,y,theta,v,omega,vx,vy"
     final = load_map(first / "final_map.yaml")
     assert final.shape == world.shape and final.origin == world.origin
     episode = json.loads((first / "episode.json").read_text())

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import emit_json, json_option, log
+from .common import emit_json, json_option, log, overwrite_option, refuse_existing
 
 
 @click.command("animate")
@@ -14,8 +14,9 @@ from .common import emit_json, json_option, log
 @click.option("--fps", default=8.0, show_default=True, type=click.FloatRange(min=0.1), help="Frames per second.")
 @click.option("--max-frames", default=200, show_default=True, type=click.IntRange(min=1),
               help="At most this many frames, evenly spread over the episode's sampling instants.")
+@overwrite_option
 @json_option
-def animate(episode, output, fps, max_frames, as_json):
+def animate(episode, output, fps, max_frames, overwrite, as_json):
     """Animate an episode folder (from `symexp simulate` or a sweep): every frame shows the merged map then,
     the robots with their footprints and trajectories, the chosen targets with their T/S/F windows and the
     coverage so far. The report links EPISODE/episode.gif or episode.mp4 when present.
@@ -28,6 +29,7 @@ def animate(episode, output, fps, max_frames, as_json):
     # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..viz.animation import write_animation
 
+    refuse_existing(overwrite, output=output)
     log(f"symexp animate: rendering {episode} ...")
     result = write_animation(episode, output, fps=fps, max_frames=max_frames)
     log(f"wrote {output}: {result['frames']} frames at {fps:g} fps")

@@ -1,11 +1,19 @@
-"""Options, logging and progress shared by the subcommands."""
+"""Options, logging and progress shared by the subcommands.
+
+The output convention of every command that writes (README, "Conventions"): an output that exists already
+is refused (exit 2, one line naming it) unless ``--overwrite`` is given, checked before any work starts;
+``-o -`` (stdout) is never refused. A folder output counts as existing when it is not empty. ``sweep`` is the
+one exception by design: its folder is resumable, so a rerun continues it instead of replacing it.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import json
+import math
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 import click
 
@@ -60,13 +68,53 @@ def log(message: str, level: int = 0) -> None:
         click.echo(message, err=True)
 
 
+JSON_DIGITS = 15  # significant digits of a float in --json output: 5.1000000000000005 prints as 5.1, a time
+# since 1970 keeps its milliseconds
+
+
+def rounded(obj):
+    """``obj`` with every float rounded to ``JSON_DIGITS`` significant digits (non-finite ones as null),
+    through dicts, lists and tuples."""
+    if isinstance(obj, float):
+        return float(f"{obj:.{JSON_DIGITS}g}") if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: rounded(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [rounded(v) for v in obj]
+    return obj
+
+
 def emit_json(obj) -> None:
-    """The ``--json`` summary: one line of JSON on stdout."""
-    sys.stdout.write(json.dumps(obj, sort_keys=False) + "\n")
+    """The ``--json`` summary: one line of JSON on stdout, floats ``rounded``."""
+    sys.stdout.write(json.dumps(rounded(obj), sort_keys=False) + "\n")
     sys.stdout.flush()
 
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Print a machine-readable summary line on stdout.")
+overwrite_option = click.option("--overwrite", is_flag=True,
+                                help="Replace an existing output (without it an existing output is refused).")
+
+
+def refuse_existing(overwrite: bool, **outputs) -> None:
+    """The output convention (module docstring): ``outputs`` maps an option name (``output`` for ``-o``) to
+    its path, or to a list of the files it writes (a ROS map's .yaml and .pgm); a path that exists (a
+    non-empty folder) is an ``InputError`` naming the option and the path unless ``overwrite``. None and
+    ``-`` are skipped."""
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..errors import InputError
+
+    if overwrite:
+        return
+    for option, paths in outputs.items():
+        for path in paths if isinstance(paths, (list, tuple)) else [paths]:
+            if path is None or str(path) == "-":
+                continue
+            p = Path(path)
+            if p.is_dir() and not any(p.iterdir()):
+                continue
+            if p.exists() or p.is_symlink():
+                flag = "-o" if option == "output" else "--" + option.replace("_", "-")
+                raise InputError(f"{flag}: {p} exists already (give --overwrite to replace it, or a new name)")
 
 
 @contextlib.contextmanager

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from .common import emit_json, json_option, log
+from .common import emit_json, json_option, log, overwrite_option, refuse_existing
 
 
 @click.command()
@@ -43,9 +43,11 @@ from .common import emit_json, json_option, log
               help="(reservations) Largest speed component (m/s) of the CTRL robots' first step: they stand in "
                    "a target whose safety window was computed for such inputs (decision.json's first_speed).")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Joint controller .npz.")
+@overwrite_option
 @json_option
 def compose(controllers, team_path, poses_path, targets_path, map_path, max_combinations, intersample, wait,
-            strategy, max_states, coordination, reserved_path, order, max_wall, first_speed, output, as_json):
+            strategy, max_states, coordination, reserved_path, order, max_wall, first_speed, output, overwrite,
+            as_json):
     """Compose per-robot controllers into one joint controller.
 
     Every robot reaches its target, touches no obstacle, and every pair keeps ||p_i - p_j||_inf >= d_ij at
@@ -76,6 +78,7 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
     check_number(max_states, "--max-states", integer=True, minimum=1)
     if first_speed is not None:
         check_number(first_speed, "--first-speed", nonnegative=True)
+    refuse_existing(overwrite, output=output)
     team = load_team(team_path)
     for spec in controllers:  # ID=path with an id the team does not have: name the id, not a missing file
         head, sep, tail = str(spec).partition("=")

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from ..errors import InputError
-from .common import emit_json, json_option, log
+from .common import emit_json, json_option, log, overwrite_option, refuse_existing
 
 _threshold_rule_option = click.option(
     "--threshold-rule",
@@ -88,9 +88,10 @@ def _summary_lines(path: str, s: dict) -> list[str]:
               help="Bags: values 0..FREE are free (map_saver's --free).")
 @click.option("--occ", "occ_value", type=click.IntRange(0, 100), default=65, show_default=True,
               help="Bags: values OCC..100 are occupied (map_saver's --occ).")
+@overwrite_option
 @json_option
 def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, topic, time_s, last, list_topics,
-           free_value, occ_value, as_json):
+           free_value, occ_value, overwrite, as_json):
     """Read a ROS map (YAML + PGM/PNG), a map.npz or a bag's OccupancyGrid and write the normalized map.
 
     The grid is exactly what ROS map_server publishes for the YAML (see maps/FORMAT.md); --ros writes a ROS
@@ -133,6 +134,8 @@ def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, topic, time
         raise InputError("a map.npz is binary and cannot go to stdout; give a file name", "-")
     if ros_output is not None and Path(ros_output).suffix.lower() not in (".yaml", ".yml"):
         raise InputError("--ros needs a file name ending in .yaml or .yml", ros_output)
+    refuse_existing(overwrite, output=output,
+                    ros=None if ros_output is None else [ros_output, Path(ros_output).with_suffix(".pgm")])
     # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..maps.map_files import save_npz
     from ..maps.merge import map_summary
@@ -148,10 +151,10 @@ def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, topic, time
         m = _load(map_path, threshold_rule, ignore_yaw)
     if output:
         _write("map", output, lambda: save_npz(m, output))
-        log(f"wrote {output}", 1)
+        log(f"wrote {output}")
     if ros_output:
         _write("ROS map", ros_output, lambda: save_ros_map(m, ros_output))
-        log(f"wrote {ros_output} and {Path(ros_output).with_suffix('.pgm').name}", 1)
+        log(f"wrote {ros_output} and {Path(ros_output).with_suffix('.pgm').name}")
     summary = map_summary(m)
     if as_json:
         emit_json({"map": map_path, "output": output, "ros": ros_output, **summary})
@@ -194,8 +197,9 @@ def info(map_path, threshold_rule, ignore_yaw, as_json):
 @click.option("-o", "--output", required=True, metavar="MERGED.npz", help="Merged map: .npz, or .yaml for a ROS map.")
 @_threshold_rule_option
 @_ignore_yaw_option
+@overwrite_option
 @json_option
-def merge(map_paths, output, threshold_rule, ignore_yaw, as_json):
+def merge(map_paths, output, threshold_rule, ignore_yaw, overwrite, as_json):
     """Merge maps of the same grid (paper II-D, Remark 2.3): occupied if any map says occupied, else free if
     any says free, else unknown.
 
@@ -206,9 +210,11 @@ def merge(map_paths, output, threshold_rule, ignore_yaw, as_json):
     # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..maps.merge import map_summary, merge_maps
 
+    ros = Path(output).suffix.lower() in (".yaml", ".yml")
+    refuse_existing(overwrite, output=[output, Path(output).with_suffix(".pgm") if ros else None])
     maps = [_load(p, threshold_rule, ignore_yaw) for p in map_paths]
     merged = merge_maps(maps, names=list(map_paths))
     _save(merged, output)
-    log(f"wrote {output} (merged {len(maps)} maps)", 1)
+    log(f"wrote {output} (merged {len(maps)} maps)")
     if as_json:
         emit_json({"maps": list(map_paths), "output": output, **map_summary(merged)})

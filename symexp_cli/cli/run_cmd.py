@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import emit_json, json_option, log
+from .common import emit_json, json_option, log, overwrite_option, refuse_existing
 from .simulate_cmd import PLANNER_CHOICES
 
 
@@ -26,9 +26,10 @@ from .simulate_cmd import PLANNER_CHOICES
 @click.option("--hold-slack", "hold_slack_s", default=0.02, show_default=True, type=float,
               help="Send the zero Twist this many seconds after a command's period ends if no new command is out.")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of the planner's random draws.")
+@overwrite_option
 @json_option
 def run(url, team_path, planner, output, map_topic, max_time, period, stale_s, connect_timeout, reconnect_s,
-        hold_slack_s, seed, as_json):
+        hold_slack_s, seed, overwrite, as_json):
     """Drive robots through rosbridge: subscribe MAP_TOPIC and /<id>/odom, publish /<id>/cmd_vel (Twist)
     every sampling period from the planner; stop every robot (zero Twist) on a planner failure, stale
     odometry, a changed map frame or a dropped connection (exit 1). Writes an episode folder like simulate.
@@ -43,9 +44,10 @@ def run(url, team_path, planner, output, map_topic, max_time, period, stale_s, c
     from ..robots.team import load_team
     from ..ros.rosbridge import run_live
 
+    refuse_existing(overwrite, output=output)
     team = load_team(team_path)
-    episode = run_live(url, team, get_planner(planner), output, planner_name=planner, team_path=team_path, period=period, max_time=max_time,
-                       stale_s=stale_s, connect_timeout=connect_timeout, reconnect_s=reconnect_s,
+    episode = run_live(url, team, get_planner(planner), output, planner_name=planner, team_path=team_path,
+                       period=period, max_time=max_time, overwrite=overwrite, stale_s=stale_s, connect_timeout=connect_timeout, reconnect_s=reconnect_s,
                        hold_slack_s=hold_slack_s, seed=seed,
                        map_topic=map_topic, log=log)
     m = episode["metrics"]

@@ -11,9 +11,13 @@ import click
 
 from ..errors import InputError, SymexpFailure
 from ..experiments.planners import PLANNERS
-from .common import emit_json, json_option, log
+from .common import emit_json, json_option, log, overwrite_option, refuse_existing
 
 PLANNER_CHOICES = tuple(PLANNERS)
+# Why a robot got no plan (the planner's no_plan and stuck events), in words for the progress lines.
+NO_PLAN_WHY = {"no_safe_target": "no safe frontier target in its submap",
+               "no_winning_controller": "no target has a controller that reaches it from here",
+               "no_joint_strategy": "no plan keeps d_ij from the others' reservations"}
 
 
 @click.command("simulate")
@@ -21,7 +25,8 @@ PLANNER_CHOICES = tuple(PLANNERS)
 @click.option("--team", "team_path", required=True, type=click.Path(dir_okay=False), help="Team YAML.")
 @click.option("--planner", required=True, type=click.Choice(PLANNER_CHOICES), help="Who chooses the inputs.")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of every random draw.")
-@click.option("--max-time", default=1800.0, show_default=True, type=float, help="Simulated seconds at most.")
+@click.option("--max-time", default=1800.0, show_default=True, type=float,
+              help="Simulated seconds at most, rounded up to a whole number of sampling periods.")
 @click.option("--stall-limit", default=300.0, show_default=True, type=float,
               help="End as 'stalled' after this many simulated seconds without motion or map growth.")
 @click.option("--max-wall", type=float, default=None,
@@ -35,7 +40,7 @@ PLANNER_CHOICES = tuple(PLANNERS)
 @click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="Episode folder to write.")
 @click.option("--disturbance", type=click.Choice(["uniform", "extreme"]), default="uniform", show_default=True,
               help="Draw the model error uniformly within its bound, or always at the bound (worst case).")
-@click.option("--overwrite", is_flag=True, help="Replace an earlier episode in the output folder.")
+@overwrite_option
 @click.option("--coordination", type=click.Choice(["reservations", "paper"]), default="reservations",
               show_default=True,
               help="symbolic planner: reservations (a robot gets its next target as soon as it reaches one, planned "
@@ -62,7 +67,7 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     from ..experiments.planners import get_planner
     from ..maps.map_files import load_map
     from ..robots.team import load_poses, load_team
-    from ..sim.episode import run_episode, stop_on_signals
+    from ..sim.episode import run_episode, step_count, stop_on_signals
     from ..sim.episode_files import prepare_episode_dir
     from ..sim.starts import AUTO, auto_starts, validate_starts
 
@@ -70,6 +75,7 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     check_number(stall_limit, "--stall-limit", positive=True)
     if max_wall is not None:
         check_number(max_wall, "--max-wall", positive=True)
+    refuse_existing(overwrite, output=output)
 
     # from here on SIGINT/SIGTERM end the episode cleanly; the handlers are restored when the command ends
     stop = click.get_current_context().with_resource(stop_on_signals())
@@ -82,13 +88,30 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     else:
         starts = load_poses(starts_path, team) if starts_path else team.start_poses()
     validate_starts(world, team, starts, starts_path or team_path)
+    tau = team.robots[0].robot.sampling_time
+    steps = step_count(max_time, tau)
+    if abs(steps * tau - max_time) > 1e-9:
+        log(f"{planner}: --max-time {max_time:g} s is not a multiple of the sampling time {tau:g} s: the episode "
+            f"runs at most {steps} step(s), {steps * tau:g} s")
     planner_obj = get_planner(planner, **({"coordination": coordination} if planner == "symbolic" else {}))
     created = not Path(output).exists()
     episode_dir = prepare_episode_dir(output, overwrite=overwrite)
 
     state = {"next_t": 60.0, "round": None, "round_t": -1e9, "status": None}
+    # the reservations planner counts decisions where the paper's rounds would be
+    decisions = planner == "symbolic" and coordination == "reservations"
 
     def report(status):
+        for ev in status.get("events") or ():
+            if ev.get("type") == "no_plan":
+                tried = ", ".join(str(a.get("target")) for a in ev.get("attempts") or [])
+                log(f"{planner}: t = {status['t']:g} s: {ev.get('robot')}: no plan, "
+                    f"{NO_PLAN_WHY.get(ev.get('reason'), ev.get('reason'))}"
+                    f"{' (tried ' + tried + ')' if tried else ''}; it stays parked and tries again later")
+                state["status"] = None  # its next attempt is news again
+            elif ev.get("type") == "stuck":
+                log(f"{planner}: t = {status['t']:g} s: stuck, {NO_PLAN_WHY.get(ev.get('reason'), ev.get('reason'))}"
+                    f" ({ev.get('reachable_frontier_m2')} m2 of reachable frontier left)")
         said = status.get("status")
         if said and said != state["status"]:  # the planner's current decision, e.g. "R1: synthesizing target 2/5"
             log(f"{planner}: t = {status['t']:g} s: {said}")
@@ -96,7 +119,7 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
         t, rnd = status["t"], status["round"]
         new_round = rnd is not None and rnd != state["round"] and t - state["round_t"] >= 10.0
         if t >= state["next_t"] or new_round:
-            where = f"round {rnd}, " if rnd is not None else ""
+            where = "" if rnd is None else (f"{rnd} decision(s), " if decisions else f"round {rnd}, ")
             log(f"{planner}: {where}t = {t:g} s, explored {100 * status['explored_fraction']:.1f} %")
             state["next_t"] = (t // 60.0 + 1) * 60.0
             if new_round:

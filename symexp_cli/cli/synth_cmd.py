@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ..errors import InputError, SymexpFailure
-from .common import emit_json, json_option, log, progress_callback
+from .common import emit_json, json_option, log, overwrite_option, progress_callback, refuse_existing
 
 
 def robot_with_eta(robot, eta_values):
@@ -55,9 +55,10 @@ def _check_synthesis_budget(occ_map, robot, grid, option, path) -> None:
               metavar="METRES", help="Margin of the local window around start, target and path (an exploration "
                                      "decision records the one it used: decision.json window_margin).")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Controller .npz to write.")
+@overwrite_option
 @json_option
 def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta, reach, intersample, window,
-          window_margin, output, as_json):
+          window_margin, output, overwrite, as_json):
     """Synthesize a correct-by-construction reach controller for one robot.
 
     The controller brings the robot from every state of its winning domain into the target box without
@@ -76,6 +77,7 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
     from ..config import check_box, parse_numbers
     from ..fileio import write_npz
     from ..formats.controller_file import value_at
+    from ..maps.footprint import box_outside_map, footprint_problem
     from ..maps.map_files import load_map
     from ..robots.robot import load_robot
     from ..symbolic.controller_files import controller_arrays
@@ -91,6 +93,7 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
     box = tuple(check_box(parse_numbers(target, "--target", (4,)), "--target")) if target is not None else None
     start_state = parse_numbers(start, "--start", (2, 3)) if start else None
     eta_values = parse_numbers(eta, "--eta", (2, 3), positive=True) if eta else None
+    refuse_existing(overwrite, output=output)
     targets_data = target_file.read(targets_path) if targets_path == "-" else None  # stdin before the map
     occ_map = load_map(map_path)
     robot = load_robot(robot_path)
@@ -104,6 +107,13 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
         targets_data = target_file.read(targets_path) if targets_data is None else targets_data
         target_file.check_map(targets_data, occ_map.digest, targets_path)
         box = target_file.target_of(targets_data, robot_id, rank, targets_path)
+    outside = box_outside_map(occ_map, box)
+    if outside:
+        raise InputError(outside, targets_path if target is None else None, "--target" if target else robot_id)
+    if start_state is not None:
+        wall = footprint_problem(occ_map, start_state[0], start_state[1], robot.radius)
+        if wall:
+            raise InputError(f"start {wall}", key="--start")
 
     grid = None
     if start_state is not None and window:

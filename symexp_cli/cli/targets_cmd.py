@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import emit_json, json_option, log
+from .common import emit_json, json_option, log, overwrite_option, refuse_existing
 
 
 @click.command()
@@ -26,8 +26,9 @@ from .common import emit_json, json_option, log
 @click.option("--informative", type=click.IntRange(min=0), default=0, show_default=True, metavar="N",
               help="Also keep up to N targets per robot with the most unknown cells in F, 1 m apart (the "
                    "explorer's extra candidates, see decision.json).")
+@overwrite_option
 @json_option
-def targets(map_path, team_path, poses_path, output, png_path, per_robot, absent, informative, as_json):
+def targets(map_path, team_path, poses_path, output, png_path, per_robot, absent, informative, overwrite, as_json):
     """Find ranked safe frontier targets for every robot of a team.
 
     A target window T lies in known free space with the robot's radius to spare, and so does every state
@@ -50,6 +51,7 @@ def targets(map_path, team_path, poses_path, output, png_path, per_robot, absent
 
     if as_json and output == "-":
         raise click.UsageError("--json prints a summary on stdout; give -o FILE for targets.json")
+    refuse_existing(overwrite, output=output, png=png_path)
     occ_map = load_map(map_path)
     team = load_team(team_path)
     if poses_path:
@@ -78,9 +80,9 @@ def targets(map_path, team_path, poses_path, output, png_path, per_robot, absent
             f"{best}", level=1)
     if result.complete:
         log("exploration complete: no safe frontier target")
+    total = sum(len(result.targets[rid]) for rid in result.ids)
+    where = "stdout" if output == "-" else output
+    log(f"wrote {where}{' and ' + str(png_path) if png_path else ''}: {total} target(s) for {len(result.ids)} "
+        f"robot(s) in {result.timing_s:.3f} s")
     if as_json:
         emit_json({**result.summary(), "output": str(output)})
-    elif not result.complete:
-        total = sum(len(result.targets[rid]) for rid in result.ids)
-        where = "stdout" if output == "-" else output
-        log(f"wrote {where}: {total} target(s) for {len(result.ids)} robot(s) in {result.timing_s:.3f} s")

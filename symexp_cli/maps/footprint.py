@@ -59,3 +59,39 @@ def footprint_cells(occ: np.ndarray, resolution: float, radius: float) -> np.nda
     sums = box_sums(sat, r0[:, None], r1[:, None], c0[None, :], c1[None, :])
     out[h:rows - h, h:cols - h] = sums == 0
     return out
+
+
+def footprint_problem(occ_map: OccupancyMap, x: float, y: float, radius: float) -> str | None:
+    """Why a robot of ``radius`` cannot stand at ``(x, y)`` on ``occ_map``, or None when it can: the point
+    is outside the map, or its box footprint ``[x - r, x + r] x [y - r, y + r]`` (closed) meets an occupied
+    or unknown cell or leaves the map, i.e. the state lies in the paper's ``Obs_i`` (section II-D).
+
+    >>> m = OccupancyMap(np.array([[0, 0, 0], [0, 1, 0], [0, 0, 0]], dtype=np.int8), 1.0, (0.0, 0.0))
+    >>> footprint_problem(m, 1.5, 1.5, 0.2)[:36]
+    '(1.5, 1.5) is inside an obstacle: th'
+    >>> footprint_problem(m, 0.5, 0.5, 0.2) is None
+    True
+    """
+    xmin, xmax, ymin, ymax = occ_map.extent
+    if not (xmin <= x < xmax and ymin <= y < ymax):
+        return f"({x:g}, {y:g}) is outside the map [{xmin:g}, {xmax:g}] x [{ymin:g}, {ymax:g}]"
+    res, (ox, oy) = occ_map.resolution, occ_map.origin
+    rows, cols = occ_map.shape
+    c0, c1 = int(np.floor((x - radius - ox) / res)), int(np.floor((x + radius - ox) / res))
+    r0, r1 = int(np.floor((y - radius - oy) / res)), int(np.floor((y + radius - oy) / res))
+    inside = c0 >= 0 and r0 >= 0 and c1 < cols and r1 < rows
+    if inside and not np.any(np.asarray(occ_map.occ)[r0:r1 + 1, c0:c1 + 1] != FREE):
+        return None
+    return (f"({x:g}, {y:g}) is inside an obstacle: the robot's footprint (radius {radius:g} m) meets an "
+            "occupied or unknown cell or leaves the map")
+
+
+def box_outside_map(occ_map: OccupancyMap, box) -> str | None:
+    """``"the box ... lies outside the map ..."`` when the box ``(xmin, xmax, ymin, ymax)`` has no point in
+    the map's extent, else None (a box partly outside is fine: outside counts as obstacle)."""
+    x0, x1, y0, y1 = (float(v) for v in box)
+    xmin, xmax, ymin, ymax = occ_map.extent
+    if x0 < xmax and x1 > xmin and y0 < ymax and y1 > ymin:
+        return None
+    return (f"the box [{x0:g}, {x1:g}] x [{y0:g}, {y1:g}] lies outside the map "
+            f"[{xmin:g}, {xmax:g}] x [{ymin:g}, {ymax:g}]")

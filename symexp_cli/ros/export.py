@@ -2,34 +2,50 @@
 
 ``export_episode(episode_dir, out)`` reads an episode folder written by ``sim.episode.run_episode`` (or by
 ``symexp run --rosbridge``) and writes a bag: a bare ``.mcap`` file, a ROS1 ``.bag``, or a rosbag2 folder
-(MCAP or sqlite3 storage). Bag time is the episode's simulated time (t = 0 is the first sampling instant)
-and every header stamp equals it. The topics (README, "ROS interop"):
+(MCAP or sqlite3 storage). Every stamp is ``start_time + t`` (``t`` the episode's simulated time, 0 at the
+first sampling instant); ``start_time`` defaults to the episode's wall-clock start (episode.json
+``timing.started_unix_s``; for older episodes the file's modification time less ``timing.wall_s``), and
+``/clock`` carries it, so ``ros2 bag play --clock`` / rviz with ``use_sim_time`` replay it. The topics
+(README, "ROS interop"), frames as explore_lite/nav2 expect (``map`` -> ``<id>/odom`` -> ``<id>/base_link``):
 
-===================  ==============================  ===========================================================
-topic                type                            contents
-===================  ==============================  ===========================================================
-``/map``             nav_msgs/OccupancyGrid          the merged map at every decision (``decisions/NNNN/map.npz``,
-                                                     or ``rounds/NNN/map.npz``) and ``final_map.yaml`` at the end
-``/tf``              tf2_msgs/TFMessage              ``map`` -> ``<id>/base_link`` for every robot, every sample
-``/<id>/odom``       nav_msgs/Odometry               the pose, and the body-frame velocity applied from it on
-``/<id>/cmd_vel``    geometry_msgs/Twist             the input applied from that sample on (see below)
-``/targets``         visualization_msgs/MarkerArray  at every decision, every robot's latest chosen T, S and F
-                                                     boxes (line strips, ``ns`` = ``<id>/T`` ...; a
-                                                     DELETEALL first; a decision may choose for some robots)
-``/<id>/scan``       sensor_msgs/LaserScan           the robot's lidar re-cast on the true map at every sample
-                                                     (``sim.sensing.cast_rays``, noise-free, ``inf`` = no return)
-===================  ==============================  ===========================================================
+========================  ==============================  =================================================
+topic                     type                            contents
+========================  ==============================  =================================================
+``/map`` (latched)        nav_msgs/OccupancyGrid          the team's merged map (``map_history.npz``): at
+                                                          most every ``map_period`` s while it changes, and
+                                                          at the end; older episodes: ``final_map`` only
+``/planner/map``          nav_msgs/OccupancyGrid          what the planner planned on at each decision
+                                                          (``decisions/NNNN/map.npz``: exhausted unknown
+                                                          cells marked occupied, coarsened), when it changed
+``/frontiers``            visualization_msgs/MarkerArray  the frontier cells of each ``/map`` message
+``/targets``              visualization_msgs/MarkerArray  at every decision, each robot's latest chosen T, S
+                                                          and F boxes (``ns`` ``<id>/T`` ...)
+``/tubes``                visualization_msgs/MarkerArray  at every decision, each robot's plan tube from
+                                                          ``joint.npz``: per step the box of its hulls
+``/clock``                rosgraph_msgs/Clock             every sampling instant
+``/tf_static`` (latched)  tf2_msgs/TFMessage              ``map`` -> ``<id>/odom`` (the identity: the
+                                                          simulator's odometry does not drift)
+``/tf``                   tf2_msgs/TFMessage              ``<id>/odom`` -> ``<id>/base_link``, every sample
+``/<id>/odom``            nav_msgs/Odometry               the pose, with the achieved velocity as its twist
+``/<id>/cmd_vel``         geometry_msgs/Twist             the command applied from that sample on
+``/<id>/achieved_vel``    geometry_msgs/TwistStamped      the velocity achieved over that period
+``/<id>/scan``            sensor_msgs/LaserScan           the robot's lidar re-cast on the true map at every
+                                                          sample (``sim.sensing.cast_rays``, noise-free)
+========================  ==============================  =================================================
 
-Inputs: a unicycle's Twist is its recorded ``(v, omega)`` (``linear.x``, ``angular.z``). ``trajectory.csv``
-keeps only an omni robot's speed, so its Twist is derived from consecutive poses, ``(p_{k+1} - p_k) / tau``
-rotated into the body frame: the velocity actually achieved (disturbance and contact stops included), not
-the command. The last sample of each robot has the zero Twist.
+Every MarkerArray starts with a DELETEALL marker, so a player shows only the latest set. Colours are the
+pictures' (``viz.pictures``): each robot's own, the windows as in the paper's Fig. 1.
+
+Velocities are in the body frame at the sample. The command is a unicycle's recorded ``(v, omega)``, and
+an omni robot's ``vx, vy`` of ``trajectory.csv`` (the commanded map-frame velocity) rotated into it; episodes
+without those columns (older ones, ``run --rosbridge``) give no ``cmd_vel`` for an omni robot. The achieved
+velocity is ``(p_{k+1} - p_k) / tau`` rotated into the body frame at ``k`` (disturbance and contact stops
+included) and the heading change over ``tau``; the last sample has the zero twist on both topics.
 
 Per-decision artefacts: ``decisions/NNNN/`` (``decision.json`` with ``t`` and ``chosen`` {id: {rank, target,
-T, S, F}}, ``map.npz``) is preferred; the older ``rounds/NNN/`` layout takes the round's start time from the
-``"type": "round"`` events of ``events.jsonl``, the choice from ``round.json`` and the boxes from
-``targets.sftd.json`` (the entry of the chosen rank). A planner that writes neither (the baselines) gives only
-the final map.
+T, S, F}}, ``map.npz``, ``joint.npz``) is preferred; the older ``rounds/NNN/`` layout takes the round's start
+time from the ``"type": "round"`` events of ``events.jsonl``, the choice from ``round.json`` and the boxes
+from ``targets.json`` (the entry of the chosen rank). The baselines write neither.
 """
 
 from __future__ import annotations
@@ -44,25 +60,34 @@ import numpy as np
 
 from ..errors import InputError
 from ..fileio import read_json
+from ..formats.plan_file import FORMAT as PLANS_FORMAT
+from ..formats.plan_file import load_plans
+from ..maps.frontiers import frontier_cells
 from ..maps.map_files import load_map
+from ..maps.map_history import MapHistory, history_of
 from ..maps.occupancy import OccupancyMap
 from ..sim.sensing import cast_rays, solid_cells
+from ..viz.pictures import FRONTIER_COLOUR, WINDOW_COLOURS, robot_colour
 from .messages import BagWriter, header, message, occupancy_grid, pose, quaternion
 
 GRID, TF, ODOM, TWIST = "nav_msgs/msg/OccupancyGrid", "tf2_msgs/msg/TFMessage", "nav_msgs/msg/Odometry", \
     "geometry_msgs/msg/Twist"
-MARKERS, SCAN = "visualization_msgs/msg/MarkerArray", "sensor_msgs/msg/LaserScan"
-BOX_COLOURS = {"T": (0.1, 0.7, 0.1), "S": (0.1, 0.3, 0.9), "F": (0.9, 0.5, 0.1)}
+TWIST_STAMPED, CLOCK = "geometry_msgs/msg/TwistStamped", "rosgraph_msgs/msg/Clock"
+MARKER, MARKERS, SCAN = "visualization_msgs/msg/Marker", "visualization_msgs/msg/MarkerArray", \
+    "sensor_msgs/msg/LaserScan"
+LINE_STRIP, LINE_LIST, CUBE_LIST, DELETEALL = 4, 5, 6, 3
+MAP_PERIOD_S = 5.0  # gmapping's map_update_interval: a merged map at most this often while it changes
 
 
 @dataclass
 class Decision:
-    """One planning decision: when, the merged map then, and per robot the chosen boxes."""
+    """One planning decision: when, the planner's working map then, its choice per robot, its plans."""
 
     index: int
     t: float
     map: OccupancyMap | None
     chosen: dict = field(default_factory=dict)   # id -> {"rank", "target", "T", "S", "F"}
+    plans: Path | None = None                     # joint.npz (symexp-joint/2) when present
 
 
 @dataclass
@@ -73,9 +98,15 @@ class Episode:
     inputs: dict
     ids: list[str]
     tau: float
-    samples: dict            # id -> float array (K, 6): t, x, y, theta, v, omega
+    samples: dict            # id -> float array (K, 8): t, x, y, theta, v, omega, vx, vy (NaN: not recorded)
     decisions: list[Decision]
     final_map: OccupancyMap | None
+    history: MapHistory | None
+    started_unix_s: float
+
+
+def odom_frame(rid: str) -> str:
+    return f"{rid}/odom"
 
 
 def body_frame(rid: str) -> str:
@@ -83,7 +114,8 @@ def body_frame(rid: str) -> str:
 
 
 def read_episode(episode_dir) -> Episode:
-    """Read an episode folder (``episode.json``, ``trajectory.csv``, ``events.jsonl``, decisions/rounds)."""
+    """Read an episode folder (``episode.json``, ``trajectory.csv``, ``events.jsonl``, decisions/rounds,
+    ``map_history.npz``)."""
     folder = Path(episode_dir)
     if not folder.is_dir():
         raise InputError("not an episode folder", folder)
@@ -102,8 +134,9 @@ def read_episode(episode_dir) -> Episode:
             for n, row in enumerate(csv.DictReader(fh), start=2):
                 try:
                     values = [float(row[k]) for k in ("t", "x", "y", "theta", "v", "omega")]
+                    values += [float(row[k]) if row.get(k) not in (None, "") else math.nan for k in ("vx", "vy")]
                 except (KeyError, TypeError, ValueError):
-                    raise InputError(f"line {n}: expected t,robot,x,y,theta,v,omega numbers", traj) from None
+                    raise InputError(f"line {n}: expected t,robot,x,y,theta,v,omega[,vx,vy] numbers", traj) from None
                 samples.setdefault(row["robot"], []).append(values)
     except FileNotFoundError:
         raise InputError("file not found", traj) from None
@@ -112,7 +145,39 @@ def read_episode(episode_dir) -> Episode:
     arrays = {i: np.array(samples[i], dtype=float) for i in ids}
     final = folder / "final_map.yaml"
     final_map = load_map(final) if final.is_file() else None
-    return Episode(folder, inputs, ids, tau, arrays, _decisions(folder), final_map)
+    return Episode(folder, inputs, ids, tau, arrays, _decisions(folder), final_map, history_of(folder),
+                   _started(doc, folder / "episode.json"))
+
+
+def _started(doc: dict, path: Path) -> float:
+    """The episode's wall-clock start (module docstring)."""
+    timing = doc.get("timing") or {}
+    started = timing.get("started_unix_s")
+    if isinstance(started, (int, float)) and not isinstance(started, bool) and math.isfinite(started):
+        return float(started)
+    wall = timing.get("wall_s")
+    wall = float(wall) if isinstance(wall, (int, float)) and math.isfinite(wall) else 0.0
+    return max(0.0, path.stat().st_mtime - wall)
+
+
+def parse_start_time(text: str) -> float:
+    """``--start-time``: seconds since 1970 (``1700000000.5``) or an ISO 8601 time (``2026-01-31T12:00:00Z``;
+    without a zone it is UTC). ``InputError`` otherwise."""
+    # lazy: only this option parses dates
+    from datetime import datetime, timezone
+
+    try:
+        value = float(text)
+    except ValueError:
+        try:
+            when = datetime.fromisoformat(text.strip().replace("Z", "+00:00"))
+        except ValueError:
+            raise InputError(f"expected seconds since 1970 or an ISO 8601 time, got {text!r}",
+                             key="--start-time") from None
+        value = (when if when.tzinfo else when.replace(tzinfo=timezone.utc)).timestamp()
+    if not (math.isfinite(value) and 0 <= value < 2 ** 32):
+        raise InputError(f"must be between 1970 and 2106, got {text!r}", key="--start-time")
+    return value
 
 
 def _decisions(folder: Path) -> list[Decision]:
@@ -126,7 +191,8 @@ def _decisions(folder: Path) -> list[Decision]:
             except (KeyError, TypeError, ValueError):
                 raise InputError("expected decision and t", d / "decision.json") from None
             m = load_map(d / "map.npz") if (d / "map.npz").is_file() else None
-            out.append(Decision(index, t, m, dict(doc.get("chosen") or {})))
+            plans = d / "joint.npz" if (d / "joint.npz").is_file() else None
+            out.append(Decision(index, t, m, dict(doc.get("chosen") or {}), plans))
         return out
     if not (folder / "rounds").is_dir():
         return out
@@ -179,87 +245,223 @@ def _world(ep: Episode, world_path=None):
     return None, f"true map {world.get('path')!r} not found (give --world)"
 
 
-def _box_marker(ts, rid: str, kind: str, k: int, box, t: float):
-    (x0, y0), (x1, y1) = box
-    pts = [message(ts, "geometry_msgs/msg/Point", x=float(x), y=float(y))
-           for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0))]
-    r, g, b = BOX_COLOURS[kind]
-    return message(ts, "visualization_msgs/msg/Marker", header=header(ts, t), ns=f"{rid}/{kind}", id=k,
-                   type=4, action=0, pose=pose(ts, 0.0, 0.0, 0.0),
-                   scale=message(ts, "geometry_msgs/msg/Vector3", x=0.02),
-                   color=message(ts, "std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=1.0), points=pts)
+# ------------------------------------------------------------------------------------------- velocities
+def _rotate_into_body(vx, vy, theta) -> tuple[np.ndarray, np.ndarray]:
+    c, s = np.cos(theta), np.sin(theta)
+    return c * vx + s * vy, -s * vx + c * vy
 
 
-def _target_boxes(chosen: dict):
+def commanded_twists(ep: Episode, rid: str) -> np.ndarray | None:
+    """``(K, 3)``: per sample the command ``(linear.x, linear.y, angular.z)`` in the body frame, or None when
+    the episode did not record an omni robot's command (module docstring)."""
+    s = ep.samples[rid]
+    out = np.zeros((len(s), 3))
+    if _model(ep, rid) != "omni":
+        out[:, 0], out[:, 2] = s[:, 4], s[:, 5]
+    elif np.all(np.isfinite(s[:, 6:8])):
+        out[:, 0], out[:, 1] = _rotate_into_body(s[:, 6], s[:, 7], s[:, 3])
+    else:
+        return None
+    return out
+
+
+def achieved_twists(ep: Episode, rid: str) -> np.ndarray:
+    """``(K, 3)``: per sample the velocity achieved over the next period, body frame (module docstring)."""
+    s = ep.samples[rid]
+    out = np.zeros((len(s), 3))
+    d = np.diff(s[:, 1:3], axis=0) / ep.tau
+    out[:-1, 0], out[:-1, 1] = _rotate_into_body(d[:, 0], d[:, 1], s[:-1, 3])
+    out[:-1, 2] = np.angle(np.exp(1j * np.diff(s[:, 3]))) / ep.tau
+    return out
+
+
+def _model(ep: Episode, rid: str) -> str:
+    return ((ep.inputs["team"].get("robots") or {}).get(rid) or {}).get("model", "unicycle")
+
+
+# --------------------------------------------------------------------------------------------- markers
+def _rgba(ts, colour: str, alpha: float = 1.0):
+    r, g, b = (int(colour[k:k + 2], 16) / 255.0 for k in (1, 3, 5))
+    return message(ts, "std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=alpha)
+
+
+def _point(ts, x, y):
+    return message(ts, "geometry_msgs/msg/Point", x=float(x), y=float(y))
+
+
+def _marker(ts, hdr, ns: str, k: int, kind: int, colour: str, width: float, points, alpha: float = 1.0):
+    """A marker in ``hdr``'s frame: ``width`` is a line's width, or a cube's side."""
+    scale = message(ts, "geometry_msgs/msg/Vector3", x=width, y=width, z=width)
+    return message(ts, MARKER, header=hdr, ns=ns, id=k, type=kind, action=0, pose=pose(ts, 0.0, 0.0, 0.0),
+                   scale=scale, color=_rgba(ts, colour, alpha), points=points)
+
+
+def _box_segments(ts, boxes) -> list:
+    """LINE_LIST points of the outlines of ``boxes`` ``(n, 4)`` (xmin, xmax, ymin, ymax)."""
+    pts = []
+    for x0, x1, y0, y1 in boxes:
+        corners = ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
+        for a in range(4):
+            pts += [_point(ts, *corners[a]), _point(ts, *corners[(a + 1) % 4])]
+    return pts
+
+
+def _window_boxes(chosen: dict):
+    """``(rid, window, [xmin, xmax, ymin, ymax])`` of every chosen T, S, F box (a round's bare target as T)."""
     for rid, c in chosen.items():
         for kind in ("T", "S", "F"):
             box = c.get(kind)
             if box is None and kind == "T" and c.get("target"):
-                x0, x1, y0, y1 = c["target"]
-                box = [[x0, y0], [x1, y1]]
-            if box is not None:
-                yield rid, kind, box
+                yield rid, kind, [float(v) for v in c["target"]]
+            elif box is not None:
+                (x0, y0), (x1, y1) = box
+                yield rid, kind, [x0, x1, y0, y1]
 
 
-def body_twists(ep: Episode, rid: str) -> np.ndarray:
-    """``(K, 3)``: per sample the Twist ``(linear.x, linear.y, angular.z)`` in the body frame (module doc)."""
-    s = ep.samples[rid]
-    model = ((ep.inputs["team"].get("robots") or {}).get(rid) or {}).get("model", "unicycle")
-    out = np.zeros((len(s), 3))
-    if model == "omni":
-        d = np.diff(s[:, 1:3], axis=0) / ep.tau
-        c, sn = np.cos(s[:-1, 3]), np.sin(s[:-1, 3])
-        out[:-1, 0] = c * d[:, 0] + sn * d[:, 1]
-        out[:-1, 1] = -sn * d[:, 0] + c * d[:, 1]
-    else:
-        out[:, 0] = s[:, 4]
-        out[:, 2] = s[:, 5]
-        out[-1] = 0.0
+def tube_boxes(plans_path: Path) -> dict:
+    """``{id: (K + 1, 4)}``: per plan step ``k = 0..K`` the box (xmin, xmax, ymin, ymax) of every hull a
+    robot's rows may use then (``formats.plan_file``); robots of other joint formats give nothing."""
+    with np.load(plans_path, allow_pickle=False) as data:
+        if str(data["format"]) != PLANS_FORMAT:
+            return {}
+    plans = load_plans(plans_path)
+    out = {}
+    for rid in plans.ids:
+        t = plans.table(rid)
+        if not len(t.k):
+            continue
+        steps = np.arange(int(t.k.max()) + 1)
+        lo = np.full((len(steps), 2), np.inf)
+        hi = np.full((len(steps), 2), -np.inf)
+        np.minimum.at(lo, t.k, t.hull[:, [0, 2]])
+        np.maximum.at(hi, t.k, t.hull[:, [1, 3]])
+        out[rid] = np.stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]], axis=1)
     return out
 
 
-def export_episode(episode_dir, out, *, storage: str = "mcap", world_path=None, scans: bool = True) -> dict:
-    """Write the bag of an episode; returns ``{"topics": {topic: count}, "duration_s", "scan"}``."""
+# ---------------------------------------------------------------------------------------------- export
+def map_steps(ep: Episode, map_period: float) -> list[int]:
+    """The sampling instants at which ``/map`` is published: the first, then the first change at least
+    ``map_period`` seconds after the last one published, and the last instant."""
+    if ep.history is None:
+        return []
+    end = int(round(max((float(s[-1, 0]) for s in ep.samples.values()), default=0.0) / ep.tau))
+    every = max(1, int(round(map_period / ep.tau)))
+    out: list[int] = []
+    for k in ep.history.change_steps():
+        if not out or k - out[-1] >= every:
+            out.append(int(k))
+    if not out or out[-1] != end:
+        out.append(end)
+    return out
+
+
+def export_episode(episode_dir, out, *, storage: str = "mcap", world_path=None, scans: bool = True,
+                   start_time: float | None = None, map_period: float = MAP_PERIOD_S,
+                   overwrite: bool = False) -> dict:
+    """Write the bag of an episode (module docstring); returns ``{"topics": {topic: count}, "duration_s",
+    "start_time", "scan", "notes"}``."""
 
     ep = read_episode(episode_dir)
     world, why = _world(ep, world_path) if scans else (None, "disabled")
-    obstacle = solid_cells(world.occ) if world is not None else None
-    robots = ep.inputs["team"].get("robots") or {}
+    start = ep.started_unix_s if start_time is None else float(start_time)
+    epoch_ns = int(round(start * 1e6)) * 1000  # microseconds: exact in a float for times since 1970
+    notes = [] if ep.history is not None else ["no map_history.npz (an older episode): /map is the final map only"]
     counts: dict[str, int] = {}
-    with BagWriter(out, storage=storage) as bag:
+    with BagWriter(out, storage=storage, epoch_ns=epoch_ns, overwrite=overwrite) as bag:
         ts = bag.ts
 
-        def put(topic, msgtype, t, msg):
-            bag.add(topic, msgtype)
+        def put(topic, msgtype, t, msg, latched=False):
+            bag.add(topic, msgtype, latched)
             bag.write(topic, t, msg)
             counts[topic] = counts.get(topic, 0) + 1
 
-        events = []  # (t, order, fn) so messages go in time order
-        current: dict = {}  # robot -> its latest choice: a decision may choose for some robots only
-        for dec in ep.decisions:
-            if dec.map is not None:
-                events.append((dec.t, 0, lambda d=dec: put("/map", GRID, d.t, occupancy_grid(ts, d.map, d.t))))
-            current.update(dec.chosen)
-            markers = [message(ts, "visualization_msgs/msg/Marker", header=header(ts, dec.t), action=3)]
-            for rid, kind, box in _target_boxes(current):
-                k = 3 * ep.ids.index(rid) + "TSF".index(kind) if rid in ep.ids else len(markers)
-                markers.append(_box_marker(ts, rid, kind, k, box, dec.t))
-            events.append((dec.t, 1, lambda d=dec, mk=markers: put("/targets", MARKERS, d.t,
-                                                                   message(ts, MARKERS, markers=mk))))
+        def hdr(t, frame="map"):
+            return header(ts, t, frame, epoch_ns)
+
+        events = []  # (t, order, fn): messages go out in time order
         end = max((float(s[-1, 0]) for s in ep.samples.values()), default=0.0)
-        if ep.final_map is not None:
-            events.append((end, 9, lambda: put("/map", GRID, end, occupancy_grid(ts, ep.final_map, end))))
-        times = sorted({float(t) for s in ep.samples.values() for t in s[:, 0]})
-        twists = {rid: body_twists(ep, rid) for rid in ep.ids}
-        for t in times:
-            events.append((t, 2, lambda t=t: _sample(put, ts, ep, t, twists, world, obstacle, robots, cast_rays)))
+        events.append((0.0, 0, lambda: put("/tf_static", TF, 0.0, message(ts, TF, transforms=[
+            _transform(ts, hdr(0.0), odom_frame(rid), 0.0, 0.0, 0.0) for rid in ep.ids]), latched=True)))
+        for k, t, m in _merged_maps(ep, map_period):
+            events.append((t, 1, lambda t=t, m=m: _put_map(put, ts, hdr, epoch_ns, t, m)))
+        _decision_events(events, put, ts, hdr, ep, epoch_ns)
+        twists = {rid: (commanded_twists(ep, rid), achieved_twists(ep, rid)) for rid in ep.ids}
+        notes += [f"/{rid}/cmd_vel left out: the episode did not record {rid}'s omni command"
+                  for rid, (cmd, _) in twists.items() if cmd is None]
+        obstacle = solid_cells(world.occ) if world is not None else None
+        for t in sorted({float(t) for s in ep.samples.values() for t in s[:, 0]}):
+            events.append((t, 5, lambda t=t: _sample(put, ts, hdr, ep, t, twists, world, obstacle)))
         for _, _, fn in sorted(events, key=lambda e: (e[0], e[1])):
             fn()
-    return {"topics": counts, "duration_s": end, "scan": why or "re-cast on the true map"}
+    return {"topics": counts, "duration_s": end, "start_time": start, "scan": why or "re-cast on the true map",
+            "notes": notes}
 
 
-def _sample(put, ts, ep, t, twists, world, obstacle, robots, cast_rays):
+def _merged_maps(ep: Episode, map_period: float):
+    """``(k, t, OccupancyMap)`` of every ``/map`` message."""
+    if ep.history is None:
+        if ep.final_map is not None:
+            end = max((float(s[-1, 0]) for s in ep.samples.values()), default=0.0)
+            yield int(round(end / ep.tau)), end, ep.final_map
+        return
+    for k, occ in ep.history.maps_at(map_steps(ep, map_period)):
+        yield k, k * ep.tau, ep.history.occupancy_map(occ)
+
+
+def _put_map(put, ts, hdr, epoch_ns, t, m: OccupancyMap) -> None:
+    put("/map", GRID, t, occupancy_grid(ts, m, t, epoch_ns=epoch_ns), latched=True)
+    rows, cols = np.nonzero(frontier_cells(np.asarray(m.occ)))
+    xs, ys = m.cell_center(rows, cols)
+    h = hdr(t)
+    cubes = _marker(ts, h, "frontiers", 0, CUBE_LIST, FRONTIER_COLOUR, float(m.resolution),
+                    [_point(ts, x, y) for x, y in zip(np.atleast_1d(xs), np.atleast_1d(ys))])
+    put("/frontiers", MARKERS, t, message(ts, MARKERS, markers=[message(ts, MARKER, header=h, action=DELETEALL),
+                                                                cubes]))
+
+
+def _decision_events(events, put, ts, hdr, ep: Episode, epoch_ns) -> None:
+    """The ``/planner/map``, ``/targets`` and ``/tubes`` messages of every decision."""
+    current: dict = {}  # robot -> its latest choice: a decision may choose for some robots only
+    last_digest = None
+    for dec in ep.decisions:
+        t = dec.t
+        if dec.map is not None and dec.map.digest != last_digest:
+            last_digest = dec.map.digest
+            events.append((t, 2, lambda t=t, m=dec.map: put("/planner/map", GRID, t,
+                                                            occupancy_grid(ts, m, t, epoch_ns=epoch_ns))))
+        current.update(dec.chosen)
+        h = hdr(t)
+        markers = [message(ts, MARKER, header=h, action=DELETEALL)]
+        for k, (rid, kind, box) in enumerate(_window_boxes(current)):
+            markers.append(_marker(ts, h, f"{rid}/{kind}", k, LINE_LIST, WINDOW_COLOURS[kind], 0.02,
+                                   _box_segments(ts, [box])))
+        events.append((t, 3, lambda t=t, mk=markers: put("/targets", MARKERS, t, message(ts, MARKERS, markers=mk))))
+        if dec.plans is not None:
+            tubes = [message(ts, MARKER, header=h, action=DELETEALL)]
+            for rid, boxes in tube_boxes(dec.plans).items():
+                i = ep.ids.index(rid) if rid in ep.ids else len(tubes)
+                tubes.append(_marker(ts, h, f"{rid}/tube", i, LINE_LIST, robot_colour(i), 0.01,
+                                     _box_segments(ts, boxes), alpha=0.6))
+            events.append((t, 4, lambda t=t, mk=tubes: put("/tubes", MARKERS, t, message(ts, MARKERS, markers=mk))))
+
+
+def _transform(ts, hdr, child: str, x: float, y: float, th: float):
+    return message(ts, "geometry_msgs/msg/TransformStamped", header=hdr, child_frame_id=child,
+                   transform=message(ts, "geometry_msgs/msg/Transform",
+                                     translation=message(ts, "geometry_msgs/msg/Vector3", x=x, y=y),
+                                     rotation=quaternion(ts, th)))
+
+
+def _twist(ts, v):
+    return message(ts, TWIST, linear=message(ts, "geometry_msgs/msg/Vector3", x=float(v[0]), y=float(v[1])),
+                   angular=message(ts, "geometry_msgs/msg/Vector3", z=float(v[2])))
+
+
+def _sample(put, ts, hdr, ep: Episode, t, twists, world, obstacle) -> None:
+    put("/clock", CLOCK, t, message(ts, CLOCK, clock=hdr(t).stamp))
     transforms = []
+    robots = ep.inputs["team"].get("robots") or {}
     for rid in ep.ids:
         s = ep.samples[rid]
         rows = np.nonzero(s[:, 0] == t)[0]
@@ -267,27 +469,25 @@ def _sample(put, ts, ep, t, twists, world, obstacle, robots, cast_rays):
             continue
         k = int(rows[0])
         _, x, y, th = s[k, :4]
-        vx, vy, wz = twists[rid][k]
-        transforms.append(message(
-            ts, "geometry_msgs/msg/TransformStamped", header=header(ts, t), child_frame_id=body_frame(rid),
-            transform=message(ts, "geometry_msgs/msg/Transform",
-                              translation=message(ts, "geometry_msgs/msg/Vector3", x=x, y=y),
-                              rotation=quaternion(ts, th))))
-        twist = message(ts, TWIST, linear=message(ts, "geometry_msgs/msg/Vector3", x=vx, y=vy),
-                        angular=message(ts, "geometry_msgs/msg/Vector3", z=wz))
-        odom = message(ts, ODOM, header=header(ts, t), child_frame_id=body_frame(rid),
+        command, achieved = twists[rid]
+        transforms.append(_transform(ts, hdr(t, odom_frame(rid)), body_frame(rid), x, y, th))
+        odom = message(ts, ODOM, header=hdr(t, odom_frame(rid)), child_frame_id=body_frame(rid),
                        pose=message(ts, "geometry_msgs/msg/PoseWithCovariance", pose=pose(ts, x, y, th)),
-                       twist=message(ts, "geometry_msgs/msg/TwistWithCovariance", twist=twist))
+                       twist=message(ts, "geometry_msgs/msg/TwistWithCovariance", twist=_twist(ts, achieved[k])))
         put(f"/{rid}/odom", ODOM, t, odom)
-        put(f"/{rid}/cmd_vel", TWIST, t, twist)
+        if command is not None:
+            put(f"/{rid}/cmd_vel", TWIST, t, _twist(ts, command[k]))
+        put(f"/{rid}/achieved_vel", TWIST_STAMPED, t,
+            message(ts, TWIST_STAMPED, header=hdr(t, body_frame(rid)), twist=_twist(ts, achieved[k])))
         sensor = (robots.get(rid) or {}).get("sensor")
         if world is not None and sensor:
             beams, rng = int(sensor.get("beams", 360)), float(sensor.get("range", 8.0))
             ranges = cast_rays(world.occ, world.resolution, world.origin, (x, y, th), beams, rng, obstacle=obstacle)
             inc = 2.0 * math.pi / beams
             put(f"/{rid}/scan", SCAN, t, message(
-                ts, SCAN, header=header(ts, t, body_frame(rid)), angle_min=0.0, angle_max=inc * (beams - 1),
+                ts, SCAN, header=hdr(t, body_frame(rid)), angle_min=0.0, angle_max=inc * (beams - 1),
                 angle_increment=inc, scan_time=float(ep.tau), range_min=0.0, range_max=rng,
                 ranges=ranges.astype(np.float32)))
     if transforms:
         put("/tf", TF, t, message(ts, TF, transforms=transforms))
+

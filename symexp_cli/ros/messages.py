@@ -1,15 +1,18 @@
 """ROS messages without ROS: build typed ``rosbags`` messages from symexp's arrays, and write bags.
 
 The ROS side of the interop (``ros.bags`` reads, ``ros.export`` writes, ``ros.rosbridge`` talks JSON) shares the
-conventions stated here once: times are simulated seconds turned into ``builtin_interfaces/Time``
-(``sec``, ``nanosec``) and bag timestamps in integer nanoseconds; the world frame is ``map``; robot
-``R1``'s body frame is ``R1/base_link``; a planar pose ``(x, y, theta)`` is the position ``(x, y, 0)`` and
+conventions stated here once: times are seconds ``t`` after an epoch ``epoch_ns`` (integer nanoseconds since
+1970, default 0), turned into ``builtin_interfaces/Time`` (``sec``, ``nanosec``) and bag timestamps in integer
+nanoseconds (``epoch_ns + round(t * 1e9)``, exact: no float holds nanoseconds since 1970); the world frame is
+``map``; robot ``R1``'s odometry frame is ``R1/odom`` and its body frame ``R1/base_link``; a planar pose ``(x, y, theta)`` is the position ``(x, y, 0)`` and
 the quaternion ``(0, 0, sin(theta/2), cos(theta/2))``.
 
 ``message(typestore, name, **fields)`` builds any message type the typestore knows, filling the fields not
 given with ROS defaults (0, "", false, empty sequences, zero arrays, nested defaults), so callers name only
 what they mean. ``BagWriter`` writes a ROS1 ``.bag``, a bare ``.mcap`` file or a rosbag2 folder (MCAP or
-sqlite3 storage) with one interface.
+sqlite3 storage) with one interface; a *latched* topic (a map) is offered transient-local in rosbag2 (so
+``ros2 bag play`` serves its last message to late subscribers, as map_server does) and with ``latching=1`` in
+ROS1.
 """
 
 from __future__ import annotations
@@ -83,9 +86,9 @@ def message(ts, name: str, **fields):
     return ts.types[name](**values)
 
 
-def stamp(ts, t: float):
-    """``builtin_interfaces/Time`` of ``t`` seconds (``t >= 0``), nanoseconds rounded."""
-    ns = time_ns(t)
+def stamp(ts, t: float, epoch_ns: int = 0):
+    """``builtin_interfaces/Time`` of ``t`` seconds after ``epoch_ns`` (``>= 0`` in all), nanoseconds rounded."""
+    ns = int(epoch_ns) + time_ns(t)
     return message(ts, "builtin_interfaces/msg/Time", sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
@@ -93,8 +96,8 @@ def time_ns(t: float) -> int:
     return int(round(float(t) * 1e9))
 
 
-def header(ts, t: float, frame_id: str = WORLD_FRAME):
-    return message(ts, "std_msgs/msg/Header", stamp=stamp(ts, t), frame_id=frame_id)
+def header(ts, t: float, frame_id: str = WORLD_FRAME, epoch_ns: int = 0):
+    return message(ts, "std_msgs/msg/Header", stamp=stamp(ts, t, epoch_ns), frame_id=frame_id)
 
 
 def quaternion(ts, theta: float):
@@ -111,31 +114,48 @@ def yaw_of(q) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
-def occupancy_grid(ts, m, t: float, frame_id: str = WORLD_FRAME):
+def occupancy_grid(ts, m, t: float, frame_id: str = WORLD_FRAME, epoch_ns: int = 0):
     """``nav_msgs/OccupancyGrid`` of an ``OccupancyMap``: -1/0/100, row 0 = lowest y (no flip needed)."""
     rows, cols = m.shape
     data = np.where(m.occ == 1, 100, m.occ).astype(np.int8).reshape(-1)
-    info = message(ts, "nav_msgs/msg/MapMetaData", map_load_time=stamp(ts, t), resolution=float(m.resolution),
-                   width=cols, height=rows, origin=pose(ts, m.origin[0], m.origin[1], 0.0))
-    return message(ts, "nav_msgs/msg/OccupancyGrid", header=header(ts, t, frame_id), info=info, data=data)
+    info = message(ts, "nav_msgs/msg/MapMetaData", map_load_time=stamp(ts, t, epoch_ns),
+                   resolution=float(m.resolution), width=cols, height=rows,
+                   origin=pose(ts, m.origin[0], m.origin[1], 0.0))
+    return message(ts, "nav_msgs/msg/OccupancyGrid", header=header(ts, t, frame_id, epoch_ns), info=info,
+                   data=data)
+
+
+def latched_qos():
+    """The rosbag2 QoS a latched topic is offered with: reliable, transient-local, keep last 1 (map_server's)."""
+    # lazy: optional (the ros extra)
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    never = QosTime(0x7FFFFFFF, 0xFFFFFFFF)
+    return Qos(QosHistory.KEEP_LAST, 1, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, never, never,
+               QosLiveliness.AUTOMATIC, never, False)
 
 
 class BagWriter:
     """Write messages to ``path``: ``*.bag`` (ROS1), ``*.mcap`` (one MCAP file, rosbag2 layout inside) or a
     folder (rosbag2, ``storage`` ``mcap`` or ``sqlite3``). The output appears only on ``close()`` without
-    error (it is written beside ``path`` and renamed), and ``path`` must not exist yet.
+    error (it is written beside ``path`` and renamed); ``path`` must not exist yet unless ``overwrite``
+    (a folder is replaced only when it is a rosbag2 bag, with its ``metadata.yaml``).
 
-    ``add(topic, msgtype)`` once per topic, then ``write(topic, t_seconds, msg)``.
+    ``add(topic, msgtype, latched=False)`` once per topic, then ``write(topic, t_seconds, msg)``: the message's
+    bag time is ``epoch_ns + round(t * 1e9)``.
     """
 
-    def __init__(self, path, storage: str = "mcap"):
+    def __init__(self, path, storage: str = "mcap", epoch_ns: int = 0, overwrite: bool = False):
         self.path = Path(path)
         self.ros1 = self.path.suffix == ".bag"
         self.bare_mcap = self.path.suffix == ".mcap"
         if storage not in ("mcap", "sqlite3"):
             raise InputError(f"storage must be mcap or sqlite3, got {storage!r}")
-        if self.path.exists():
-            raise InputError("exists already; give a new name", self.path)
+        self.epoch_ns = int(epoch_ns)
+        if self.path.exists() and not overwrite:
+            raise InputError("exists already; give a new name or --overwrite", self.path)
+        if self.path.is_dir() and any(self.path.iterdir()) and not (self.path / "metadata.yaml").is_file():
+            raise InputError("is a folder but not a rosbag2 bag (no metadata.yaml): not replaced", self.path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.ts = typestore(self.ros1)
         self._tmpdir = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", dir=self.path.parent))
@@ -154,14 +174,21 @@ class BagWriter:
         self._writer.open()
         self._conns: dict[str, object] = {}
 
-    def add(self, topic: str, msgtype: str) -> None:
-        if topic not in self._conns:
-            self._conns[topic] = (self._writer.add_connection(topic, msgtype, typestore=self.ts), msgtype)
+    def add(self, topic: str, msgtype: str, latched: bool = False) -> None:
+        if topic in self._conns:
+            return
+        if not latched:
+            extra = {}
+        elif self.ros1:
+            extra = {"latching": 1}
+        else:
+            extra = {"offered_qos_profiles": [latched_qos()]}
+        self._conns[topic] = (self._writer.add_connection(topic, msgtype, typestore=self.ts, **extra), msgtype)
 
     def write(self, topic: str, t: float, msg) -> None:
         conn, msgtype = self._conns[topic]
         raw = self.ts.serialize_ros1(msg, msgtype) if self.ros1 else self.ts.serialize_cdr(msg, msgtype)
-        self._writer.write(conn, time_ns(t), raw)
+        self._writer.write(conn, self.epoch_ns + time_ns(t), raw)
 
     def close(self) -> None:
         try:
@@ -172,6 +199,8 @@ class BagWriter:
                 (mcap,) = self._target.glob("*.mcap")
                 mcap.replace(self.path)
             else:
+                if self.path.is_dir():  # an earlier bag (checked in __init__), replaced under --overwrite
+                    shutil.rmtree(self.path)
                 self._target.replace(self.path)
         finally:
             shutil.rmtree(self._tmpdir, ignore_errors=True)

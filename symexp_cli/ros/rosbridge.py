@@ -235,15 +235,17 @@ class Link:
             pass
 
 
-def run_live(url: str, team, planner, episode_dir, *, planner_name: str | None = None, team_path=None, period: float | None = None,
-             max_time: float = 1800.0, stale_s: float = 2.0, connect_timeout: float = 10.0,
-             reconnect_s: float = 5.0, hold_slack_s: float = 0.02, seed: int = 0, map_topic: str = "/map", log=None) -> dict:
+def run_live(url: str, team, planner, episode_dir, *, planner_name: str | None = None, team_path=None,
+             period: float | None = None, max_time: float = 1800.0, stale_s: float = 2.0,
+             connect_timeout: float = 10.0, reconnect_s: float = 5.0, hold_slack_s: float = 0.02, seed: int = 0,
+             map_topic: str = "/map", log=None, overwrite: bool = False) -> dict:
     """Run the planner live against rosbridge at ``url`` and write the episode folder; returns
     ``episode.json``'s content. ``period``: wall seconds per sampling instant (default: the team's sampling
     time; shorter only against a simulator that steps on each command). A stop other than ``complete`` or
-    ``max_time`` raises ``SymexpFailure`` after the folder is written."""
+    ``max_time`` raises ``SymexpFailure`` after the folder is written. ``overwrite``: replace an earlier
+    episode in ``episode_dir`` (``sim.episode_files.prepare_episode_dir``)."""
 
-    episode_dir = prepare_episode_dir(episode_dir, overwrite=False)
+    episode_dir = prepare_episode_dir(episode_dir, overwrite=overwrite)
     say = log or (lambda message: None)
     planner_name = planner_name or getattr(planner, "name", type(planner).__name__)
     robots = [e.robot for e in team.robots]

@@ -40,6 +40,7 @@ import numpy as np
 from ..errors import InputError
 from ..fileio import write_json
 from ..maps.footprint import reachable_free
+from ..maps.map_history import FILE_NAME as MAP_HISTORY, MapHistory
 from ..maps.occupancy import FREE, UNKNOWN, OccupancyMap
 from ..provenance import versions
 from .episode_files import EPISODE_FORMAT, Recorder, arena_name, json_float, jsonable, write_episode
@@ -54,6 +55,12 @@ STALL_MOVE_M = 0.25         # a robot "moved" when it got this far from where it
 COVERAGE_EVERY_S = 5.0
 # Terminations that cut an episode short from outside (its folder is valid, with "partial": true).
 PARTIAL_TERMINATIONS = ("wall_budget", "interrupted")
+
+
+def step_count(seconds: float, tau: float) -> int:
+    """Sampling instants in ``seconds``: rounded up to a whole number of periods ``tau`` (``--max-time 0.5``
+    with ``tau`` 1 s runs one step)."""
+    return int(math.ceil(seconds / tau - 1e-9))
 
 
 class StopRequest:
@@ -115,8 +122,9 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     ("complete"), at ``max_time`` simulated seconds ("max_time") or when for ``stall_limit`` seconds no robot
     got ``STALL_MOVE_M`` away from where it was and the merged map did not grow ("stalled").
     ``disturbance``: ``uniform`` (within the bound) or ``extreme`` (every component at its bound, random sign).
-    ``progress(status)`` is called after every step with ``{"t", "step", "round", "explored_fraction"}``
-    (and ``"status"``, the planner's info string of that step, when it gives one). ``name``: the arena's
+    ``progress(status)`` is called after every step with ``{"t", "step", "round", "explored_fraction",
+    "status", "events"}``: ``status`` the planner's info string of that step (None when it gives none),
+    ``events`` the planner's events of that step (e.g. ``{"type": "no_plan", "robot", "reason"}``). ``name``: the arena's
     name in episode.json (default: ``sim.episode_files.arena_name`` of ``world_path``).
     ``max_wall``: wall-clock seconds at most ("wall_budget"); ``stop``: a ``StopRequest`` (``stop_on_signals``)
     that ends the episode at the next step ("interrupted"). Either way the folder is written as usual, with
@@ -124,7 +132,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     ``time.monotonic()`` by which it should return (None: no limit), set before each call and moved to now
     when ``stop`` is set.
     """
-    wall0 = time.perf_counter()
+    wall0, started = time.perf_counter(), time.time()
     wall_deadline = None if max_wall is None else time.monotonic() + max_wall
     episode_dir = Path(episode_dir)
     planner_name = planner_name or getattr(planner, "name", type(planner).__name__)
@@ -172,9 +180,10 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         },
         "versions": versions(),
         "metrics": loop.metrics(),
-        "timing": {"wall_s": None, "planning_wall_s": round(loop.planning_wall, 6)},
+        "timing": {"started_unix_s": round(started, 3), "wall_s": None,
+                   "planning_wall_s": round(loop.planning_wall, 6)},
         "files": {"trajectory": "trajectory.csv", "events": "events.jsonl", "final_map": "final_map.yaml",
-                  "picture": "episode.png",
+                  "picture": "episode.png", "map_history": MAP_HISTORY,
                   "decisions": "decisions/" if (episode_dir / "decisions").is_dir() else None,
                   "rounds": "rounds/" if (episode_dir / "rounds").is_dir() else None},
     }
@@ -195,8 +204,8 @@ class _ClosedLoop:
         world, tau, n = sim.world, sim.tau, len(sim.ids)
         self.sim, self.planner, self.wall_deadline, self.stop, self.progress = (
             sim, planner, wall_deadline, stop, progress)
-        self.max_steps = int(math.ceil(max_time / tau - 1e-9))
-        self.stall_steps = int(math.ceil(stall_limit / tau - 1e-9))
+        self.max_steps = step_count(max_time, tau)
+        self.stall_steps = step_count(stall_limit, tau)
         self.coverage_every = max(1, int(round(COVERAGE_EVERY_S / tau)))
         self.true_free = np.asarray(world.occ) == FREE
         self.n_true_free = int(self.true_free.sum())
@@ -204,6 +213,7 @@ class _ClosedLoop:
         self.n_reachable = int(self.reachable.sum())
         self.bench = ExploreBenchTracker(self.reachable)
         self.rec = Recorder(sim.ids, tau)
+        self.rec.map_history = MapHistory.for_map(world, tau)
         clear0, self.min_sep, self.min_sep_inf = sim.snapshot_monitor()
         self.min_clear = clear0.copy()
         self.path_length = np.zeros(n)
@@ -232,6 +242,7 @@ class _ClosedLoop:
                 anchor = sim.poses[:, :2].copy()
             known_before = max(known, known_before)
             self.bench.update(t, self.merged.occ)
+            self.rec.map_history.record(self.step, self.merged.occ)
             if self.step % self.coverage_every == 0:
                 self.rec.coverage.append([round(t, 9), round(self.fraction, 6)])
             self.termination = self._limit_reached(last_progress)
@@ -295,7 +306,8 @@ class _ClosedLoop:
         if self.progress is not None:
             explored = np.count_nonzero(self.true_free & (np.asarray(self.merged.occ) == FREE))
             self.progress({"t": self.step * sim.tau, "step": self.step, "round": rec.current_round,
-                           "explored_fraction": explored / max(1, self.n_true_free), "status": info.get("status")})
+                           "explored_fraction": explored / max(1, self.n_true_free), "status": info.get("status"),
+                           "events": list(info.get("events") or ())})
 
     def _tally(self, outcome: StepOutcome, t: float) -> None:
         """Path lengths, the monitor's minima and the step's collision events (``events.jsonl``, picture)."""

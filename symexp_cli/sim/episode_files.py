@@ -4,9 +4,11 @@
 shape, resolution, origin; the team file's contents and every robot's model; starts; planner and its
 ``params``; seed, max_time_s, stall_limit_s, sampling_time_s), ``versions`` (symexp, numpy, scipy, numba,
 python), ``metrics``, ``timing`` (wall clock: ``wall_s``, ``planning_wall_s``). ``trajectory.csv``:
-``t,robot,x,y,theta,v,omega`` at every sampling instant, with the (saturated) input applied from that instant
-on; for an omni robot ``v`` is the speed ``hypot(vx, vy)``, ``omega`` is 0 and ``theta`` its fixed start
-heading; the last row of each robot has zero input. ``events.jsonl``: one JSON object per line with ``t``,
+``t,robot,x,y,theta,v,omega,vx,vy`` at every sampling instant, with the (saturated) input applied from that
+instant on: ``vx, vy`` the commanded velocity in the map frame at that instant (a unicycle's
+``v (cos theta, sin theta)``); for an omni robot ``v`` is the speed ``hypot(vx, vy)``, ``omega`` is 0 and
+``theta`` its fixed start heading; the last row of each robot has zero input. ``map_history.npz``: the
+merged map at every sampling instant as a change log (``maps.map_history``). ``events.jsonl``: one JSON object per line with ``t``,
 ``step``, ``type`` (``collision`` with ``kind`` robot_obstacle / robot_robot, ``round``, ``targets``,
 ``saturated``, ``termination``, and whatever the planner reports). ``decisions/NNNN/`` (or ``rounds/NNN/``):
 the planner's. ``final_map.yaml/.pgm``: the merged map at the end (ROS map_saver format). ``episode.png``:
@@ -64,7 +66,7 @@ def prepare_episode_dir(path, overwrite: bool = False) -> Path:
         if not overwrite:
             raise InputError("episode folder exists and is not empty (give a new folder or --overwrite)", path)
         for name in ("episode.json", "trajectory.csv", "events.jsonl", "final_map.yaml", "final_map.pgm",
-                     "episode.png"):
+                     "episode.png", "map_history.npz"):
             (path / name).unlink(missing_ok=True)
         shutil.rmtree(path / "rounds", ignore_errors=True)
         shutil.rmtree(path / "decisions", ignore_errors=True)
@@ -98,6 +100,7 @@ class Recorder:
         self.targets: dict = {}
         self.collisions: list = []
         self.trails = [[] for _ in ids]
+        self.map_history = None  # a maps.map_history.MapHistory, recorded by the episode loop
 
     def event(self, step, t, payload: dict) -> None:
         self.events.append({"t": round(float(t), 9), "step": int(step), **payload})
@@ -107,9 +110,11 @@ class Recorder:
             u = np.asarray(inputs[i], dtype=float)
             if robot.model.input_names == ("v", "omega"):  # unicycle models (exact arc or Euler)
                 v, omega = float(u[0]), float(u[1])
+                vx, vy = v * math.cos(poses[i, 2]), v * math.sin(poses[i, 2])
             else:  # omni: speed of the commanded velocity, no turn rate (documented in the episode format)
                 v, omega = float(np.hypot(*u[:2])), 0.0
-            self.rows.append((t, rid, *poses[i], v, omega))
+                vx, vy = float(u[0]), float(u[1])
+            self.rows.append((t, rid, *poses[i], v, omega, vx, vy))
             self.trails[i].append(poses[i, :2].copy())
 
     def planner_info(self, step, t, info: dict, wall: float) -> None:
@@ -141,10 +146,12 @@ class Recorder:
 def write_episode(episode_dir: Path, episode: dict, rec: Recorder, world, merged, sim) -> None:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["t", "robot", "x", "y", "theta", "v", "omega"])
-    for t, rid, x, y, th, v, om in rec.rows:
-        writer.writerow([f"{t:.6f}", rid, f"{x:.6f}", f"{y:.6f}", f"{th:.6f}", f"{v:.6f}", f"{om:.6f}"])
+    writer.writerow(["t", "robot", "x", "y", "theta", "v", "omega", "vx", "vy"])
+    for t, rid, *values in rec.rows:
+        writer.writerow([f"{t:.6f}", rid, *(f"{v:.6f}" for v in values)])
     write_text(episode_dir / "trajectory.csv", buf.getvalue())
+    if rec.map_history is not None:
+        rec.map_history.save(episode_dir / "map_history.npz")
     write_text(episode_dir / "events.jsonl", "".join(json.dumps(e, sort_keys=False) + "\n" for e in rec.events))
     save_ros_map(merged, episode_dir / "final_map.yaml")
 

@@ -27,6 +27,11 @@ WINDOW_COLOURS = {"T": "#8c4a1e", "S": "#2ca02c", "F": "#d62728"}  # the paper's
 FRONTIER_COLOUR = "#ff00ff"
 
 
+def robot_colour(i: int) -> str:
+    """Robot ``i``'s colour (team order), the same in every picture, the animation and the bag's markers."""
+    return ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
+
+
 def _set_mplconfig() -> None:
     if os.environ.get("MPLCONFIGDIR"):
         return
