@@ -149,3 +149,97 @@ def test_animation_follows_the_merged_map_over_time(tmp_path, layout):
     assert ok and frame.shape[:2] == frames[0].shape[:2]
     assert run("animate", folder, "-o", tmp_path / "a.avi").exit_code == 2
     assert not list(tmp_path.glob(".*"))
+
+
+# ------------------------------------------------------------------------------- what a reader sees
+def legend_labels(ax) -> list[str]:
+    legend = ax.get_legend()
+    return [t.get_text() for t in legend.get_texts()] if legend is not None else []
+
+
+def inside(ax, bounds) -> bool:
+    """Every rectangle drawn on ``ax`` lies within the map ``bounds`` (xmin, xmax, ymin, ymax)."""
+    from matplotlib.patches import Rectangle
+
+    for p in ax.patches:
+        if isinstance(p, Rectangle):
+            x, y, w, h = p.get_x(), p.get_y(), p.get_width(), p.get_height()
+            if x < bounds[0] - 1e-9 or x + w > bounds[1] + 1e-9 or y < bounds[2] - 1e-9 or y + h > bounds[3] + 1e-9:
+                return False
+    return True
+
+
+def test_episode_figure_title_legend_axes_and_events():
+    from symexp_cli.viz.episode_picture import COLLISION_KINDS, episode_figure
+
+    world, merged = load_map(ROOMS), load_map(PARTIAL)
+    tracks = [pictures.Track("R1", pictures.robot_colour(0), 0.113, np.array([[1.0, 1.0, 0.0], [1.2, 1.1, 0.3]])),
+              pictures.Track("R2", pictures.robot_colour(1), 0.113, np.array([[3.0, 1.0, 0.0]]))]
+    marks = [pictures.Mark(COLLISION_KINDS["robot"], 1.2, 1.1), pictures.Mark("no_plan", 3.0, 1.0)]
+    targets = {"R1": [0.6, 0.9, 0.6, 0.9], "R2": [4.9, 5.6, 3.5, 4.6]}  # R2's reaches past the map's edge
+    fig, ax = episode_figure(world, merged, tracks, targets, marks, "arena_rooms: frontier, max_time (cut off)")
+    assert ax.get_title() == "arena_rooms: frontier, max_time (cut off)"
+    assert ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "y [m]"
+    labels = legend_labels(ax)
+    for expected in ("R1: trajectory, footprint at the end", "R2: trajectory, footprint at the end", "start",
+                     "last target (robot's colour)", "collision between robots", "no plan (robot waited)",
+                     "frontier cells", "explored free area", "known obstacle", "free, not seen yet",
+                     "obstacle, not seen yet"):
+        assert expected in labels, (expected, labels)
+    assert inside(ax, pictures.map_bounds(world.shape, world.resolution, world.origin))
+    lines = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 2]
+    assert lines[0].get_color() == pictures.robot_colour(0)  # R1's path in R1's colour
+    pictures.pyplot().close(fig)
+
+
+def test_targets_figure_title_legend_and_nothing_past_the_map():
+    from symexp_cli.robots.team import load_team
+    from symexp_cli.targets.sftd import detect_targets
+    from symexp_cli.viz.targets_picture import targets_figure
+
+    occ_map, team = load_map(PARTIAL), load_team(PAPER3)
+    result = detect_targets(occ_map, team, team.start_poses())
+    fig, ax = targets_figure(occ_map, result, team.start_poses(), {e.id: e.radius for e in team.robots},
+                             title="partial: 14 safe frontier target(s) for 3 robot(s)")
+    assert ax.get_title() == "partial: 14 safe frontier target(s) for 3 robot(s)"
+    assert ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "y [m]"
+    labels = legend_labels(ax)
+    for expected in ("R1: robot and its rank-1 windows", "R1's submap", "R3's submap", "T: target window",
+                     "S: safety window", "F: frontier window", "T of a lower rank (its number)", "frontier cells",
+                     "free", "occupied", "unknown"):
+        assert expected in labels, (expected, labels)
+    styles = dict(zip(labels, (h.get_linestyle() for h in ax.get_legend().legend_handles)))
+    assert [styles[w] for w in ("T: target window", "S: safety window", "F: frontier window")] == ["-", "--", ":"]
+    assert inside(ax, pictures.map_bounds(occ_map.shape, occ_map.resolution, occ_map.origin))
+    ranks = [t.get_text() for t in ax.texts]
+    assert ranks and all(r.isdigit() and r != "1" for r in ranks)
+    pictures.pyplot().close(fig)
+
+
+def test_animation_frames_keep_one_legend_and_mark_events(tmp_path):
+    from symexp_cli.viz.animation import Animator
+
+    folder = _synthetic_episode(tmp_path / "ep", "decisions")
+    with open(folder / "events.jsonl", "a") as fh:
+        fh.write(json.dumps({"t": 2.0, "step": 2, "type": "collision", "kind": "robot_robot", "x": 2.0, "y": 1.1})
+                 + "\n")
+        fh.write(json.dumps({"t": 1.0, "step": 1, "type": "no_plan", "robot": "R2", "reason": "no_safe_target"})
+                 + "\n")
+    anim = Animator(folder)
+    legends, marked = [], []
+    for t in (0.0, 1.0, 3.0):
+        fig = anim.frame(t)
+        ax, cax = anim.ax, anim.cax
+        assert f"t = {t:g} s of 3 s" in ax.get_title()
+        assert (ax.get_xlabel(), ax.get_ylabel()) == ("x [m]", "y [m]")
+        assert (cax.get_xlabel(), cax.get_ylabel()) == ("simulated time [s]", "explored [%]")
+        legends.append(legend_labels(ax))
+        marked.append(sum(1 for ln in ax.get_lines() if ln.get_marker() in ("X", "s")))
+        assert inside(ax, anim.bounds)
+        colours = {ln.get_color() for ln in ax.get_lines() if len(ln.get_xdata()) > 1}
+        assert {pictures.robot_colour(0)} <= colours or t == 0.0
+    anim.close()
+    assert legends[0] == legends[1] == legends[2]  # the same entries in the same order in every frame
+    assert {"R1: trajectory and footprint", "R2: trajectory and footprint", "collision between robots",
+            "no plan (robot waited)", "S: safety window"} <= set(legends[0])
+    assert marked == [0, 1, 2]  # each event appears when it happens, where it happened

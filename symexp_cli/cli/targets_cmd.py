@@ -46,6 +46,7 @@ def targets(map_path, team_path, poses_path, output, png_path, per_robot, absent
     from ..fileio import all_or_nothing
     from ..maps.map_files import load_map
     from ..robots.team import check_separation, load_poses, load_team
+    from ..sim.episode_files import arena_name
     from ..targets.sftd import check_poses, detect_targets
     from ..viz.targets_picture import encode_png, render_targets
 
@@ -70,7 +71,9 @@ def targets(map_path, team_path, poses_path, output, png_path, per_robot, absent
         outputs.write_json(output, result.to_json())
         if png_path:
             radii = {entry.id: entry.radius for entry in team.robots}
-            outputs.write_bytes(png_path, encode_png(render_targets(occ_map, result, poses, radii)))
+            n = sum(len(result.targets[rid]) for rid in result.ids)
+            title = f"{arena_name(map_path)}: {n} safe frontier target(s) for {len(result.ids)} robot(s)"
+            outputs.write_bytes(png_path, encode_png(render_targets(occ_map, result, poses, radii, title=title)))
 
     for rid in result.ids:
         found = result.targets[rid]

@@ -32,7 +32,7 @@ import numpy as np
 from ..errors import InputError
 from ..fileio import write_bytes, write_text
 from ..maps.ros_yaml import save_ros_map
-from ..viz.episode_picture import render_episode
+from ..viz.episode_picture import episode_title, no_plan_marks, render_episode
 
 # map_saver (ROS1 map_server and nav2) writes map.yaml + map.pgm unless told otherwise, so held-out maps are
 # often all called "map": their folder is the better name.
@@ -155,8 +155,9 @@ def write_episode(episode_dir: Path, episode: dict, rec: Recorder, world, merged
     write_text(episode_dir / "events.jsonl", "".join(json.dumps(e, sort_keys=False) + "\n" for e in rec.events))
     save_ros_map(merged, episode_dir / "final_map.yaml")
 
-    image = render_episode(world, merged, [np.array(tr) for tr in rec.trails], sim.radii, rec.targets,
-                           rec.collisions, sim.ids)
+    trails = [np.array(tr) for tr in rec.trails]
+    image = render_episode(world, merged, trails, sim.radii, rec.targets, rec.collisions, sim.ids,
+                           title=episode_title(episode), marks=no_plan_marks(rec.events, trails, sim.ids))
     ok, png = cv2.imencode(".png", image)
     if not ok:
         raise RuntimeError("cv2 could not encode episode.png")

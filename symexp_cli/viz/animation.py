@@ -1,11 +1,15 @@
 """``symexp animate``: an episode folder as a GIF or MP4.
 
-Every frame shows, at one simulated time: the team's merged map then, the robots with their footprints (disc of
-their radius, heading tick), their trajectories so far, the targets chosen at the last decision with their
-T (brown), S (green) and F (red) windows, and the coverage so far (explored fraction over simulated time, from
-``sim.metrics.coverage_over_time``). Axes in metres, scale bar and legend as in ``episode.png`` (``viz.pictures``).
+Every frame shows, at one simulated time: the team's merged map then (``map_history.npz``), the robots with
+their footprints (disc of their radius, heading tick) and trajectories so far, each in its colour, the
+targets chosen at the last decision with their T (solid), S (dashed) and F (dotted) windows in their robot's
+colour (a baseline's goals, from the ``targets`` events, as its T), the events so far where they happened
+(collisions, ``no_plan``), and the coverage so far (explored fraction over simulated time, from
+``episode.json``'s ``coverage_over_time``). The title names the arena, the planner and the time; axes in
+metres, scale bar and a legend whose entries and order are the same in every frame (``viz.pictures``).
 
-The merged map over time comes from the episode's per-decision folders, preferred when present::
+The merged map over time is ``map_history.npz`` (``maps.map_history``). Episodes written before it take the
+map of the episode's per-decision folders, preferred when present::
 
     decisions/NNNN/map.npz        the merged map at that decision
     decisions/NNNN/decision.json  {"decision", "step", "t", "robots", "chosen": {id: {"rank", "target",
@@ -31,8 +35,10 @@ import numpy as np
 from ..errors import InputError
 from ..maps.frontiers import frontier_cells
 from ..maps.map_files import load_map
-from ..maps.occupancy import FREE
+from ..maps.map_history import history_of
+from ..maps.occupancy import FREE, OccupancyMap
 from . import pictures
+from .episode_picture import CUT_OFF
 
 FORMATS = (".gif", ".mp4")
 
@@ -115,83 +121,170 @@ def frame_times(traj: dict, max_frames: int) -> np.ndarray:
     return times
 
 
-def render_frames(folder, max_frames: int = 200, max_side_in: float = 6.0):
-    """Yield the frames (RGB ``uint8``, all one size) of the episode in ``folder``."""
+def read_events(folder) -> list[dict]:
+    """The events of ``events.jsonl`` (none when it is missing)."""
+    path = Path(folder) / "events.jsonl"
+    if not path.is_file():
+        return []
+    out = []
+    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        if line.strip():
+            try:
+                out.append(json.loads(line))
+            except ValueError:
+                raise InputError(f"line {n}: invalid JSON", path) from None
+    return out
 
-    folder = Path(folder)
-    if not (folder / "episode.json").is_file():
-        raise InputError("not an episode folder (no episode.json)", folder)
-    episode = _read_json(folder / "episode.json")
-    inputs = episode.get("inputs") or {}
-    robots = ((inputs.get("team") or {}).get("robots")) or {}
-    radii = {rid: float((spec or {}).get("radius", 0.1)) if isinstance(spec, dict) else 0.1
-             for rid, spec in robots.items()}
-    traj = read_trajectory(folder)
-    ids = [rid for rid in robots if rid in traj] + [rid for rid in traj if rid not in robots]
-    keys = keyframes(folder)
-    final = load_map(folder / "final_map.yaml") if (folder / "final_map.yaml").is_file() else None
-    if not keys and final is None:
-        raise InputError("the episode has neither decisions/, rounds/ nor final_map.yaml", folder)
-    maps = {}
 
-    def map_at(t):
+class Animator:
+    """Draws the frames of one episode folder on one figure (``frame(t)``; module docstring)."""
+
+    def __init__(self, folder, max_side_in: float = 6.0):
+        folder = Path(folder)
+        if not (folder / "episode.json").is_file():
+            raise InputError("not an episode folder (no episode.json)", folder)
+        episode = _read_json(folder / "episode.json")
+        inputs = episode.get("inputs") or {}
+        robots = ((inputs.get("team") or {}).get("robots")) or {}
+        self.radii = {rid: float((spec or {}).get("radius", 0.1)) if isinstance(spec, dict) else 0.1
+                      for rid, spec in robots.items()}
+        self.traj = read_trajectory(folder)
+        self.ids = [rid for rid in robots if rid in self.traj] + [rid for rid in self.traj if rid not in robots]
+        self.keys = keyframes(folder)
+        self.history = history_of(folder)
+        self.final = load_map(folder / "final_map.yaml") if (folder / "final_map.yaml").is_file() else None
+        if not self.keys and self.final is None and self.history is None:
+            raise InputError("the episode has neither map_history.npz, decisions/, rounds/ nor final_map.yaml",
+                             folder)
+        self.tau = float(inputs.get("sampling_time_s") or 1.0)
+        metrics = episode.get("metrics") or {}
+        termination = metrics.get("termination")
+        self.label = (f"{inputs.get('name', folder.name)}: {inputs.get('planner', 'planner')}"
+                      f"{', ' + str(termination) if termination else ''}"
+                      f"{' (cut off)' if termination in CUT_OFF else ''}")
+        self.events = read_events(folder)
+        self._maps: dict = {}
+        ref = self.final if self.final is not None else self._map_at(float("inf"))
+        self.res, self.origin = ref.resolution, ref.origin
+        self.bounds = pictures.map_bounds(ref.shape, self.res, self.origin)
+        self.extent = pictures.crop_extent(ref.occ, self.res, self.origin)
+        self.coverage = np.asarray(metrics.get("coverage_over_time") or [[0.0, 0.0]], dtype=float)
+        self.t_end = float(max(self.coverage[-1, 0], max((t[-1] for t, _ in self.traj.values()), default=0.0),
+                               1e-9))
+        plt = pictures.pyplot()
+        w, h = self.extent[1] - self.extent[0], self.extent[3] - self.extent[2]
+        scale = max_side_in / max(w, h, 1e-3)
+        width, height = w * scale + 3.8, h * scale + 2.4
+        self.fig = plt.figure(figsize=(width, height), dpi=90)
+        left, right = 0.75 / width, 3.0 / width
+        self.ax = self.fig.add_axes([left, 1.7 / height, 1 - left - right, (h * scale) / height])
+        self.cax = self.fig.add_axes([left, 0.45 / height, 1 - left - right, 0.8 / height])
+        self.legend_entries = self._legend()
+
+    def _map_at(self, t: float) -> OccupancyMap:
+        """The merged map at ``t``: ``map_history.npz``, else the last keyframe's (the first before it)."""
+        if self.history is not None:
+            k = int(np.floor(t / self.tau + 1e-9)) if np.isfinite(t) else 1 << 40
+            if k not in self._maps:
+                self._maps = {k: self.history.occupancy_map(next(self.history.maps_at([k]))[1])}
+            return self._maps[k]
         k = None
-        for cand in keys:
+        for cand in self.keys:
             if cand.t <= t + 1e-9:
                 k = cand
-        k = k or (keys[0] if keys else None)
+        k = k or (self.keys[0] if self.keys else None)
         if k is None:
-            return final, {}
-        if k.map_path not in maps:
-            maps[k.map_path] = load_map(k.map_path)
-        return maps[k.map_path], k.chosen
+            return self.final
+        if k.map_path not in self._maps:
+            self._maps[k.map_path] = load_map(k.map_path)
+        return self._maps[k.map_path]
 
-    ref = final if final is not None else map_at(float("inf"))[0]
-    res, origin = ref.resolution, ref.origin
-    extent = pictures.crop_extent(ref.occ, res, origin)
-    coverage = np.asarray((episode.get("metrics") or {}).get("coverage_over_time") or [[0.0, 0.0]], dtype=float)
-    t_end = float(max(coverage[-1, 0], max((t[-1] for t, _ in traj.values()), default=0.0), 1e-9))
-    plt = pictures.pyplot()
-    w, h = extent[1] - extent[0], extent[3] - extent[2]
-    scale = max_side_in / max(w, h, 1e-3)
-    fig = plt.figure(figsize=(w * scale + 2.4, h * scale + 2.2), dpi=90)
-    ax = fig.add_axes([0.1, 0.3, 0.62, 0.65])
-    cax = fig.add_axes([0.1, 0.07, 0.62, 0.14])
-    for t in frame_times(traj, max_frames):
-        m, chosen = map_at(float(t))
+    def _chosen_at(self, t: float) -> dict:
+        """``{id: {"T"|"S"|"F"|"target": box}}``: the decisions' choices at ``t``, else the ``targets`` events'
+        goals (the baselines report their goals only)."""
+        chosen: dict = {}
+        for k in self.keys:
+            if k.t <= t + 1e-9:
+                chosen = k.chosen
+        if self.keys:
+            return chosen
+        for ev in self.events:
+            if ev.get("type") == "targets" and float(ev.get("t", 0.0)) <= t + 1e-9:
+                chosen = {rid: {"target": box} for rid, box in (ev.get("targets") or {}).items()}
+        return chosen
+
+    def _marks_at(self, t: float) -> list:
+        out = []
+        for ev in self.events:
+            if float(ev.get("t", 0.0)) > t + 1e-9:
+                continue
+            if ev.get("type") == "collision" and "x" in ev:
+                out.append(pictures.Mark(str(ev.get("kind")), float(ev["x"]), float(ev["y"])))
+            elif ev.get("type") == "no_plan" and ev.get("robot") in self.traj:
+                times, poses = self.traj[ev["robot"]]
+                k = int(np.clip(np.searchsorted(times, float(ev["t"]) - 1e-9), 0, len(times) - 1))
+                out.append(pictures.Mark("no_plan", float(poses[k, 0]), float(poses[k, 1])))
+        return [m for m in out if m.kind in pictures.MARK_STYLES]
+
+    def _legend(self) -> list:
+        """The same entries in every frame: robots, windows, the events this episode has, frontiers, map."""
+        tracks = [pictures.Track(rid, pictures.robot_colour(i), self.radii.get(rid, 0.1), np.zeros((0, 2)))
+                  for i, rid in enumerate(self.ids)]
+        kinds = {m.kind for m in self._marks_at(float("inf"))}
+        return (pictures.track_legend(tracks) + pictures.window_legend() + pictures.mark_legend(kinds)
+                + [pictures.frontier_legend()] + pictures.map_legend())
+
+    def frame(self, t: float):
+        """Draw the frame at simulated time ``t`` and return the figure."""
+        ax, cax = self.ax, self.cax
+        m = self._map_at(float(t))
         ax.clear()
         cax.clear()
-        pictures.draw_map(ax, pictures.map_rgb(m.occ), res, origin, extent)
-        pictures.draw_frontiers(ax, frontier_cells(np.asarray(m.occ)), res, origin)
-        for i, rid in enumerate(ids):
-            colour = pictures.ROBOT_COLOURS[i % len(pictures.ROBOT_COLOURS)]
-            times, poses = traj[rid]
-            upto = poses[times <= t + 1e-9]
-            if len(upto) == 0:
-                continue
-            ax.plot(upto[:, 0], upto[:, 1], color=colour, lw=1.0, label=f"{rid} trajectory")
-            pictures.draw_robot(ax, upto[-1], radii.get(rid, 0.1), colour, label=f"robot {rid}")
-            c = chosen.get(rid) or {}
-            for win in ("F", "S", "T"):
-                if c.get(win) is not None:
-                    pictures.draw_box(ax, c[win], pictures.WINDOW_COLOURS[win], lw=1.0, label=f"{win} window")
-            if c.get("target") is not None and c.get("T") is None:
-                pictures.draw_box(ax, c["target"], pictures.WINDOW_COLOURS["T"], lw=1.0, label="T window")
-        known_free = float(np.count_nonzero(np.asarray(m.occ) == FREE)) * res * res
-        ax.set_title(f"t = {float(t):g} s, merged map knows {known_free:.1f} m$^2$ free", fontsize=10)
-        pictures.legend(ax)
-        shown = coverage[coverage[:, 0] <= t + 1e-9]
-        cax.plot(coverage[:, 0], 100 * coverage[:, 1], color="0.8", lw=1)
+        pictures.draw_map(ax, pictures.map_rgb(m.occ), self.res, self.origin, self.extent)
+        pictures.draw_frontiers(ax, frontier_cells(np.asarray(m.occ)), self.res, self.origin)
+        tracks = []
+        for i, rid in enumerate(self.ids):
+            times, poses = self.traj[rid]
+            tracks.append(pictures.Track(rid, pictures.robot_colour(i), self.radii.get(rid, 0.1),
+                                         poses[times <= t + 1e-9]))
+        chosen = self._chosen_at(float(t))
+        for tr in tracks:
+            c = chosen.get(tr.label) or {}
+            windows = {w: c.get(w) for w in "TSF"}
+            if windows["T"] is None and c.get("target") is not None:
+                windows["T"] = c["target"]
+            pictures.draw_windows(ax, windows, tr.colour, self.bounds)
+        pictures.draw_tracks(ax, tracks)
+        pictures.draw_marks(ax, self._marks_at(float(t)))
+        known_free = float(np.count_nonzero(np.asarray(m.occ) == FREE)) * self.res * self.res
+        ax.set_title(f"{self.label}; t = {float(t):g} s of {self.t_end:g} s, {known_free:.1f} m$^2$ known free",
+                     fontsize=10)
+        pictures.legend(ax, self.legend_entries)
+        shown = self.coverage[self.coverage[:, 0] <= t + 1e-9]
+        cax.plot(self.coverage[:, 0], 100 * self.coverage[:, 1], color="0.8", lw=1)
         if len(shown):
             cax.plot(shown[:, 0], 100 * shown[:, 1], color="black", lw=1.5)
-        cax.set_xlim(0, t_end)
+        cax.set_xlim(0, self.t_end)
         cax.set_ylim(0, 101)
         cax.set_xlabel("simulated time [s]", fontsize=8)
-        cax.set_ylabel("explored %", fontsize=8)
+        cax.set_ylabel("explored [%]", fontsize=8)
         cax.tick_params(labelsize=7)
-        fig.canvas.draw()
-        yield np.array(np.asarray(fig.canvas.buffer_rgba())[:, :, :3])
-    plt.close(fig)
+        return self.fig
+
+    def close(self) -> None:
+        pictures.pyplot().close(self.fig)
+
+
+def render_frames(folder, max_frames: int = 200, max_side_in: float = 6.0):
+    """Yield the frames (RGB ``uint8``, all one size) of the episode in ``folder``."""
+    anim = Animator(folder, max_side_in)
+    try:
+        for t in frame_times(anim.traj, max_frames):
+            fig = anim.frame(float(t))
+            fig.canvas.draw()
+            yield np.array(np.asarray(fig.canvas.buffer_rgba())[:, :, :3])
+    finally:
+        anim.close()
 
 
 def write_animation(folder, output, fps: float = 8.0, max_frames: int = 200) -> dict:

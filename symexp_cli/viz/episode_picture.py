@@ -14,39 +14,82 @@ from .pictures import crop_extent
 # ------------------------------------------------------------------------------------------------ picture
 ROBOT_COLOURS_BGR = [(40, 40, 220), (200, 120, 20), (30, 160, 30), (160, 40, 160), (0, 140, 230),
                      (140, 140, 0), (90, 60, 20), (60, 0, 120)]
+COLLISION_KINDS = {"obstacle": "robot_obstacle", "robot": "robot_robot"}
+# terminations that cut an episode off before it was done exploring (its times are lower bounds)
+CUT_OFF = ("max_time", "wall_budget", "interrupted", "stalled")
 
 
-def render_episode(world: OccupancyMap, merged: OccupancyMap, trails, radii, targets: dict, collisions, ids,
-                   max_side: int = 900) -> np.ndarray:
-    """The episode picture, BGR ``uint8``: the true map (obstacles not yet seen light grey), the explored free
-    area light blue, what the team knows as occupied black, the merged map's frontier cells, each robot's
-    trajectory in its colour from its start (circle) to its footprint at the end, its last target box,
-    collisions as crosses; axes in metres, a scale bar and a legend, cropped to the known area plus a
-    margin (``viz.pictures``). Without matplotlib: the plain OpenCV picture (``render_episode_cv2``)."""
+def episode_title(episode: dict) -> str:
+    """``"arena_rooms: symbolic, complete at 99 s, explored 100.0 %"`` from an ``episode.json`` dict
+    (``"max_time (cut off) at 60 s"`` for the ``CUT_OFF`` terminations)."""
+    inputs, m = episode.get("inputs") or {}, episode.get("metrics") or {}
+    explored = m.get("explored_fraction")
+    pct = f", explored {100 * float(explored):.1f} %" if isinstance(explored, (int, float)) else ""
+    cut = " (cut off)" if m.get("termination") in CUT_OFF else ""
+    return (f"{inputs.get('name', 'map')}: {inputs.get('planner', 'planner')}, {m.get('termination')}{cut} at "
+            f"{float(m.get('exploration_time_s') or 0.0):g} s{pct}")
 
-    if not pictures.have_matplotlib():
-        return render_episode_cv2(world, merged, trails, radii, targets, collisions, ids, max_side)
 
+def no_plan_marks(events, trails, ids) -> list:
+    """A ``Mark`` where each robot stood when it got no plan (``events.jsonl``'s ``no_plan`` events; ``trails``:
+    per robot ``(K, 2)`` positions, one per sampling instant)."""
+    out = []
+    for ev in events:
+        if ev.get("type") == "no_plan" and ev.get("robot") in ids:
+            trail = np.asarray(trails[ids.index(ev["robot"])])
+            k = min(int(ev.get("step", 0)), len(trail) - 1)
+            if k >= 0:
+                out.append(pictures.Mark("no_plan", float(trail[k, 0]), float(trail[k, 1])))
+    return out
+
+
+def episode_figure(world: OccupancyMap, merged: OccupancyMap, tracks, targets: dict, marks, title: str,
+                   max_side: int = 900):
+    """``(fig, ax)`` of the episode picture (``render_episode``)."""
     res, origin = world.resolution, world.origin
+    bounds = pictures.map_bounds(world.shape, res, origin)
     extent = pictures.crop_extent(merged.occ, res, origin)
     fig, ax = pictures.figure(extent, max_side_in=max_side / 110)
     pictures.draw_map(ax, pictures.map_rgb(merged.occ, world.occ), res, origin, extent)
-    pictures.draw_frontiers(ax, frontier_cells(np.asarray(merged.occ)), res, origin)
-    for i, trail in enumerate(trails):
-        colour = pictures.ROBOT_COLOURS[i % len(pictures.ROBOT_COLOURS)]
-        trail = np.asarray(trail)
-        if len(trail) == 0:
-            continue
-        ax.plot(trail[:, 0], trail[:, 1], color=colour, lw=1.2, label=f"{ids[i]} trajectory")
-        ax.plot(trail[0, 0], trail[0, 1], "o", mfc="none", mec=colour, ms=6, label="_start")
-        pictures.draw_robot(ax, trail[-1], float(radii[i]), colour, label=f"{ids[i]} at the end")
-        box = targets.get(ids[i]) if targets else None
-        if box is not None and len(box) == 4:
-            pictures.draw_box(ax, box, colour, label=f"{ids[i]} last target", ls="--")
-    for xy, kind in collisions:
-        ax.plot(xy[0], xy[1], "x", color="red" if kind == "obstacle" else "magenta", ms=8, mew=2,
-                label=f"collision ({kind})")
-    pictures.legend(ax)
+    frontiers = pictures.draw_frontiers(ax, frontier_cells(np.asarray(merged.occ)), res, origin)
+    pictures.draw_tracks(ax, tracks)
+    boxes = False
+    for tr in tracks:
+        box = (targets or {}).get(tr.label)
+        if box is not None:
+            pictures.draw_box(ax, box, tr.colour, bounds, lw=1.5, ls="--")
+            boxes = True
+    kinds = pictures.draw_marks(ax, marks)
+    ax.set_title(title, fontsize=10)
+    # lazy: matplotlib is optional (the plot extra)
+    from matplotlib.lines import Line2D
+
+    entries = pictures.track_legend(tracks, "trajectory, footprint at the end")
+    if boxes:
+        entries.append((Line2D([], [], color="black", ls="--", lw=1.5), "last target (robot's colour)"))
+    entries += pictures.mark_legend(kinds)
+    if frontiers:
+        entries.append(pictures.frontier_legend())
+    entries += pictures.map_legend(truth=True)
+    pictures.legend(ax, entries)
+    return fig, ax
+
+
+def render_episode(world: OccupancyMap, merged: OccupancyMap, trails, radii, targets: dict, collisions, ids,
+                   max_side: int = 900, title: str = "", marks=()) -> np.ndarray:
+    """The episode picture, BGR ``uint8``: the true map (what the team has not seen in greys), the explored
+    free area light blue, the known obstacles black, the merged map's frontier cells, each robot's trajectory
+    in its colour from its start (hollow circle) to its footprint at the end, its last target box, events
+    where they happened (``collisions`` ``[(xy, "obstacle"|"robot")]`` and ``marks``, e.g. ``no_plan_marks``);
+    the ``title``, axes in metres, a scale bar and a complete legend, cropped to the known area plus a margin
+    (``viz.pictures``). Without matplotlib: the plain OpenCV picture (``render_episode_cv2``)."""
+
+    if not pictures.have_matplotlib():
+        return render_episode_cv2(world, merged, trails, radii, targets, collisions, ids, max_side)
+    tracks = [pictures.Track(rid, pictures.robot_colour(i), float(radii[i]), np.asarray(trails[i]))
+              for i, rid in enumerate(ids)]
+    marks = [pictures.Mark(COLLISION_KINDS[kind], float(xy[0]), float(xy[1])) for xy, kind in collisions] + list(marks)
+    fig, _ = episode_figure(world, merged, tracks, targets, marks, title, max_side)
     return pictures.to_bgr(fig)
 
 

@@ -1,5 +1,5 @@
-"""The targets picture of ``symexp targets --png``: submaps, frontier cells and every target's T, S and F
-windows, coloured as in the paper's Fig. 1."""
+"""The targets picture of ``symexp targets --png`` (paper section III-A, Fig. 1): submaps, frontier cells and
+the targets' T, S and F windows, in each robot's colour (``viz.pictures``)."""
 
 from __future__ import annotations
 
@@ -11,43 +11,82 @@ import numpy as np
 from . import pictures
 
 # ------------------------------------------------------------------------------------------ drawing
-# Robot tints (BGR) for the submaps and poses; the paper's Fig. 1 colours for the windows.
+# Robot tints (BGR) for the OpenCV fallback's submaps and poses; the paper's Fig. 1 colours for its windows.
 _TINTS = [(200, 120, 40), (40, 160, 220), (150, 60, 170), (60, 170, 60), (40, 60, 200), (160, 160, 40)]
 _BROWN, _GREEN, _RED = (30, 70, 140), (40, 170, 40), (40, 40, 220)
+SUBMAP_TINT = 0.3        # how much of its robot's colour a submap cell takes
+LABEL_SPACING_M = 0.25   # rank labels closer than this to one already drawn are left out (they would overlap)
+
+
+def _rgb(colour: str) -> np.ndarray:
+    return np.array([int(colour[k:k + 2], 16) / 255.0 for k in (1, 3, 5)])
+
+
+def targets_figure(occ_map, result, poses: dict | None = None, radii: dict | None = None, title: str = "",
+                   max_side: int = 1600):
+    """``(fig, ax)`` of the targets picture (``render_targets``)."""
+    # lazy: matplotlib is optional (the plot extra)
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    res, origin = occ_map.resolution, occ_map.origin
+    bounds = pictures.map_bounds(occ_map.shape, res, origin)
+    img = pictures.map_rgb(occ_map.occ)
+    colours = [pictures.robot_colour(k) for k in range(len(result.ids))]
+    for k, colour in enumerate(colours):
+        mask = result.owner == k
+        img[mask] = (1 - SUBMAP_TINT) * img[mask] + SUBMAP_TINT * _rgb(colour)
+    extent = pictures.crop_extent(occ_map.occ, res, origin)
+    fig, ax = pictures.figure(extent, max_side_in=min(9.0, max_side / 110), legend_in=3.1)
+    pictures.draw_map(ax, img, res, origin, extent)
+    frontiers = pictures.draw_frontiers(ax, result.frontier, res, origin)
+    labelled: list = []
+    others = False
+    for k, rid in enumerate(result.ids):
+        for t in reversed(result.targets[rid]):
+            if t.rank == 1:
+                pictures.draw_windows(ax, {w: getattr(t, w) for w in "TSF"}, colours[k], bounds)
+                continue
+            others = True
+            pictures.draw_box(ax, t.T, colours[k], bounds, lw=0.8, alpha=0.8)
+            cx, cy = (float(v) for v in t.center[:2])
+            if all(max(abs(cx - x), abs(cy - y)) >= LABEL_SPACING_M for x, y in labelled):
+                labelled.append((cx, cy))
+                ax.annotate(str(t.rank), (cx, cy), ha="center", va="center", fontsize=8, color=colours[k],
+                            fontweight="bold", annotation_clip=True)
+        if poses is not None and rid in poses:
+            pictures.draw_robot(ax, [float(v) for v in poses[rid][:3]], (radii or {}).get(rid, 0.1), colours[k])
+    n = sum(len(result.targets[rid]) for rid in result.ids)
+    ax.set_title(title or f"{n} safe frontier target(s) for {len(result.ids)} robot(s)", fontsize=10)
+    entries = []
+    for k, rid in enumerate(result.ids):
+        entries.append((Line2D([], [], ls="none", marker="o", ms=8, mfc=colours[k], mec="black"),
+                        f"{rid}: robot and its rank-1 windows"))
+        entries.append((Patch(facecolor=(1 - SUBMAP_TINT) + SUBMAP_TINT * _rgb(colours[k]), edgecolor="0.4",
+                              lw=0.5), f"{rid}'s submap"))
+    entries += pictures.window_legend()
+    if others:
+        entries.append((Line2D([], [], color="black", lw=0.8), "T of a lower rank (its number)"))
+    if frontiers:
+        entries.append(pictures.frontier_legend())
+    entries += pictures.map_legend()
+    pictures.legend(ax, entries)
+    return fig, ax
 
 
 def render_targets(occ_map, result, poses: dict | None = None, radii: dict | None = None,
-                   max_side: int = 1600) -> np.ndarray:
-    """The targets picture of ``result`` (a ``targets.sftd.sftd.SFTDResult``), BGR ``uint8``: the map (free white, occupied black, unknown grey) with each
-    robot's submap tinted, frontier cells, every target's ``T`` (brown), ``S`` (green) and ``F`` (red) boxes
-    as in the paper's Fig. 1 (rank 1 solid and thicker, the others dashed) and the robots' footprints; axes in
-    metres, a scale bar and a legend, cropped to the known area plus a margin (``viz.pictures``). Without
-    matplotlib: the plain OpenCV picture (``render_targets_cv2``)."""
+                   max_side: int = 1600, title: str = "") -> np.ndarray:
+    """The targets picture of ``result`` (a ``targets.sftd.SFTDResult``), BGR ``uint8``: the map (free white,
+    occupied black, unknown grey) with each robot's submap tinted in its colour, frontier cells, each
+    robot's rank-1 target with its T (solid), S (dashed) and F (dotted) windows and the T windows of its
+    lower-ranked targets (thin, with their rank), all in the robot's colour and clipped to the map, and the
+    robots' footprints; the ``title``, axes in metres, a scale bar and a complete legend, cropped to the
+    known area plus a margin (``viz.pictures``). Without matplotlib: the plain OpenCV picture
+    (``render_targets_cv2``)."""
 
     if not pictures.have_matplotlib():
         return render_targets_cv2(occ_map, result, poses, radii, max_side)
-    res, origin = occ_map.resolution, occ_map.origin
-    img = pictures.map_rgb(occ_map.occ)
-    for k in range(len(result.ids)):
-        tint = np.asarray(_TINTS[k % len(_TINTS)][::-1], dtype=float) / 255.0
-        mask = result.owner == k
-        img[mask] = 0.75 * img[mask] + 0.25 * tint
-    extent = pictures.crop_extent(occ_map.occ, res, origin)
-    fig, ax = pictures.figure(extent, max_side_in=min(9.0, max_side / 110))
-    pictures.draw_map(ax, img, res, origin, extent)
-    pictures.draw_frontiers(ax, result.frontier, res, origin)
-    for k, rid in enumerate(result.ids):
-        colour = pictures.ROBOT_COLOURS[k % len(pictures.ROBOT_COLOURS)]
-        for t in reversed(result.targets[rid]):
-            best = t.rank == 1
-            for w in ("F", "S", "T"):
-                pictures.draw_box(ax, getattr(t, w), pictures.WINDOW_COLOURS[w], lw=1.8 if best else 0.8,
-                                  ls="-" if best else "--", label=f"{w} window")
-            ax.annotate(f"{rid}.{t.rank}", (t.T[0, 0], t.T[1, 1]), fontsize=7, color=colour)
-        if poses is not None and rid in poses:
-            pictures.draw_robot(ax, [float(v) for v in poses[rid][:3]], (radii or {}).get(rid, 0.1), colour,
-                                label=f"robot {rid}")
-    pictures.legend(ax)
+    fig, _ = targets_figure(occ_map, result, poses, radii, title, max_side)
     return pictures.to_bgr(fig)
 
 
