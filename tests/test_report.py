@@ -28,7 +28,7 @@ TINY = REPO / "configs" / "sweeps" / "tiny.yaml"
 ROOMS = REPO / "maps" / "arena_rooms" / "arena_rooms.yaml"
 DUO = REPO / "configs" / "teams" / "duo.yaml"
 PAPER3 = REPO / "configs" / "teams" / "paper3.yaml"
-FIGURES = ("fig2_comparison.png", "coverage.png", "synthesis_per_round.png")
+FIGURES = ("fig2_comparison.png", "coverage.png")  # and synthesis_per_round.png: not for baselines only
 
 
 def run(*args):
@@ -60,8 +60,10 @@ def test_report_on_a_sweep_and_an_episode(tmp_path, episodes):
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["episodes"] == 5
 
-    for name in ("summary.csv", "stats.csv", "report.md", "report.html", *FIGURES):
+    for name in ("summary.csv", "stats.csv", "report.md", "report.html", "report.json", *FIGURES):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    assert not (out / "synthesis_per_round.png").exists()  # the baselines synthesize nothing
+    assert "No planner reported synthesis times." in (out / "report.md").read_text()
     rows = read_rows(out / "summary.csv")
     assert len(rows) == 5
     assert list(rows[0])[:5] == list(IDENTITY_COLUMNS)
@@ -77,14 +79,16 @@ def test_report_on_a_sweep_and_an_episode(tmp_path, episodes):
     md = (out / "report.md").read_text()
     for name in FIGURES:
         assert f"]({name})" in md
-    pictures = re.findall(r"\]\((episodes/[^)]+\.png)\)", md)
-    assert len(pictures) == 5
-    assert all((out / p).is_file() for p in pictures)
+    thumbs = re.findall(r"\[!\[[^]]*\]\((episodes/[^)]+\.thumb\.png)\)\]\((episodes/[^)]+\.png)\)", md)
+    assert len(thumbs) == 5  # each thumbnail links to its full picture
+    assert all((out / t).is_file() and (out / f).is_file() and t == f.replace(".png", ".thumb.png") for t, f in thumbs)
 
     page = (out / "report.html").read_text()
-    sources = re.findall(r"""\b(?:src|href)\s*=\s*["']([^"']*)["']""", page)
-    assert len(sources) == 3 + 5
+    sources = re.findall(r"""\bsrc\s*=\s*["']([^"']*)["']""", page)
+    assert len(sources) == 2 + 5
     assert all(s.startswith("data:image/png;base64,") for s in sources)
+    links = re.findall(r"""\bhref\s*=\s*["']([^"']*)["']""", page)
+    assert len(links) == 2 * 5 and all((out / link).is_file() for link in links)
     assert "<link" not in page and "<script" not in page and "url(" not in page
     png = base64.b64decode(sources[0].split(",", 1)[1])
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
@@ -181,8 +185,8 @@ def test_report_header_counts_terminations_lists_new_metrics_and_links_animation
              for f in [*sorted((sweep / "episodes").iterdir()), copy]]
     expected = ", ".join(f"{terms.count(t)} {t}" for t in sorted(set(terms), key=lambda t: (-terms.count(t), t)))
     assert f"5 episode(s) ({expected}) on" in md
-    for metric in ("T90_s", "T99_s", "path_length_total_m", "overlap_rate"):
-        assert metric in md
+    for label in ("T90 [s]", "T99 [s]", "path length, all robots [m]", "sensing overlap [%]"):
+        assert label in md
     rows = read_rows(out / "summary.csv")
     assert all(k in rows[0] for k in ("T90_s", "T99_s", "overlap_rate", "path_length_m_R1", "path_length_m_R2"))
     assert "[animation](episodes/lone.gif)" in md and (out / "episodes" / "lone.gif").is_file()

@@ -1,5 +1,10 @@
 """The report's figures (paper section IV-B): Fig. 2 (exploration time and collisions per arena and planner),
-coverage over time, synthesis time per round, and episode thumbnails; matplotlib with the Agg backend."""
+coverage over time, synthesis time per round, and episode thumbnails; matplotlib with the Agg backend.
+
+Each ``*_figure`` returns the matplotlib ``Figure`` (a test reads its titles, legends and axis labels);
+``figure_*`` returns its PNG bytes. Every episode is a dot over its planner's bar, hollow when the episode was
+cut off (``CUT_OFF`` terminations: its exploration time is a lower bound, not a time to explore); the lines
+from minimum to maximum are drawn only where a group has two or more episodes."""
 
 from __future__ import annotations
 
@@ -14,11 +19,12 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from .results import first_seen, groups, is_finite_number
+from ..viz.episode_picture import CUT_OFF
+from .results import first_seen, groups, is_finite_number, metric_label, reports_synthesis
 
 PLANNER_COLOURS = {"symbolic": "#2ca02c", "frontier": "#1f77b4", "rrt": "#ff7f0e"}
 _FALLBACK_COLOURS = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf", "#d62728")
-THUMBNAIL_SIDE = 320
+THUMBNAIL_SIDE = 640  # pixels: the legend stays readable; the thumbnail links to the full picture
 
 
 # ---------------------------------------------------------------------------------------------- figures
@@ -63,54 +69,79 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
-def figure_comparison(records) -> bytes:
-    """Fig. 2: per arena (groups) and planner (bars) the mean exploration time, robot-robot collisions and
-    robot-obstacle collisions, with vertical lines from the minimum to the maximum. PNG bytes."""
+def comparison_figure(records):
+    """Fig. 2 (``Figure``): per arena (groups) and planner (bars) the mean exploration time, robot-robot
+    collisions and robot-obstacle collisions, every episode a dot (hollow: cut off), lines from the minimum
+    to the maximum where a group has two or more episodes."""
 
     Figure = require_matplotlib()
+    # lazy: matplotlib is optional (the plot extra)
+    from matplotlib.lines import Line2D
+
     maps, planners = first_seen(records, "map"), first_seen(records, "planner")
     colours = _colours(planners)
     by = groups(records)
-    panels = (("exploration_time_s", "(a) exploration time [s]"),
+    panels = (("exploration_time_s", "(a) exploration time"),
               ("robot_robot_collisions", "(b) robot-robot collisions"),
               ("robot_obstacle_collisions", "(c) robot-obstacle collisions"))
-    fig = Figure(figsize=(4.2 * len(panels), 3.6), layout="constrained")
+    fig = Figure(figsize=(4.4 * len(panels), 4.0), layout="constrained")
     axes = fig.subplots(1, len(panels))
     width = 0.8 / max(1, len(planners))
     x = np.arange(len(maps))
+    any_cut = False
     for ax, (metric, title) in zip(axes, panels):
         for k, planner in enumerate(planners):
-            means, lo, hi, xs = [], [], [], []
             for i, m in enumerate(maps):
-                values = [float(r.metrics[metric]) for r in by.get((m, planner), [])
-                          if is_finite_number(r.metrics.get(metric))]
-                if not values:
+                members = [r for r in by.get((m, planner), []) if is_finite_number(r.metrics.get(metric))]
+                if not members:
                     continue
-                mean = sum(values) / len(values)
-                xs.append(x[i] - 0.4 + width * (k + 0.5))
-                means.append(mean)
-                lo.append(mean - min(values))
-                hi.append(max(values) - mean)
-            if xs:
-                ax.bar(xs, means, width=width * 0.92, color=colours[planner], label=planner)
-                ax.errorbar(xs, means, yerr=[lo, hi], fmt="none", ecolor="black", elinewidth=1, capsize=3)
+                values = np.array([float(r.metrics[metric]) for r in members])
+                cut = np.array([r.metrics.get("termination") in CUT_OFF for r in members])
+                any_cut |= bool(cut.any())
+                xv, mean = x[i] - 0.4 + width * (k + 0.5), float(values.mean())
+                ax.bar([xv], [mean], width=width * 0.92, color=colours[planner], alpha=0.75,
+                       label=planner if i == next(j for j, mm in enumerate(maps) if by.get((mm, planner))) else None)
+                if len(values) > 1:
+                    ax.errorbar([xv], [mean], yerr=[[mean - values.min()], [values.max() - mean]], fmt="none",
+                                ecolor="black", elinewidth=1, capsize=3)
+                jitter = np.linspace(-0.25, 0.25, len(values)) * width if len(values) > 1 else np.zeros(1)
+                ax.scatter(xv + jitter[~cut], values[~cut], s=12, color="black", zorder=3)
+                ax.scatter(xv + jitter[cut], values[cut], s=22, facecolors="white", edgecolors="black", zorder=3)
                 if "collisions" in metric:  # a zero bar is invisible: print every mean
-                    for xv, mv, hv in zip(xs, means, hi):
-                        label = f"{mv:.2f}".rstrip("0").rstrip(".")
-                        ax.annotate(label, (xv, mv + hv), xytext=(0, 2), textcoords="offset points",
-                                    ha="center", va="bottom", fontsize=7)
+                    label = f"{mean:.2f}".rstrip("0").rstrip(".")
+                    ax.annotate(label, (xv, max(values.max(), mean)), xytext=(0, 3), textcoords="offset points",
+                                ha="center", va="bottom", fontsize=7)
         ax.set_title(title, fontsize=10)
         ax.set_xticks(x)
         ax.set_xticklabels(maps, rotation=15, ha="right", rotation_mode="anchor", fontsize=8)
+        ax.set_xlabel("arena", fontsize=8)
         if "collisions" in metric:
-            ax.set_ylim(0, max(1.0, ax.get_ylim()[1] * 1.1))
+            if not any(float(r.metrics.get(metric) or 0) for r in records):
+                ax.text(0.5, 0.5, "no contact in any episode", transform=ax.transAxes, ha="center", fontsize=9,
+                        color="0.3")
+            ax.set_ylabel("contacts per episode", fontsize=8)
+            ax.set_ylim(0, max(1.0, ax.get_ylim()[1] * 1.15))
             ax.yaxis.get_major_locator().set_params(integer=True)
         else:
+            ax.set_ylabel(metric_label(metric), fontsize=8)
             ax.set_ylim(bottom=0)
         ax.grid(axis="y", alpha=0.3)
-    axes[0].legend(fontsize=8)
+    handles, labels = axes[0].get_legend_handles_labels()
+    handles.append(Line2D([], [], ls="none", marker="o", ms=4, color="black"))
+    labels.append("an episode")
+    if any_cut:
+        handles.append(Line2D([], [], ls="none", marker="o", ms=5, mfc="white", mec="black"))
+        labels.append("cut off (" + "/".join(sorted({str(r.metrics.get("termination")) for r in records
+                                                     if r.metrics.get("termination") in CUT_OFF}))
+                      + "): a lower bound")
+    fig.legend(handles, labels, fontsize=8, loc="outside lower center", ncol=len(labels), frameon=False)
     fig.suptitle("Comparison of the approaches per arena (bars: mean; lines: min to max)", fontsize=10)
-    return _png(fig)
+    return fig
+
+
+def figure_comparison(records) -> bytes:
+    """``comparison_figure`` as PNG bytes."""
+    return _png(comparison_figure(records))
 
 
 def _coverage(rec):
@@ -122,9 +153,9 @@ def _coverage(rec):
     return arr[:, 0], arr[:, 1]
 
 
-def figure_coverage(records) -> bytes | None:
-    """Explored fraction over simulated time, one panel per arena, per planner the mean over its episodes
-    with a min/max band (an episode that ended keeps its final coverage). PNG bytes, None without data."""
+def coverage_figure(records):
+    """Explored fraction over simulated time (``Figure``, None without data), one panel per arena, per
+    planner the mean over its episodes with a min/max band (an episode that ended keeps its final coverage)."""
 
     Figure = require_matplotlib()
     maps, planners = first_seen(records, "map"), first_seen(records, "planner")
@@ -157,7 +188,14 @@ def figure_coverage(records) -> bytes | None:
         ax.legend(fontsize=7, loc="lower right")
     for ax in axes[len(maps):]:
         ax.set_visible(False)
-    return _png(fig)
+    fig.suptitle("Explored free area over time (line: mean; band: min to max)", fontsize=10)
+    return fig
+
+
+def figure_coverage(records) -> bytes | None:
+    """``coverage_figure`` as PNG bytes (None without data)."""
+    fig = coverage_figure(records)
+    return None if fig is None else _png(fig)
 
 
 def _per_round(rec):
@@ -167,48 +205,42 @@ def _per_round(rec):
     return [float(v) for v in synth if is_finite_number(v)]
 
 
-def _only_planning(members) -> bool:
-    """True when a planner's 'synthesis' times equal its planning times (it reports no synthesis of its own;
-    the simulator then records its planning time)."""
-    for r in members:
-        s, p = r.metrics.get("synthesis_s"), r.metrics.get("planning_s")
-        if not isinstance(s, list) or not isinstance(p, list) or len(s) != len(p):
-            return False
-        if any(abs(float(a) - float(b)) > 1e-9 for a, b in zip(s, p)):
-            return False
-    return True
-
-
-def figure_synthesis(records) -> bytes | None:
-    """Seconds per round for every planner whose episodes report rounds: every episode's values (dots) and
-    the mean per round (line). PNG bytes, None when no planner reports rounds."""
+def synthesis_figure(records):
+    """Synthesis wall time per round (``Figure``, None when no planner reports synthesis): for every planner
+    whose episodes report their own synthesis time (``reports_synthesis``; the baselines do not), every
+    episode's values (dots) and the mean per round (line)."""
 
     Figure = require_matplotlib()
     planners = [p for p in first_seen(records, "planner")
-                if any(_per_round(r) for r in records if r.planner == p)]
+                if any(_per_round(r) and reports_synthesis(r) for r in records if r.planner == p)]
     if not planners:
         return None
     colours = _colours(first_seen(records, "planner"))
-    fig = Figure(figsize=(4.3 * len(planners), 3.2), layout="constrained")
+    fig = Figure(figsize=(4.3 * len(planners), 3.4), layout="constrained")
     axes = np.atleast_1d(fig.subplots(1, len(planners), squeeze=False)).ravel()
     for ax, planner in zip(axes, planners):
-        members = [r for r in records if r.planner == planner]
+        members = [r for r in records if r.planner == planner and reports_synthesis(r)]
         series = [s for s in (_per_round(r) for r in members) if s]
         longest = max(len(s) for s in series)
         for s in series:
             ax.plot(np.arange(1, len(s) + 1), s, "o", ms=3, alpha=0.35, color=colours[planner])
         mean = [np.mean([s[k] for s in series if len(s) > k]) for k in range(longest)]
-        ax.plot(np.arange(1, longest + 1), mean, "-", color="black", lw=1.2, label="mean")
+        ax.plot(np.arange(1, longest + 1), mean, "-", color="black", lw=1.2, label=f"mean of {len(series)} episode(s)")
         positive = [v for s in series for v in s if v > 0]
         if positive and max(positive) / min(positive) > 100:
             ax.set_yscale("log")
-        what = "planning" if _only_planning(members) else "synthesis"
-        ax.set_title(f"{planner}: {what} time per round", fontsize=10)
-        ax.set_xlabel("round", fontsize=8)
-        ax.set_ylabel("wall time [s]", fontsize=8)
+        ax.set_title(f"{planner}: synthesis time per round", fontsize=10)
+        ax.set_xlabel("round (decision for the reservations planner)", fontsize=8)
+        ax.set_ylabel("synthesis wall time [s]", fontsize=8)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-    return _png(fig)
+    return fig
+
+
+def figure_synthesis(records) -> bytes | None:
+    """``synthesis_figure`` as PNG bytes (None when no planner reports synthesis)."""
+    fig = synthesis_figure(records)
+    return None if fig is None else _png(fig)
 
 
 def thumbnail(png_path: Path, side: int = THUMBNAIL_SIDE) -> bytes | None:

@@ -30,9 +30,59 @@ from ..errors import InputError
 from ..fileio import read_json, write_text
 from ..sim.episode_files import arena_name
 
-HEADLINE_METRICS = ("exploration_time_s", "explored_fraction", "robot_robot_collisions",
-                    "robot_obstacle_collisions", "min_clearance_m", "min_separation_m", "rounds", "T90_s", "T99_s",
-                    "path_length_total_m", "overlap_rate")
+# The report's two headline tables (one name per metric: episode.json's key, shown as METRIC_LABELS says).
+HEADLINE_TABLES = {
+    "Exploration": ("exploration_time_s", "T90_s", "T99_s", "explored_fraction", "path_length_total_m",
+                    "overlap_rate"),
+    "Safety": ("robot_robot_collisions", "robot_obstacle_collisions", "min_clearance_m", "min_separation_m",
+               "rounds"),
+}
+HEADLINE_METRICS = tuple(m for ms in HEADLINE_TABLES.values() for m in ms)
+# How a metric is shown: (label with its unit, factor from the stored value); fractions are shown in %.
+METRIC_LABELS = {
+    "exploration_time_s": ("exploration time [s]", 1), "steps": ("sampling instants", 1),
+    "explored_fraction": ("explored [%]", 100), "explored_fraction_reachable": ("explored, reachable area [%]", 100),
+    "explored_area_m2": ("explored area [m²]", 1), "robot_obstacle_collisions": ("robot-obstacle collisions", 1),
+    "robot_robot_collisions": ("robot-robot collisions", 1), "min_clearance_m": ("min clearance [m]", 1),
+    "min_separation_m": ("min separation [m]", 1), "min_separation_inf_m": ("min separation, inf-norm [m]", 1),
+    "rounds": ("rounds or decisions", 1), "T90_s": ("T90 [s]", 1), "T99_s": ("T99 [s]", 1),
+    "path_length_total_m": ("path length, all robots [m]", 1), "overlap_rate": ("sensing overlap [%]", 100),
+    "reachable_frontier_m2": ("reachable frontier left [m²]", 1),
+    "synthesis_s_total": ("synthesis wall time [s]", 1), "synthesis_s_max": ("longest synthesis [s]", 1),
+    "planning_s_total": ("planning wall time [s]", 1), "wall_s": ("episode wall time [s]", 1),
+    "planning_wall_s": ("planner wall time [s]", 1), "partial": ("partial", 1),
+}
+_UNITS = (("_m2", "m²"), ("_s", "s"), ("_m", "m"))
+
+
+def metric_label(metric: str) -> str:
+    """``"exploration time [s]"`` for ``exploration_time_s`` (``METRIC_LABELS``, else from the key's unit
+    suffix: ``path_length_m_R1`` -> ``path length R1 [m]``)."""
+    if metric in METRIC_LABELS:
+        return METRIC_LABELS[metric][0]
+    for suffix, unit in _UNITS:
+        if metric.endswith(suffix):
+            return f"{metric[: -len(suffix)].replace('_', ' ')} [{unit}]"
+        if f"{suffix}_" in metric:  # a per-robot column: path_length_m_R1
+            head, _, rid = metric.partition(f"{suffix}_")
+            return f"{head.replace('_', ' ')} {rid} [{unit}]"
+    return metric.replace("_", " ")
+
+
+def metric_scale(metric: str) -> float:
+    """The factor from a stored value to the shown one (fractions are shown in %)."""
+    return METRIC_LABELS.get(metric, ("", 1))[1]
+
+
+def reports_synthesis(rec) -> bool:
+    """Whether the episode's planner reported synthesis times of its own: the simulator records a planner's
+    planning time as ``synthesis_s`` when it reports none (the baselines), so then the two lists are equal."""
+    s, p = rec.metrics.get("synthesis_s"), rec.metrics.get("planning_s")
+    if not isinstance(s, list) or not s:
+        return False
+    if not isinstance(p, list) or len(s) != len(p):
+        return True
+    return any(abs(float(a) - float(b)) > 1e-9 for a, b in zip(s, p))
 
 
 # ----------------------------------------------------------------------------------------------- tables
@@ -273,8 +323,10 @@ def _scalar(v) -> bool:
 
 
 def summary_row(rec: EpisodeRecord) -> dict:
-    """One flat row: the labels, every scalar metric, totals of the per-robot and per-round lists
-    (``path_length_m_total``, ``synthesis_s_total``/``_max``, ``planning_s_total``) and the wall times."""
+    """One flat row: the labels, every scalar metric, the per-robot path lengths (``path_length_m_<id>``;
+    their sum is the metric ``path_length_total_m``), totals of the per-round lists (``synthesis_s_total`` and
+    ``_max`` only for planners that report synthesis, ``reports_synthesis``; ``planning_s_total``) and the
+    wall times."""
     row = {"name": rec.name, "map": rec.map, "start_set": rec.start_set, "planner": rec.planner, "seed": rec.seed,
            "partial": rec.partial}
     m = rec.metrics
@@ -283,11 +335,11 @@ def summary_row(rec: EpisodeRecord) -> dict:
             row[k] = v
     lengths = m.get("path_length_m")
     if isinstance(lengths, dict):
-        row["path_length_m_total"] = round(sum(float(x) for x in lengths.values()), 6)
+        row.setdefault("path_length_total_m", round(sum(float(x) for x in lengths.values()), 6))
         for rid, x in lengths.items():
             row[f"path_length_m_{rid}"] = x
     synth = m.get("synthesis_s")
-    if isinstance(synth, list):
+    if isinstance(synth, list) and reports_synthesis(rec):
         row["synthesis_s_total"] = round(sum(float(x) for x in synth), 6)
         row["synthesis_s_max"] = round(max((float(x) for x in synth), default=0.0), 6)
     planning = m.get("planning_s")
