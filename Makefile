@@ -38,8 +38,9 @@ bench: $(VENV)/.install.stamp
 demo: $(VENV)/.install.stamp
 	$(SYMEXP) simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/demo3.yaml --planner symbolic \
 		--seed 0 -o $(OUT)/episode --overwrite --json
-	$(SYMEXP) animate $(OUT)/episode -o $(OUT)/episode/episode.gif
-	$(SYMEXP) report $(OUT)/episode -o $(OUT)/report
+	$(SYMEXP) animate $(OUT)/episode -o $(OUT)/episode/episode.gif --overwrite
+	$(SYMEXP) report $(OUT)/episode -o $(OUT)/report --overwrite
+	$(SYMEXP) export $(OUT)/episode -o $(OUT)/episode.mcap --overwrite
 
 clean:
 	rm -rf $(OUT) .install.stamp $(VENV)/.install.stamp .numba_cache .pytest_cache

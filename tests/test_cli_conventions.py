@@ -111,3 +111,16 @@ def test_an_empty_environment_variable_is_unset(variable, tmp_path):
                           "-o", str(tmp_path / "t.json"), "--png", str(tmp_path / "t.png")], env=env,
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
+
+
+def test_every_readme_section_that_is_named_exists():
+    """`see "X"` in the README and `README, "X"` in the code name a heading of the README (or its start)."""
+    import re
+
+    readme = (REPO / "README.md").read_text()
+    headings = [line.lstrip("#").strip() for line in readme.splitlines() if line.startswith("#")]
+    texts = [readme] + [p.read_text() for p in (REPO / "symexp_cli").rglob("*.py")]
+    named = {" ".join(m.split()) for t in texts for m in re.findall(r'(?:[Ss]ee|README,)\s+"([^"]+)"', t)}
+    assert {"ROS interop", "Conventions", "Reports"} <= named
+    missing = sorted(n for n in named if not any(h.startswith(n) for h in headings))
+    assert not missing, missing

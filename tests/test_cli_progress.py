@@ -37,10 +37,10 @@ def test_quiet_and_verbose_work_before_and_after_the_subcommand(tmp_path):
 
 
 class _Narrating:
-    """The frontier planner, saying what it does through the info dict's "status"."""
+    """The frontier planner, saying what ``say(step)`` returns through its info dict (``status``, ``events``)."""
 
-    def __init__(self, factory):
-        self.inner = factory("frontier")
+    def __init__(self, factory, say):
+        self.inner, self.say = factory("frontier"), say
         self.name = "frontier"
 
     def reset(self, *args):
@@ -48,15 +48,18 @@ class _Narrating:
 
     def act(self, step, merged, poses):
         inputs, done, info = self.inner.act(step, merged, poses)
-        info = dict(info or {})
-        info["status"] = "R1: synthesizing target 1/5" if step < 3 else "R2: synthesizing target 2/5"
-        return inputs, done, info
+        return inputs, done, {**(info or {}), **self.say(step)}
+
+
+def _narrating(monkeypatch, say):
+    real = planners.get_planner
+    monkeypatch.setattr(planners, "get_planner", lambda name, **kw: _Narrating(real, say) if name == "frontier"
+                        else real(name, **kw))
 
 
 def test_simulate_prints_the_planners_status_when_it_changes(tmp_path, monkeypatch):
-    real = planners.get_planner
-    monkeypatch.setattr(planners, "get_planner", lambda name, **kw: _Narrating(real) if name == "frontier"
-                        else real(name, **kw))
+    _narrating(monkeypatch, lambda step: {"status": "R1: synthesizing target 1/5" if step < 3
+                                          else "R2: synthesizing target 2/5"})
     res = run("simulate", ROOMS, "--team", REPO / "configs/teams/duo.yaml", "--planner", "frontier",
               "--max-time", "6", "-o", tmp_path / "ep")
     assert res.exit_code == 0, res.output
@@ -67,30 +70,12 @@ def test_simulate_prints_the_planners_status_when_it_changes(tmp_path, monkeypat
     assert quiet.exit_code == 0 and quiet.stderr == ""
 
 
-class _Stuck:
-    """The frontier planner, except that R2 reports no plan at steps 2 and 4 (as the symbolic planner does)."""
-
-    def __init__(self, factory):
-        self.inner = factory("frontier")
-        self.name = "frontier"
-
-    def reset(self, *args):
-        return self.inner.reset(*args)
-
-    def act(self, step, merged, poses):
-        inputs, done, info = self.inner.act(step, merged, poses)
-        info = dict(info or {})
-        info["status"] = "R2: synthesizing target rank 7"
-        if step in (2, 4):
-            info["events"] = [{"type": "no_plan", "robot": "R2", "reason": "no_winning_controller",
-                               "attempts": [{"target": "rank 7"}, {"target": "rank 8"}]}]
-        return inputs, done, info
-
-
 def test_simulate_says_when_a_robot_has_no_plan_and_why(tmp_path, monkeypatch):
-    real = planners.get_planner
-    monkeypatch.setattr(planners, "get_planner", lambda name, **kw: _Stuck(real) if name == "frontier"
-                        else real(name, **kw))
+    """R2 reports no plan at steps 2 and 4, as the symbolic planner does."""
+    no_plan = [{"type": "no_plan", "robot": "R2", "reason": "no_winning_controller",
+                "attempts": [{"target": "rank 7"}, {"target": "rank 8"}]}]
+    _narrating(monkeypatch, lambda step: {"status": "R2: synthesizing target rank 7",
+                                          "events": no_plan if step in (2, 4) else []})
     res = run("simulate", ROOMS, "--team", REPO / "configs/teams/duo.yaml", "--planner", "frontier",
               "--max-time", "6", "-o", tmp_path / "ep")
     assert res.exit_code == 0, res.output

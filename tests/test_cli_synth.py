@@ -44,9 +44,12 @@ def test_synth_json_summary_and_verify(tmp_path):
 
 def test_start_outside_the_domain_exits_1_without_output(tmp_path):
     out = tmp_path / "R1.npz"
-    result = run("synth", BLOCKS, "--robot", R2, "--target", TARGET, "--start", "1.75,2.0", "-o", out)
+    result = run("synth", BLOCKS, "--robot", R2, "--target", TARGET, "--start", "0.25,1.0", "-o", out)
     assert result.exit_code == 1
     assert "outside the winning domain" in result.stderr
+    assert not out.exists()
+    result = run("synth", BLOCKS, "--robot", R2, "--target", TARGET, "--start", "1.75,2.0", "-o", out)
+    assert result.exit_code == 2 and "start (1.75, 2) is inside an obstacle" in result.stderr  # bad input
     assert not out.exists()
 
 

@@ -144,8 +144,19 @@ def test_only_ros_tools_and_live_servers_are_left_out():
     assert all(p.split()[0] in EXTERNAL or p.startswith(NEEDS_SERVER) for p in left), left
 
 
+OUTPUT = re.compile(r"(?:^|\s)(?:-o|--output|--png|--ros)\s+(\S+)")
+
+
 def _run_all(commands, inputs: Path, work: Path) -> None:
+    """Run ``commands`` in a copy of ``inputs`` without the files they write themselves: an existing output is
+    refused without --overwrite (README, "Conventions"), and the examples make their own."""
     shutil.copytree(inputs, work, symlinks=True)
+    for name in {m for c in commands for m in OUTPUT.findall(runnable(c)[0] or "") if m != "-"}:
+        target = work / name
+        if target.is_file() or target.is_symlink():
+            target.unlink()
+        elif target.is_dir():
+            shutil.rmtree(target)
     for command in commands:
         command, _ = runnable(command)
         if command is None:

@@ -322,7 +322,7 @@ def test_cli_refuses_a_missing_planner_and_a_used_folder(tmp_path):
     used.mkdir()
     (used / "something").write_text("x")
     result = run_cli("simulate", ROOMS, "--team", PAPER3, "--planner", "frontier", "-o", used)
-    assert result.exit_code == 2 and "not empty" in result.stderr
+    assert result.exit_code == 2 and "exists already" in result.stderr
 
 
 @pytest.mark.parametrize("name, expected", [("unicycle", (0.2, -0.1)), ("unicycle_euler", (0.2, -0.1)),
@@ -337,4 +337,4 @@ def test_trajectory_rows_record_speed_and_turn_rate_by_the_models_inputs(name, e
     model = MODELS[name]()
     recorder = Recorder(["R1"], 0.5)
     recorder.trajectory(0.0, np.zeros((1, model.n)), [np.array([0.2, -0.1])], [SimpleNamespace(model=model)])
-    assert recorder.rows[0][-2:] == pytest.approx(expected)
+    assert recorder.rows[0][-4:-2] == pytest.approx(expected)  # (t, robot, *pose, v, omega, vx, vy)

@@ -102,7 +102,7 @@ def ingest(map_path, output, ros_output, threshold_rule, ignore_yaw, topic, time
       $ symexp ingest maps/aws_bookstore/map.yaml -o map.npz --json
       $ symexp ingest map.npz --ros for_nav2.yaml
       $ symexp ingest slam_run/ --list
-      $ symexp ingest slam_run/ --topic /map --last -o map.npz
+      $ symexp ingest slam_run/ --topic /map --last -o slam_map.npz
 
     for_nav2.yaml loads in nav2 as it is: ros2 run nav2_map_server map_server --ros-args -p
     yaml_filename:=for_nav2.yaml

@@ -141,7 +141,7 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     m = episode["metrics"]
     log(f"{planner}: {m['termination']} after {m['exploration_time_s']:g} s, explored "
         f"{100 * m['explored_fraction']:.1f} %, collisions {m['robot_obstacle_collisions']} robot-obstacle / "
-        f"{m['robot_robot_collisions']} robot-robot; wrote {output}")
+        f"{m['robot_robot_collisions']} robot-robot; wrote {output} ({episode['timing']['wall_s']:.1f} s wall)")
     if as_json:
         keys = ("termination", "exploration_time_s", "explored_fraction", "explored_area_m2",
                 "robot_obstacle_collisions", "robot_robot_collisions", "min_clearance_m", "min_separation_m",

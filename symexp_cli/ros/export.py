@@ -54,6 +54,7 @@ import csv
 import json
 import math
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -163,9 +164,6 @@ def _started(doc: dict, path: Path) -> float:
 def parse_start_time(text: str) -> float:
     """``--start-time``: seconds since 1970 (``1700000000.5``) or an ISO 8601 time (``2026-01-31T12:00:00Z``;
     without a zone it is UTC). ``InputError`` otherwise."""
-    # lazy: only this option parses dates
-    from datetime import datetime, timezone
-
     try:
         value = float(text)
     except ValueError:

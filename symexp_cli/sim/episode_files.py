@@ -66,7 +66,7 @@ def prepare_episode_dir(path, overwrite: bool = False) -> Path:
         if not overwrite:
             raise InputError("episode folder exists and is not empty (give a new folder or --overwrite)", path)
         for name in ("episode.json", "trajectory.csv", "events.jsonl", "final_map.yaml", "final_map.pgm",
-                     "episode.png", "map_history.npz"):
+                     "episode.png", "map_history.npz", "episode.gif", "episode.mp4"):
             (path / name).unlink(missing_ok=True)
         shutil.rmtree(path / "rounds", ignore_errors=True)
         shutil.rmtree(path / "decisions", ignore_errors=True)
