@@ -18,7 +18,7 @@ marks them occupied, so they stop attracting targets and the loop terminates; ma
 only adds obstacles (both already are obstacles for ``Obs_i``), so every guarantee is kept.
 
 Every round's artefacts are written under ``rounds/NNN/`` in the formats of the stand-alone commands
-(``map.npz``, ``poses.json``, ``targets.sftd.json``, ``<id>.npz``, ``formats.joint_file.npz``), so a round can be replayed with
+(``map.npz``, ``poses.json``, ``targets.json``, ``<id>.npz``, ``joint.npz``), so a round can be replayed with
 ``symexp targets``, ``symexp synth`` and ``symexp compose`` (tests do this).
 """
 
@@ -32,7 +32,7 @@ import numpy as np
 
 from ..composition.compose import compose
 from ..composition.controlled_robot import RobotController
-from ..errors import SymexpFailure
+from ..errors import InputError, SymexpFailure
 from ..fileio import write_json, write_npz
 from ..formats.controller_file import value_at
 from ..formats.joint_file import JointController
@@ -60,6 +60,11 @@ class RoundPlanner:
         self.exhausted = None
 
     def reset(self, team, world, rng, episode_dir) -> None:
+        inexact = [e.id for e in team.robots if e.robot.localization.any()]
+        if inexact:
+            raise InputError(f"the paper's composition (--coordination paper) assumes exact poses; robot(s) "
+                             f"{inexact} have a localization error bound (use --coordination reservations)",
+                             team.path, "localization")
         self.team = team
         self.episode_dir = Path(episode_dir)
         self.round = 0

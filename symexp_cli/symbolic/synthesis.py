@@ -25,7 +25,8 @@ import numpy as np
 from .. import budget
 from ..maps.raster import box_sum, summed_area_table
 from ..provenance import peak_rss_mb
-from .abstraction import all_stencil_slots, obstacle_cells, prune_stencils, successor_stencils, target_mask
+from .abstraction import (all_stencil_slots, localization_of, obstacle_cells, prune_stencils, successor_stencils,
+                          target_mask)
 from .grid import Grid, grid_for_robot
 
 _SENTINEL = np.iinfo(np.uint16).max
@@ -33,7 +34,7 @@ _SENTINEL = np.iinfo(np.uint16).max
 
 @dataclass
 class ReachController:
-    """A solved reach game: ``value`` and ``best_input`` over ``symbolic.grid`` (shape ``symbolic.grid.shape``)."""
+    """A solved reach game: ``value`` and ``best_input`` over ``grid`` (shape ``grid.shape``)."""
 
     robot: object
     grid: Grid
@@ -157,7 +158,7 @@ def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bo
     free space's bounding box plus one cell (``symbolic.grid.grid_for_robot``). ``prune=False`` keeps every stencil
     (same values, slower; used to test that pruning is exact). ``progress(done, total)``, if given, is called
     as the fixed point settles cells (``total`` is the number of obstacle-free cells, an upper bound).
-    ``extra_obstacles``: bool ``(nx, ny)`` position cells of ``symbolic.grid`` that count as obstacles too (the cells
+    ``extra_obstacles``: bool ``(nx, ny)`` position cells of ``grid`` that count as obstacles too (the cells
     other robots reserve for ever, ``reservations.tubes``); adding obstacles only removes transitions, so the
     controller stays sound on the map alone.
     """
@@ -175,7 +176,7 @@ def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bo
         obstacles = obstacles | np.asarray(extra_obstacles, dtype=bool)
 
     sat = summed_area_table(obstacles)
-    tmask = target_mask(grid, target, obstacles)
+    tmask = target_mask(grid, target, obstacles, e=localization_of(robot, grid))
     stencils = successor_stencils(robot, grid, inputs, intersample=intersample, method=method)
     if prune:
         ptr, kept = prune_stencils(stencils, nk)
