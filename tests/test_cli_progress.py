@@ -71,11 +71,13 @@ def test_simulate_prints_the_planners_status_when_it_changes(tmp_path, monkeypat
 
 
 def test_simulate_says_when_a_robot_has_no_plan_and_why(tmp_path, monkeypatch):
-    """R2 reports no plan at steps 2 and 4, as the symbolic planner does."""
+    """R2 reports no plan at steps 2, 3 and 5, as the symbolic planner does, and gets a plan at step 4: a
+    reason is said once until the robot gets a plan."""
     no_plan = [{"type": "no_plan", "robot": "R2", "reason": "no_winning_controller",
                 "attempts": [{"target": "rank 7"}, {"target": "rank 8"}]}]
+    decision = [{"type": "decision", "robot": "R2", "target": "rank 9"}]
     _narrating(monkeypatch, lambda step: {"status": "R2: synthesizing target rank 7",
-                                          "events": no_plan if step in (2, 4) else []})
+                                          "events": no_plan if step in (2, 3, 5) else decision if step == 4 else []})
     res = run("simulate", ROOMS, "--team", REPO / "configs/teams/duo.yaml", "--planner", "frontier",
               "--max-time", "6", "-o", tmp_path / "ep")
     assert res.exit_code == 0, res.output
@@ -84,8 +86,8 @@ def test_simulate_says_when_a_robot_has_no_plan_and_why(tmp_path, monkeypatch):
     assert lines == ["frontier: t = 1 s: R2: synthesizing target rank 7",
                      f"frontier: t = 3 s: {why}; it stays parked and tries again later",
                      "frontier: t = 3 s: R2: synthesizing target rank 7",  # its next attempt is news again
-                     f"frontier: t = 5 s: {why}; it stays parked and tries again later",
-                     "frontier: t = 5 s: R2: synthesizing target rank 7"], res.stderr
+                     f"frontier: t = 6 s: {why}; it stays parked and tries again later",
+                     "frontier: t = 6 s: R2: synthesizing target rank 7"], res.stderr
 
 
 def test_compose_says_when_its_search_starts(tmp_path):

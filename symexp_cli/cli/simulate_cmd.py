@@ -97,13 +97,16 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     created = not Path(output).exists()
     episode_dir = prepare_episode_dir(output, overwrite=overwrite)
 
-    state = {"next_t": 60.0, "round": None, "round_t": -1e9, "status": None}
+    state = {"next_t": 60.0, "round": None, "round_t": -1e9, "status": None, "no_plan": {}}
     # the reservations planner counts decisions where the paper's rounds would be
     decisions = planner == "symbolic" and coordination == "reservations"
 
     def report(status):
         for ev in status.get("events") or ():
-            if ev.get("type") == "no_plan":
+            if ev.get("type") == "decision":  # a plan: its next no_plan is news again
+                state["no_plan"].pop(ev.get("robot"), None)
+            elif ev.get("type") == "no_plan" and state["no_plan"].get(ev.get("robot")) != ev.get("reason"):
+                state["no_plan"][ev.get("robot")] = ev.get("reason")  # said once until it gets a plan
                 tried = ", ".join(str(a.get("target")) for a in ev.get("attempts") or [])
                 log(f"{planner}: t = {status['t']:g} s: {ev.get('robot')}: no plan, "
                     f"{NO_PLAN_WHY.get(ev.get('reason'), ev.get('reason'))}"

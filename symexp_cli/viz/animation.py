@@ -160,8 +160,8 @@ class Animator:
         metrics = episode.get("metrics") or {}
         termination = metrics.get("termination")
         self.label = (f"{inputs.get('name', folder.name)}: {inputs.get('planner', 'planner')}"
-                      f"{', ' + str(termination) if termination else ''}"
-                      f"{' (cut off)' if termination in CUT_OFF else ''}")
+                      + (f" (ends {termination}{', cut off' if termination in CUT_OFF else ''})" if termination
+                         else ""))
         self.events = read_events(folder)
         self._maps: dict = {}
         ref = self.final if self.final is not None else self._map_at(float("inf"))
