@@ -108,8 +108,8 @@ def main():
                 synth_wall += wall
                 ctrls.append(str(out))
             cmd = [sys.executable, "-m", "symexp_cli", "compose", *ctrls, "--team", str(folder / "team.yaml"),
-                   "--poses", str(folder / "poses.json"), "--map", str(case["map"]), "-o", str(folder / "joint.npz"),
-                   "--json"]
+                   "--poses", str(folder / "poses.json"), "--map", str(case["map"]), "--overwrite",
+                   "-o", str(folder / "joint.npz"), "--json"]  # the same output every repeat
             try:
                 timed_run(cmd)  # warm numba's cache
             except SystemExit as exc:  # no joint strategy: recorded, not hidden

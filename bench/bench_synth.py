@@ -27,7 +27,7 @@ REPEATS = 3
 def run_once(case, out):
     cmd = [sys.executable, "-m", "symexp_cli", "synth", str(ROOT / "maps/arena_blocks/arena_blocks.yaml"),
            "--robot", str(ROOT / "bench/r1_reference.yaml"), "--target", "5.0,5.6,0.4,1.0",
-           "--eta", case["eta"], "-o", out, "--json"]
+           "--eta", case["eta"], "-o", out, "--overwrite", "--json"]  # the same output every repeat
     return timed_run(cmd)
 
 

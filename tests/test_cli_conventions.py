@@ -10,7 +10,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
@@ -99,18 +98,17 @@ def test_json_floats_are_rounded():
     assert json.loads(res.stdout)["origin"] == [-0.05, -0.05]
 
 
-@pytest.mark.parametrize("variable", ["NUMBA_CACHE_DIR", "MPLCONFIGDIR", "SYMEXP_MAX_MEMORY"])
-def test_an_empty_environment_variable_is_unset(variable, tmp_path):
-    """symexp and the test suite's conftest alike: NAME= behaves as if NAME were not set."""
-    env = {**os.environ, variable: ""}
-    code = ("import runpy, os; runpy.run_path('tests/conftest.py'); d = os.environ['NUMBA_CACHE_DIR']; "
-            "assert d and os.path.isdir(d), d; import symexp_cli.viz.pictures as p; assert p.have_matplotlib(); "
-            "assert os.environ['MPLCONFIGDIR']")
-    assert subprocess.run([sys.executable, "-c", code], cwd=REPO, env=env, timeout=120).returncode == 0
-    res = subprocess.run([sys.executable, "-m", "symexp_cli", "targets", str(PARTIAL), "--team", str(PAPER3),
-                          "-o", str(tmp_path / "t.json"), "--png", str(tmp_path / "t.png")], env=env,
+def test_an_empty_environment_variable_is_unset(tmp_path):
+    """symexp and the test suite's conftest alike: NAME= behaves as if NAME were not set (one process)."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": "", "MPLCONFIGDIR": "", "SYMEXP_MAX_MEMORY": ""}
+    code = ("import runpy, os, sys; runpy.run_path('tests/conftest.py'); d = os.environ['NUMBA_CACHE_DIR']; "
+            "assert d and os.path.isdir(d), d; from symexp_cli.cli import main; "
+            "main(sys.argv[1:], standalone_mode=False); assert os.environ['MPLCONFIGDIR']")
+    res = subprocess.run([sys.executable, "-c", code, "targets", str(PARTIAL), "--team", str(PAPER3),
+                          "-o", str(tmp_path / "t.json"), "--png", str(tmp_path / "t.png")], cwd=REPO, env=env,
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
+    assert (tmp_path / "t.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_every_readme_section_that_is_named_exists():
