@@ -228,7 +228,7 @@ def test_animation_frames_keep_one_legend_and_mark_events(tmp_path):
     anim = Animator(folder)
     legends, marked = [], []
     for t in (0.0, 1.0, 3.0):
-        fig = anim.frame(t)
+        anim.frame(t)
         ax, cax = anim.ax, anim.cax
         assert f"t = {t:g} s of 3 s" in ax.get_title()
         assert (ax.get_xlabel(), ax.get_ylabel()) == ("x [m]", "y [m]")

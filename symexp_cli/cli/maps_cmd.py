@@ -64,7 +64,7 @@ def _summary_lines(path: str, s: dict) -> list[str]:
         f"free:       {100 * s['free_fraction']:.1f} % ({s['free_cells']} cells)",
         f"occupied:   {100 * s['occupied_fraction']:.1f} % ({s['occupied_cells']} cells)",
         f"unknown:    {100 * s['unknown_fraction']:.1f} % ({s['unknown_cells']} cells)",
-        f"free box:   " + ("none (no free cell)" if s.get("free_bbox_m") is None else
+        "free box:   " + ("none (no free cell)" if s.get("free_bbox_m") is None else
                            "x [{:g}, {:g}] m, y [{:g}, {:g}] m (bounding box of the free cells)".format(
                                *s["free_bbox_m"])),
         f"digest:     {s['digest']}",

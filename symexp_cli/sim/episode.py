@@ -40,7 +40,8 @@ import numpy as np
 from ..errors import InputError
 from ..fileio import write_json
 from ..maps.footprint import reachable_free
-from ..maps.map_history import FILE_NAME as MAP_HISTORY, MapHistory
+from ..maps.map_history import FILE_NAME as MAP_HISTORY
+from ..maps.map_history import MapHistory
 from ..maps.occupancy import FREE, UNKNOWN, OccupancyMap
 from ..provenance import versions
 from .episode_files import EPISODE_FORMAT, Recorder, arena_name, json_float, jsonable, write_episode
