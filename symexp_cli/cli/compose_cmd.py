@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from .common import emit_json, json_option, log
+from .common import emit_json, json_option, log, overwrite_option, refuse_existing
 
 
 @click.command()
@@ -44,9 +44,11 @@ from .common import emit_json, json_option, log
                    "target whose safety window was computed for such inputs. ID=V for one robot (repeat it; "
                    "decision.json's first_speeds), V for every CTRL robot.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Joint controller .npz.")
+@overwrite_option
 @json_option
 def compose(controllers, team_path, poses_path, targets_path, map_path, max_combinations, intersample, wait,
-            strategy, max_states, coordination, reserved_path, order, max_wall, first_speeds, output, as_json):
+            strategy, max_states, coordination, reserved_path, order, max_wall, first_speeds, output, overwrite,
+            as_json):
     """Compose per-robot controllers into one joint controller.
 
     Every robot reaches its target, touches no obstacle, and every pair keeps ||p_i - p_j||_inf >= d_ij at
@@ -75,6 +77,7 @@ def compose(controllers, team_path, poses_path, targets_path, map_path, max_comb
 
     check_number(max_combinations, "--max-combinations", integer=True, minimum=1)
     check_number(max_states, "--max-states", integer=True, minimum=1)
+    refuse_existing(overwrite, output=output)
     team = load_team(team_path)
     first_speed = _first_speeds(first_speeds, team, team_path)
     for spec in controllers:  # ID=path with an id the team does not have: name the id, not a missing file
