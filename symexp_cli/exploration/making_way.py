@@ -18,31 +18,44 @@ from ..maps.geodesic import geodesic_from, path_to
 from ..reservations.coordination import cell_box, plan_robot
 
 
-def plan_with_yield(team, rid, base, states, known, others, bases, first_speed, deadline):
-    """``(plan of rid, {other: its new plan})`` with robots that are still driving re-planned after ``rid``,
-    or ``(None, {})``: first one of them (the longest plan first), then all of them in turn. ``others``:
-    ``{id: plan}`` re-based to now; ``bases``: ``{id: reach controller}``."""
+def plan_with_yield(team, rid, base, states, known, others, bases, first_speed, deadline, controller_for):
+    """``(plan of rid, {other: its new plan}, {other: its new controller})`` with robots that are still driving
+    re-planned after ``rid``, or ``(None, {}, {})``: first one of them (the longest plan first), then all of
+    them in turn. ``others``: ``{id: plan}`` re-based to now; ``bases``: ``{id: reach controller}``. A
+    re-planned robot gets a controller for its same target made on this decision's map (``controller_for``,
+    as ``make_way``'s), so the decision replays from its own files."""
 
     driving = sorted((o for o in others if others[o].horizon > 0 and o in bases), key=lambda o: -others[o].horizon)
+    fresh = {}
     for group in [[o] for o in driving] + ([driving] if len(driving) > 1 else []):
         rest = {o: p for o, p in others.items() if o not in group}
         mine, _ = plan_robot(rid, base, states[rid], known,
                              [(p, team.d_ij(rid, o)) for o, p in rest.items()], first_speed, deadline=deadline,
-                             step0=[(cell_box(bases[o].grid, states[o]), team.d_ij(rid, o)) for o in group])
+                             step0=[(_cell_box(team, bases, o, states), team.d_ij(rid, o)) for o in group])
         if mine is None:
             continue
         made = {rid: mine}
         for q, other in enumerate(group):
+            if other not in fresh:
+                fresh[other] = controller_for(team.entry(other).robot, known, states[other], bases[other].target)[0]
+            if fresh[other] is None:
+                break
             against = [(p, team.d_ij(other, o)) for o, p in {**rest, **made}.items()]
-            later = [(cell_box(bases[o].grid, states[o]), team.d_ij(other, o)) for o in group[q + 1:]]
-            theirs, _ = plan_robot(other, bases[other], states[other], known, against, None, deadline=deadline,
+            later = [(_cell_box(team, bases, o, states), team.d_ij(other, o)) for o in group[q + 1:]]
+            theirs, _ = plan_robot(other, fresh[other], states[other], known, against, None, deadline=deadline,
                                    step0=later)
             if theirs is None:
                 break
             made[other] = theirs
         else:
-            return made.pop(rid), made
-    return None, {}
+            mine = made.pop(rid)
+            return mine, made, {o: fresh[o] for o in made}
+    return None, {}, {}
+
+
+def _cell_box(team, bases, rid, states) -> tuple:
+    """Where robot ``rid`` may truly be: its cell on its controller's grid, grown by its localization error."""
+    return cell_box(bases[rid].grid, states[rid], team.entry(rid).robot.localization_error)
 
 
 def make_way(team, rid, base, box, states, known, others, busy, first_speed, deadline, controller_for,

@@ -99,11 +99,21 @@ class ReservationPlanner:
         self.version = 0  # bumps whenever a plan changes, so idle robots know when to try again
         self.completion = CompletionCheck(team.stopping_rule, [e.radius for e in team.robots],
                                           [e.robot.sensor.range for e in team.robots], world.shape)
+        # A robot given the zero input stays exactly where it is, so while it rests the state it was in when it
+        # stopped still bounds where it truly is; its estimate keeps moving within the localization error. Plans
+        # are looked up with that state (the "belief") while a robot with a localization error rests.
+        self.belief: dict = {}
+        self.resting: dict = {}
+        self.fresh_bases: dict = {}  # controllers made in this decision for robots re-planned after the deciding one
 
     # ------------------------------------------------------------------------------------------------ act
     def act(self, step, merged_map, poses):
         team = self.team
         states = {e.id: np.asarray(p, dtype=float)[: e.robot.model.n] for e, p in zip(team.robots, poses)}
+        for e in team.robots:
+            if self.resting.get(e.id) and e.robot.localization_error.any():
+                states[e.id] = self.belief[e.id]
+            self.belief[e.id] = states[e.id]
         info = {"events": [], "synthesis_s": 0.0}
         t_act = time.perf_counter()
         if not self.plans:
@@ -154,6 +164,7 @@ class ReservationPlanner:
                 info["activity"][e.id] = "no_plan"  # parked in its target or where it stands: nothing to do
             elif not np.any(u):
                 info["activity"][e.id] = "waiting"
+            self.resting[e.id] = not np.any(u != 0.0)
         return out, False, info
 
     def _done(self, info, termination):
@@ -332,6 +343,7 @@ class ReservationPlanner:
 
     def _decide(self, rid, step, merged_map, states, info) -> None:
         t0 = time.perf_counter()
+        self.fresh_bases.clear()
         deadline = time.monotonic() + self.params["decision_wall_s"]
         if self.deadline is not None:
             deadline = min(deadline, self.deadline)
@@ -368,14 +380,15 @@ class ReservationPlanner:
                                      first_speed, deadline=deadline)
             replanned = {}
             if plan is None:
-                plan, replanned = plan_with_yield(self.team, rid, base, states, known, others, self.bases, first_speed,
-                                                  deadline)
+                # a re-planned robot's controller is made on this decision's map, so the decision replays
+                plan, replanned, self.fresh_bases = plan_with_yield(self.team, rid, base, states, known, others,
+                                                                    self.bases, first_speed, deadline, self._controller)
             if plan is None:
                 plan, replanned, moved = make_way(self.team, rid, base, cand["box"], states, known, others,
                                                   {o for o, c in self.chosen.items() if c}, first_speed, deadline,
                                                   self._controller, self._trace)
                 for other, (spot_base, spot) in moved.items():
-                    self.bases[other] = spot_base
+                    self.fresh_bases[other] = spot_base
                     self.chosen[other] = {"rank": None, "target": list(spot), "T": None, "S": None, "F": None}
                     info["events"].append({"type": "make_way", "robot": other, "for": rid, "target": list(spot)})
             if plan is None:
@@ -435,6 +448,7 @@ class ReservationPlanner:
         for other, p in replanned.items():
             self.plans[other], self.t0[other] = p, step
             self.maps[other], self.planned_at[other], self.plan_no[other] = known, step, self.decisions + 1
+            self.bases[other] = self.fresh_bases.pop(other)
         self.chosen[rid] = {"rank": cand["rank"], "target": list(cand["box"]), "T": cand["T"], "S": cand["S"],
                             "F": cand["F"]}
         self.goals[rid] = cand.get("towards")
@@ -462,7 +476,9 @@ class ReservationPlanner:
                   "order": order, "chosen": {rid: self.chosen[rid]}, "eta": eta_note,
                   "modes": {r: self.plans[r].mode for r in order},
                   "horizons": {r: self.plans[r].horizon for r in order}, "planning_s": round(planning_s, 4),
-                  "first_speed": plan.first_speed, "geodesic_m": cand.get("geodesic_m"), "gain": cand.get("gain"),
+                  "first_speed": plan.first_speed,
+                  "first_speeds": {r: self.plans[r].first_speed for r in order},
+                  "geodesic_m": cand.get("geodesic_m"), "gain": cand.get("gain"),
                   "targets_per_robot": self.params["targets_per_robot"], "informative": self.params["informative"],
                   "window_margin": base.stats.get("window_margin"), "absent": list(absent), **cand.get("record", {})}
         write_json(folder / "decision.json", record)
