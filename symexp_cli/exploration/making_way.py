@@ -18,15 +18,17 @@ from ..maps.geodesic import geodesic_from, path_to
 from ..reservations.coordination import cell_box, plan_robot
 
 
-def plan_with_yield(team, rid, base, states, known, others, bases, first_speed, deadline, controller_for):
+def plan_with_yield(team, rid, base, states, known, others, bases, first_speed, deadline, controller_for,
+                    fresh=None):
     """``(plan of rid, {other: its new plan}, {other: its new controller})`` with robots that are still driving
     re-planned after ``rid``, or ``(None, {}, {})``: first one of them (the longest plan first), then all of
     them in turn. ``others``: ``{id: plan}`` re-based to now; ``bases``: ``{id: reach controller}``. A
     re-planned robot gets a controller for its same target made on this decision's map (``controller_for``,
-    as ``make_way``'s), so the decision replays from its own files."""
+    as ``make_way``'s), so the decision replays from its own files; ``fresh`` (a dict) keeps them between the
+    calls of one decision."""
 
     driving = sorted((o for o in others if others[o].horizon > 0 and o in bases), key=lambda o: -others[o].horizon)
-    fresh = {}
+    fresh = {} if fresh is None else fresh
     for group in [[o] for o in driving] + ([driving] if len(driving) > 1 else []):
         rest = {o: p for o, p in others.items() if o not in group}
         mine, _ = plan_robot(rid, base, states[rid], known,

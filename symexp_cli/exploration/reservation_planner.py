@@ -366,6 +366,7 @@ class ReservationPlanner:
         attempts = []
         previous = self.chosen.get(rid)
         first_speed = self.team.first_step_speed if previous and previous.get("S") is not None else None
+        fresh: dict = {}  # controllers for the robots that may give way, made once per decision
         for cand in candidates:
             if time.monotonic() > deadline:
                 info["events"].append({"type": "decision_budget", "robot": rid, "reason": "wall budget spent"})
@@ -382,7 +383,8 @@ class ReservationPlanner:
             if plan is None:
                 # a re-planned robot's controller is made on this decision's map, so the decision replays
                 plan, replanned, self.fresh_bases = plan_with_yield(self.team, rid, base, states, known, others,
-                                                                    self.bases, first_speed, deadline, self._controller)
+                                                                    self.bases, first_speed, deadline, self._controller,
+                                                                    fresh)
             if plan is None:
                 plan, replanned, moved = make_way(self.team, rid, base, cand["box"], states, known, others,
                                                   {o for o, c in self.chosen.items() if c}, first_speed, deadline,
