@@ -130,10 +130,12 @@ def test_map_update_marks_free_then_occupied_and_nothing_beyond():
     assert row[12] == 1                   # occupied at the hit cell
     assert np.all(row[13:] == -1)         # nothing beyond
     assert np.all(row[:3] == -1)          # nothing behind the sensor
-    # An occupied cell stays occupied even if a later (noisy) ray passes through it.
+    # Free wins: an occupied mark (a noisy reading's, maybe) gives way to a ray that certainly crossed the
+    # cell, and a free cell stays free where a later reading would put a hit.
     own[5, 8] = 1
+    own[5, 12] = 0
     update_map(own, res, (0.0, 0.0), pose, ranges, hits)
-    assert own[5, 8] == 1
+    assert own[5, 8] == 0 and own[5, 12] == 0
 
 
 def test_unknown_cells_of_the_true_map_reflect_and_noise_is_seeded():

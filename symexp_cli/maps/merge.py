@@ -1,5 +1,5 @@
-"""Operations on whole maps: the paper's merged map (section II-D, Remark 2.3), conservative coarsening,
-and the summary ``symexp info`` prints."""
+"""Operations on whole maps: the paper's merged map (section II-D, Remark 2.3) and the simulator's merge of
+certified maps, conservative coarsening, and the summary ``symexp info`` prints."""
 
 from __future__ import annotations
 
@@ -13,17 +13,50 @@ from .occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyMap
 
 
 def merge_maps(maps: Sequence[OccupancyMap], names: Sequence[str] | None = None) -> OccupancyMap:
-    """The paper's merged map (section II-D, Remark 2.3), cell by cell.
+    """The paper's merged map (section II-D, Remark 2.3), cell by cell: ``symexp merge`` of users' SLAM maps.
 
     Occupied where any map says occupied; else free where any map says free; else unknown. All maps must
     share shape, resolution and origin (resolution equal to 1e-9 relative, origin to 1e-6 cells); the result
-    takes the first map's. ``names`` (e.g. file names) only label the maps in error messages.
+    takes the first map's. ``names`` (e.g. file names) only label the maps in error messages. A SLAM map's
+    free and occupied marks carry no guarantee, so an obstacle seen by any robot wins (safety first).
 
     >>> a = OccupancyMap(np.array([[0, -1, 1]]), 1.0, (0.0, 0.0))
     >>> b = OccupancyMap(np.array([[1, 0, -1]]), 1.0, (0.0, 0.0))
     >>> merge_maps([a, b]).occ.tolist()
     [[1, 0, 1]]
     """
+    stack, first = _same_grid(maps, names)
+    out = np.full(first.shape, UNKNOWN, dtype=np.int8)
+    out[(stack == FREE).any(axis=0)] = FREE
+    out[(stack == OCCUPIED).any(axis=0)] = OCCUPIED
+    return OccupancyMap(out, first.resolution, first.origin)
+
+
+def merge_certified(maps: Sequence[OccupancyMap], names: Sequence[str] | None = None) -> OccupancyMap:
+    """The merge of maps whose free marks are certificates (the simulator's robots, ``sim.sensing``): free
+    where any map says free; else occupied where any map says occupied; else unknown ("free wins, then
+    occupied, then unknown"). Grids are checked as in ``merge_maps``.
+
+    A robot frees a cell only when a true ray certainly crossed it, while an occupied mark may be a noisy or
+    mislocalized reading; under the max rule such a mark of one robot could turn a cell another robot had
+    certified free occupied, under a plan made on it (issue 22). Here a known-free cell stays free. With exact
+    ranges and poses no cell is both free and occupied, and the two merges agree.
+
+    >>> a = OccupancyMap(np.array([[0, -1, 1]]), 1.0, (0.0, 0.0))
+    >>> b = OccupancyMap(np.array([[1, 0, -1]]), 1.0, (0.0, 0.0))
+    >>> merge_certified([a, b]).occ.tolist()
+    [[0, 0, 1]]
+    """
+    stack, first = _same_grid(maps, names)
+    out = np.full(first.shape, UNKNOWN, dtype=np.int8)
+    out[(stack == OCCUPIED).any(axis=0)] = OCCUPIED
+    out[(stack == FREE).any(axis=0)] = FREE
+    return OccupancyMap(out, first.resolution, first.origin)
+
+
+def _same_grid(maps: Sequence[OccupancyMap], names: Sequence[str] | None):
+    """The maps' ``occ`` stacked ``(n, rows, cols)`` and the first map, after checking that they share one
+    grid (``merge_maps``); ``InputError`` naming the map otherwise."""
     maps = list(maps)
     if not maps:
         raise InputError("no maps to merge")
@@ -47,11 +80,7 @@ def merge_maps(maps: Sequence[OccupancyMap], names: Sequence[str] | None = None)
         tol = 1e-6 * first.resolution
         if abs(m.origin[0] - first.origin[0]) > tol or abs(m.origin[1] - first.origin[1]) > tol:
             fail(i, f"origin {m.origin!r} differs from {label(0)} origin {first.origin!r}")
-    stack = np.stack([m.occ for m in maps])
-    out = np.full(first.shape, UNKNOWN, dtype=np.int8)
-    out[(stack == FREE).any(axis=0)] = FREE
-    out[(stack == OCCUPIED).any(axis=0)] = OCCUPIED
-    return OccupancyMap(out, first.resolution, first.origin)
+    return np.stack([m.occ for m in maps]), first
 
 
 def coarsen(m: OccupancyMap, factor: int) -> OccupancyMap:

@@ -11,12 +11,14 @@ Range noise (``robots.robot.SensorConfig``): the robot file states a *bound* ``n
 range, and how it is drawn (uniform within it, or a Gaussian truncated at it). Noise-free is bound 0.
 
 The map update of robot i's map M_i (``int8``, same grid as the true map, row 0 = lowest y, see the package
-docstring) is sound for any error within the bound: a beam is reflected where it enters the first non-free
-cell, so the cells it entered before ``measured range - bound`` are certainly free and become free; on a hit
-the reflecting cell is one of the cells entered within ``measured range +- bound``, and those still unknown
-become occupied (a free cell may be marked occupied, never an obstacle cell free). A max-range reading frees
-only up to ``range - bound``. Known cells are never changed (the paper's max rule, Remark 2.3, is applied
-again when the robots' maps are merged with ``maps.merge.merge_maps``).
+docstring) is sound for any range error within the bound and any pose error within the robot's
+``localization`` bound (the scan is registered at the robot's pose *estimate*, ``sim.localization``): a cell
+becomes free only when a true ray certainly crossed it before its true hit, and the unknown cells a true hit
+may lie in become occupied (``update_map`` states both rules and proves the pose-error one). So free marks
+are certificates and occupied marks may be false (a free cell in front of a wall, marked by a noisy reading):
+a free mark wins over an occupied one and is never changed, in a robot's own map as in the team's merge
+(``maps.merge.merge_certified``). With exact ranges and an exact pose no cell is ever both, and the update is
+today's bit for bit.
 
 >>> import numpy as np
 >>> true = np.zeros((20, 20), np.int8); true[:, 15] = 1          # a wall at x in [1.5, 1.6)
@@ -90,12 +92,13 @@ def _cast(obstacle, gx, gy, angles, max_cells):
 def _update(occ, gx, gy, angles, ranges, hits, bound):
     """Mark each ray's cells in ``occ`` (in place), all distances in cells along the ray. ``bound`` is the
     noise bound: the true range lies in ``[ranges[k] - bound, ranges[k] + bound]``. With ``bound`` 0 the
-    ranges are the DDA's own: cells left before the range are free, the cell holding the end point is hit.
+    ranges are the DDA's own: cells entered before the range are free, the cell holding the end point is hit
+    (both cells entered at the range where the beam passes a grid corner there).
 
     A ray is reflected where it *enters* the first non-free cell, so every cell it entered before the true
-    range is free: cells entered before ``ranges[k] - bound`` become free (unknown -> free). On a hit the
-    true reflecting cell is one of those entered within ``[range - bound, range + bound]``: those still
-    unknown become occupied. A miss (max-range reading) frees cells entered before ``max range - bound`` (a
+    range is free: cells entered before ``ranges[k] - bound`` become free (free wins: also over an occupied
+    mark, which may be a noisy reading's, module docstring). On a hit the true reflecting cell is one of those
+    entered within ``[range - bound, range + bound]``: those still unknown become occupied. A miss (max-range reading) frees cells entered before ``max range - bound`` (a
     true hit just inside the range may read as a miss). Returns the number of cells whose value changed."""
     rows, cols = occ.shape
     changed = 0
@@ -110,20 +113,25 @@ def _update(occ, gx, gy, angles, ranges, hits, bound):
                 break
             if bound == 0.0:
                 # exact ranges: the measured end point is where the beam enters the hit cell (same DDA), so
-                # the cells left before it are free and the cell it lies in is the hit
+                # the cells entered before it are free and the cell it lies in is the hit; where the beam
+                # passes a grid corner there, the DDA enters two cells at that distance (one of zero length)
+                # and either may be the hit: both are hit candidates, neither is freed
                 t_exit = tx if tx < ty else ty
-                if hits[k] and t_exit > band_end:
-                    if occ[r, c] != 1:
+                if hits[k] and (t_exit > band_end or t_enter >= certain):
+                    if t_enter > band_end:
+                        break
+                    if occ[r, c] == -1:
                         occ[r, c] = 1
                         changed += 1
-                    break
-                if occ[r, c] == -1:
+                    if t_exit > band_end:
+                        break
+                elif occ[r, c] != 0:
                     occ[r, c] = 0
                     changed += 1
                 if not hits[k] and t_exit >= ranges[k]:
                     break
             elif t_enter < certain:
-                if occ[r, c] == -1:
+                if occ[r, c] != 0:
                     occ[r, c] = 0
                     changed += 1
             elif hits[k] and t_enter <= band_end:
@@ -140,6 +148,92 @@ def _update(occ, gx, gy, angles, ranges, hits, bound):
                 t_enter = ty
                 ty += ddy
                 r += sy
+    return changed
+
+
+@nb.njit(cache=True)
+def _mark_possible_hits(occ, gx, gy, theta, ranges, hits, noise, ex, ey, et):
+    """Mark occupied every unknown cell that the true hit point of a hit beam may lie in, for every true pose
+    within the bound (lengths in cells, angles in rad; ``update_map``): the beam's points at ``s`` in
+    ``[range - noise, range + noise]`` from the estimate, each grown by ``(ex + s et, ey + s et)``. Walked in
+    segments of at most half a cell; a segment's boxes lie in the hull of its two end boxes (centre and
+    half-width are linear in ``s``). Returns the number of cells changed."""
+    rows, cols = occ.shape
+    beams = ranges.shape[0]
+    tol = 1e-9
+    changed = 0
+    for k in range(beams):
+        if not hits[k]:
+            continue
+        a = theta + 2.0 * math.pi * k / beams
+        ux, uy = math.cos(a), math.sin(a)
+        s0 = max(0.0, ranges[k] - noise)
+        s1 = ranges[k] + noise
+        segments = max(1, int(math.ceil(2.0 * (s1 - s0))))
+        for j in range(segments):
+            sa = s0 + (s1 - s0) * j / segments
+            sb = s0 + (s1 - s0) * (j + 1) / segments
+            x0 = min(gx + sa * ux - ex - sa * et, gx + sb * ux - ex - sb * et) - tol
+            x1 = max(gx + sa * ux + ex + sa * et, gx + sb * ux + ex + sb * et) + tol
+            y0 = min(gy + sa * uy - ey - sa * et, gy + sb * uy - ey - sb * et) - tol
+            y1 = max(gy + sa * uy + ey + sa * et, gy + sb * uy + ey + sb * et) + tol
+            # cell c meets the closed [x0, x1] iff c <= x1 and c + 1 >= x0
+            for r in range(max(0, int(math.ceil(y0)) - 1), min(rows - 1, int(math.floor(y1))) + 1):
+                for c in range(max(0, int(math.ceil(x0)) - 1), min(cols - 1, int(math.floor(x1))) + 1):
+                    if occ[r, c] == -1:
+                        occ[r, c] = 1
+                        changed += 1
+    return changed
+
+
+@nb.njit(cache=True)
+def _free_certain_cells(occ, gx, gy, theta, ranges, noise, ex, ey, et):
+    """Mark free every cell that some beam's true ray crosses before its true hit, whatever the true pose
+    within the bound (lengths in cells, angles in rad; the rule and its proof are ``update_map``'s). Free
+    wins over an occupied mark. Returns the number of cells changed."""
+    rows, cols = occ.shape
+    beams = ranges.shape[0]
+    spacing = 2.0 * math.pi / beams
+    tol = 1e-9
+    certain = ranges - noise
+    # (a): a disc of radius 1/2 whose farthest point is within D of the estimate spans more than the beam
+    # spacing iff D < d_lim (for two beams or fewer only a disc around the estimate is certainly crossed)
+    d_lim = 1.0 if spacing >= math.pi else 0.5 + 0.5 / math.sin(0.5 * spacing)
+    d_lim = d_lim * (1.0 - 1e-9) - tol
+    reach = min(d_lim, certain.max())
+    lowest = certain.min()
+    shift = math.hypot(ex, ey)
+    changed = 0
+    for r in range(max(0, int(math.floor(gy - reach))), min(rows - 1, int(math.floor(gy + reach))) + 1):
+        for c in range(max(0, int(math.floor(gx - reach))), min(cols - 1, int(math.floor(gx + reach))) + 1):
+            if occ[r, c] == 0:
+                continue
+            rho = math.hypot(max(abs(c - gx), abs(c + 1.0 - gx)), max(abs(r - gy), abs(r + 1.0 - gy))) + shift
+            bx0, bx1 = c - ex - rho * et, c + 1.0 + ex + rho * et
+            by0, by1 = r - ey - rho * et, r + 1.0 + ey + rho * et
+            far = math.hypot(max(abs(bx0 - gx), abs(bx1 - gx)), max(abs(by0 - gy), abs(by1 - gy)))
+            if far >= d_lim:
+                continue
+            need = far + tol
+            if bx0 <= gx <= bx1 and by0 <= gy <= by1:   # every beam may be the one that crosses
+                ok = lowest >= need
+            else:   # the beams within B's angular extent, seen from the estimate (less than pi wide)
+                mid = math.atan2(0.5 * (by0 + by1) - gy, 0.5 * (bx0 + bx1) - gx)
+                lo, hi = math.inf, -math.inf
+                for cx, cy in ((bx0, by0), (bx1, by0), (bx0, by1), (bx1, by1)):
+                    d = math.atan2(cy - gy, cx - gx) - mid
+                    d = (d + math.pi) % (2.0 * math.pi) - math.pi
+                    lo, hi = min(lo, d), max(hi, d)
+                k0 = int(math.ceil((mid + lo - theta) / spacing - 1e-7))
+                k1 = int(math.floor((mid + hi - theta) / spacing + 1e-7))
+                ok = True
+                for k in range(k0, k1 + 1):
+                    if certain[k % beams] < need:
+                        ok = False
+                        break
+            if ok:
+                occ[r, c] = 0
+                changed += 1
     return changed
 
 
@@ -206,27 +300,68 @@ def measure(true_ranges: np.ndarray, noise: float, max_range: float, rng: np.ran
 
 
 def update_map(occ: np.ndarray, resolution: float, origin, pose, ranges: np.ndarray, hits: np.ndarray,
-               noise: float = 0.0) -> int:
-    """Apply one scan to a robot's own map ``occ`` (int8 ``(rows, cols)``, modified in place).
+               noise: float = 0.0, localization=None) -> int:
+    """Apply one scan to a robot's own map ``occ`` (int8 ``(rows, cols)``, modified in place), registered at
+    ``pose``: the robot's *estimate* of where it scanned from, within ``localization`` ``[ex, ey, etheta]``
+    (m, m, rad; None or 0: exact) of the true pose.
 
     ``ranges`` (m) and ``hits`` (bool) per beam, beams laid out as in ``beam_angles``; ``noise`` (m) bounds
-    the range error. Only cells the beam certainly entered (before ``range - noise``) become free (unknown
-    -> free); on a hit, the unknown cells the beam enters within ``range +- noise`` become occupied (the true
-    reflecting cell is one of them). Occupied and free cells are never changed. Returns the number of cells
-    that changed.
+    the range error. A cell becomes free only if the true map certainly has it free, and free wins over an
+    occupied mark; unknown cells a hit may lie in become occupied; free cells never change. Returns the
+    number of cells that changed.
+
+    **Exact pose** (bound 0): per beam, the cells it certainly entered (before ``range - noise``) become
+    free; on a hit the unknown cells it enters within ``range +- noise`` become occupied (``_update``).
+
+    **Pose error.** The per-beam rule is unsound (the true beam is shifted by up to ``ex + rho etheta`` at
+    distance ``rho``), and a per-beam "free for every pose" rule frees almost nothing (once the shift passes
+    half a cell, parallel shifted beams share no cell), so the scan is used as a whole. Let ``p^`` be the
+    estimate and ``p`` a true pose with ``|p - p^| <= (ex, ey)`` and heading difference ``|d| <= etheta``.
+    The point at ``s`` along the registered beam ``k`` (from ``p^``) is ``g(y^) = p + R(d)(y^ - p^)``, the
+    point at ``s`` along the true beam ``k``; ``g`` is rigid with ``|g(y) - y| <= (ex, ey) + |y - p^| etheta``
+    componentwise (``|(R(d) - I)v| = 2 |sin(d/2)| |v|``). A true cell ``q`` is free if some true ray crosses
+    its interior before that ray's true hit (rays are reflected where they enter the first non-free cell).
+
+    * Every ``g^-1(q)`` lies in ``B = q`` grown by ``delta = (ex + rho' etheta, ey + rho' etheta)``, with
+      ``rho' = rho_q + hypot(ex, ey)``, ``rho_q`` the farthest corner of ``q`` from ``p^``: for ``w`` in
+      ``g^-1(q)``, ``|w - p^| = |g(w) - p| <= rho_q + |p^ - p|``, so ``|w - g(w)| <= delta``.
+    * ``g^-1(q)`` is a square of side ``res``; its inscribed disc (radius ``res/2``) lies in ``B``, so its
+      centre is at most ``D - res/2`` from ``p^``, ``D`` = the farthest corner of ``B``, and the disc spans
+      an open angle of at least ``2 asin(res / (2 (D - res/2)))`` from ``p^`` (every angle if ``p^`` is in
+      it). (a) If that exceeds the beam spacing ``2 pi / beams`` (``D`` below the density radius
+      ``res/2 + res / (2 sin(pi / beams))``), some registered beam crosses the disc's interior, at a
+      distance below ``D``.
+    * That beam lies in ``B``'s angular extent from ``p^`` (every beam if ``p^`` is in ``B``). (b) If every
+      such beam has ``range - noise >= D`` (a max-range reading counts with ``max range - noise``: the true
+      range is at least that or there is no hit), the true ray of the crossing beam passes the interior of
+      ``q`` before its true hit, so ``q`` is free. This holds for every ``g``: ``q`` becomes free.
+
+    Beyond the density radius (2.9 m for 360 beams at 0.05 m cells) a scan frees nothing: that is the price
+    of the pose error. Occupied: the unknown cells that meet the hit band ``[range - noise, range + noise]``
+    grown by ``(ex + s etheta, ey + s etheta)`` at distance ``s`` (``_mark_possible_hits``), so every
+    possible true hit cell is marked.
     """
+    bound = np.zeros(3) if localization is None else np.asarray(localization, dtype=float)
     theta = float(pose[2]) if len(pose) > 2 else 0.0
     gx = (float(pose[0]) - origin[0]) / resolution
     gy = (float(pose[1]) - origin[1]) / resolution
-    angles = beam_angles(theta, len(ranges))
-    return int(_update(occ, gx, gy, angles, np.asarray(ranges, dtype=float) / resolution,
-                       np.asarray(hits, dtype=np.bool_), float(noise) / resolution))
+    ranges = np.asarray(ranges, dtype=float) / resolution
+    hits = np.asarray(hits, dtype=np.bool_)
+    if not np.any(bound > 0):
+        return int(_update(occ, gx, gy, beam_angles(theta, len(ranges)), ranges, hits, float(noise) / resolution))
+    ex, ey, et = float(bound[0]) / resolution, float(bound[1]) / resolution, float(bound[2])
+    n = float(noise) / resolution
+    return int(_mark_possible_hits(occ, gx, gy, theta, ranges, hits, n, ex, ey, et)
+               + _free_certain_cells(occ, gx, gy, theta, ranges, n, ex, ey, et))
 
 
-def scan(true_occ, obstacle, own_occ, resolution, origin, pose, sensor, rng=None) -> int:
-    """One lidar scan at ``pose`` on the true map, applied to ``own_occ`` in place (see ``cast_rays``,
-    ``measure``, ``update_map``). ``sensor`` has ``range``, ``beams``, ``noise`` (``robots.robot.SensorConfig``).
+def scan(true_occ, obstacle, own_occ, resolution, origin, pose, sensor, rng=None, estimate=None,
+         localization=None) -> int:
+    """One lidar scan from the true ``pose`` on the true map, applied to ``own_occ`` in place, registered at
+    ``estimate`` (default: the true pose) within ``localization`` of it (see ``cast_rays``, ``measure``,
+    ``update_map``). ``sensor`` has ``range``, ``beams``, ``noise`` (``robots.robot.SensorConfig``).
     Returns the number of cells of ``own_occ`` that changed."""
     true_ranges = cast_rays(true_occ, resolution, origin, pose, sensor.beams, sensor.range, obstacle=obstacle)
     ranges, hits = measure(true_ranges, sensor.noise, sensor.range, rng, sensor.noise_model, sensor.noise_std)
-    return update_map(own_occ, resolution, origin, pose, ranges, hits, sensor.noise)
+    return update_map(own_occ, resolution, origin, pose if estimate is None else estimate, ranges, hits,
+                      sensor.noise, localization)
