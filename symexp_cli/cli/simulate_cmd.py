@@ -35,6 +35,11 @@ PLANNER_CHOICES = tuple(PLANNERS)
 @click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="Episode folder to write.")
 @click.option("--disturbance", type=click.Choice(["uniform", "extreme"]), default="uniform", show_default=True,
               help="Draw the model error uniformly within its bound, or always at the bound (worst case).")
+@click.option("--localization", type=click.Choice(["uniform", "extreme", "drift"]), default="uniform",
+              show_default=True,
+              help="How pose estimates err within the robots' localization bounds: a random walk over the error "
+                   "box, at the bound with persisting signs (worst case), or a drift to a corner with "
+                   "re-localization jumps. The planner sees only the estimates.")
 @click.option("--overwrite", is_flag=True, help="Replace an earlier episode in the output folder.")
 @click.option("--coordination", type=click.Choice(["reservations", "paper"]), default="reservations",
               show_default=True,
@@ -42,7 +47,7 @@ PLANNER_CHOICES = tuple(PLANNERS)
                    "against the others' time-indexed tubes) or paper (rounds with the paper's composition).")
 @json_option
 def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wall, starts_path, arena, disturbance,
-             output, overwrite, coordination, as_json):
+             localization, output, overwrite, coordination, as_json):
     """Explore WORLD (a ROS map or map.npz taken as ground truth; unknown cells are obstacles) with a team and
     write an episode folder: episode.json (inputs, versions, metrics), trajectory.csv, events.jsonl,
     decisions/NNNN/, final_map.yaml/.pgm, episode.png. Same seed, same episode.
@@ -106,7 +111,7 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
         episode = run_episode(world, team, planner_obj, episode_dir, seed=seed, max_time=max_time, starts=starts,
                               world_path=world_path, starts_path=starts_path, stall_limit=stall_limit,
                               planner_name=planner, progress=report, disturbance=disturbance, max_wall=max_wall,
-                              stop=stop, name=arena)
+                              stop=stop, name=arena, localization=localization)
     except BaseException as exc:  # nothing partial: remove the folder this run created (a full disk, a bug)
         if created:
             shutil.rmtree(output, ignore_errors=True)

@@ -3,8 +3,9 @@
 
 One process, one episode: the robots of a team move on the ground-truth map with their true dynamics
 (``world``), sense it with a 2D lidar (``sensing``), keep their own maps M_i, and a planner
-(``interface.Planner``), which sees only the merged map (the paper's max rule) and the robots' poses, chooses
-every robot's input at every sampling instant. The simulator calls ``act`` once per sampling instant, so a
+(``interface.Planner``), which sees only the merged map (free wins: ``maps.merge.merge_certified``) and the
+robots' pose estimates (``localization``; the true poses when the bounds are 0), chooses every robot's input at
+every sampling instant. The simulator calls ``act`` once per sampling instant, so a
 planner that needs many steps per decision plans when it decides and replays its controller on later calls.
 ``run_episode`` takes the planner object; the names an episode can give are ``experiments.planners``'s.
 
@@ -19,11 +20,13 @@ footprint's edge to a true obstacle along the executed motion (0 at contact); ``
 ``path_length_m`` per robot; ``rounds`` = distinct ``info["round"]`` values; ``synthesis_s`` / ``planning_s``
 = per round, the sums of ``info["synthesis_s"]`` / ``info["planning_s"]`` (``synthesis_s`` falls back to
 ``planning_s`` for a planner that does not report it); ``termination`` = complete | max_time | stalled, or the
-planner's own reason (``info["termination"]`` with ``done``, e.g. the symbolic planner's no_joint_strategy).
+planner's own reason (``info["termination"]`` with ``done``, e.g. the symbolic planner's no_joint_strategy);
+``localization_error_max`` = per robot, the largest realized ``|estimate - true|`` ``[x, y, theta]``.
 The folder it writes is ``episode_files``'s.
 
-Everything random comes from ``numpy.random.SeedSequence(seed)`` and its children (dynamics, sensing, planner),
-so one seed gives the same trajectory, events and map; only wall-clock timing fields differ."""
+Everything random comes from ``numpy.random.SeedSequence(seed)`` and its children (dynamics, sensing, planner,
+localization: the 4th child leaves the first three streams as they were before it existed), so one seed gives
+the same trajectory, events and map; only wall-clock timing fields differ."""
 
 from __future__ import annotations
 
@@ -104,7 +107,7 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
                 starts_path=None, stall_limit: float = DEFAULT_STALL_LIMIT_S, planner_name: str | None = None,
                 progress: Callable[[dict], None] | None = None, disturbance: str = "uniform",
                 max_wall: float | None = None, stop: StopRequest | None = None,
-                name: str | None = None) -> dict:
+                name: str | None = None, localization: str = "uniform") -> dict:
     """Run one closed-loop exploration episode and write its folder; returns the ``episode.json`` content.
 
     ``world``: the true map (unknown cells count as obstacles); ``team``: a ``robots.team.Team``; ``planner``: a
@@ -115,6 +118,8 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     ("complete"), at ``max_time`` simulated seconds ("max_time") or when for ``stall_limit`` seconds no robot
     got ``STALL_MOVE_M`` away from where it was and the merged map did not grow ("stalled").
     ``disturbance``: ``uniform`` (within the bound) or ``extreme`` (every component at its bound, random sign).
+    ``localization``: how the pose estimates err within the robots' bounds (``sim.localization``: ``uniform``,
+    ``extreme`` or ``drift``); the planner sees only the estimates, ``estimates.csv`` records them.
     ``progress(status)`` is called after every step with ``{"t", "step", "round", "explored_fraction"}``
     (and ``"status"``, the planner's info string of that step, when it gives one). ``name``: the arena's
     name in episode.json (default: ``sim.episode_files.arena_name`` of ``world_path``).
@@ -136,9 +141,10 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     validate_starts(world, team, poses0, starts_path if starts_path is not None else team.path)
     episode_dir.mkdir(parents=True, exist_ok=True)
 
-    seeds = np.random.SeedSequence(int(seed)).spawn(3)
-    dynamics_rng, sensing_rng, planner_rng = (np.random.default_rng(s) for s in seeds)
-    sim = Simulator(world, team, poses0, dynamics_rng, sensing_rng, disturbance=disturbance)
+    seeds = np.random.SeedSequence(int(seed)).spawn(4)
+    dynamics_rng, sensing_rng, planner_rng, localization_rng = (np.random.default_rng(s) for s in seeds)
+    sim = Simulator(world, team, poses0, dynamics_rng, sensing_rng, disturbance=disturbance,
+                    localization_rng=localization_rng, localization=localization)
     loop = _ClosedLoop(sim, planner, max_time, stall_limit, wall_deadline, stop, progress)
     sim.sense()
     world_info = WorldInfo(shape=tuple(world.shape), resolution=world.resolution, origin=tuple(world.origin),
@@ -168,13 +174,14 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
             "stall_limit_s": float(stall_limit),
             "max_wall_s": None if max_wall is None else float(max_wall),
             "disturbance": disturbance,
+            "localization": localization,
             "sampling_time_s": sim.tau,
         },
         "versions": versions(),
         "metrics": loop.metrics(),
         "timing": {"wall_s": None, "planning_wall_s": round(loop.planning_wall, 6)},
         "files": {"trajectory": "trajectory.csv", "events": "events.jsonl", "final_map": "final_map.yaml",
-                  "picture": "episode.png",
+                  "picture": "episode.png", "estimates": "estimates.csv" if sim.localizer.any_error else None,
                   "decisions": "decisions/" if (episode_dir / "decisions").is_dir() else None,
                   "rounds": "rounds/" if (episode_dir / "rounds").is_dir() else None},
     }
@@ -224,6 +231,8 @@ class _ClosedLoop:
         self.merged = sim.merged_map()
         while True:
             t = self.step * sim.tau
+            if sim.localizer.any_error:
+                self.rec.estimate(t, sim.estimates)
             known = int(np.count_nonzero(np.asarray(self.merged.occ) != UNKNOWN))
             self.explored = int(np.count_nonzero(self.true_free & (np.asarray(self.merged.occ) == FREE)))
             self.fraction = self.explored / self.n_true_free if self.n_true_free else 1.0
@@ -269,7 +278,7 @@ class _ClosedLoop:
         if hasattr(planner, "deadline"):
             planner.deadline = time.monotonic() if self.stop else self.wall_deadline
         t_plan = time.perf_counter()
-        inputs, done, info = planner.act(self.step, self.merged, [p.copy() for p in self.sim.poses])
+        inputs, done, info = planner.act(self.step, self.merged, [p.copy() for p in self.sim.estimates])
         dt_plan = time.perf_counter() - t_plan
         self.planning_wall += dt_plan
         info = info or {}
@@ -345,6 +354,8 @@ class _ClosedLoop:
             "planning_s": [round(r["planning_s"], 6) for r in rec.rounds.values()],
             "termination": self.termination,
             **self.termination_detail,
+            "localization_error_max": {i: [round(float(e), 9) for e in err]
+                                       for i, err in zip(sim.ids, sim.localizer.max_error)},
         }
         metrics.update(self.bench.result(sim.own_maps, sim.ids, metrics["path_length_m"]))
         return metrics

@@ -2,15 +2,17 @@
 
 ``episode.json`` (written last: the folder is complete once it exists): ``inputs`` (world path, digest,
 shape, resolution, origin; the team file's contents and every robot's model; starts; planner and its
-``params``; seed, max_time_s, stall_limit_s, sampling_time_s), ``versions`` (symexp, numpy, scipy, numba,
-python), ``metrics``, ``timing`` (wall clock: ``wall_s``, ``planning_wall_s``). ``trajectory.csv``:
-``t,robot,x,y,theta,v,omega`` at every sampling instant, with the (saturated) input applied from that instant
-on; for an omni robot ``v`` is the speed ``hypot(vx, vy)``, ``omega`` is 0 and ``theta`` its fixed start
-heading; the last row of each robot has zero input. ``events.jsonl``: one JSON object per line with ``t``,
-``step``, ``type`` (``collision`` with ``kind`` robot_obstacle / robot_robot, ``round``, ``targets``,
-``saturated``, ``termination``, and whatever the planner reports). ``decisions/NNNN/`` (or ``rounds/NNN/``):
-the planner's. ``final_map.yaml/.pgm``: the merged map at the end (ROS map_saver format). ``episode.png``:
-the picture (``viz.episode_picture``).
+``params``; seed, max_time_s, stall_limit_s, disturbance and localization modes, sampling_time_s),
+``versions`` (symexp, numpy, scipy, numba, python), ``metrics``, ``timing`` (wall clock: ``wall_s``,
+``planning_wall_s``). ``trajectory.csv``: ``t,robot,x,y,theta,v,omega`` at every sampling instant, the true
+pose with the (saturated) input applied from that instant on; for an omni robot ``v`` is the speed
+``hypot(vx, vy)``, ``omega`` is 0 and ``theta`` its fixed start heading; the last row of each robot has zero
+input. ``estimates.csv`` (only when some robot's ``localization`` bound is non-zero): ``t,robot,x,y,theta``,
+the pose estimate the planner saw and the scans were registered at, at the same instants. ``events.jsonl``:
+one JSON object per line with ``t``, ``step``, ``type`` (``collision`` with ``kind`` robot_obstacle /
+robot_robot, ``round``, ``targets``, ``saturated``, ``termination``, and whatever the planner reports).
+``decisions/NNNN/`` (or ``rounds/NNN/``): the planner's. ``final_map.yaml/.pgm``: the merged map at the end
+(ROS map_saver format). ``episode.png``: the picture (``viz.episode_picture``).
 
 An episode's arena is named in episode.json (``arena_name``): map_saver names every map ``map.yaml``, so the
 file name alone is never an identity."""
@@ -63,8 +65,8 @@ def prepare_episode_dir(path, overwrite: bool = False) -> Path:
     if path.is_dir() and any(path.iterdir()):
         if not overwrite:
             raise InputError("episode folder exists and is not empty (give a new folder or --overwrite)", path)
-        for name in ("episode.json", "trajectory.csv", "events.jsonl", "final_map.yaml", "final_map.pgm",
-                     "episode.png"):
+        for name in ("episode.json", "trajectory.csv", "estimates.csv", "events.jsonl", "final_map.yaml",
+                     "final_map.pgm", "episode.png"):
             (path / name).unlink(missing_ok=True)
         shutil.rmtree(path / "rounds", ignore_errors=True)
         shutil.rmtree(path / "decisions", ignore_errors=True)
@@ -91,6 +93,7 @@ class Recorder:
         self.ids = ids
         self.tau = tau
         self.rows: list[tuple] = []
+        self.estimate_rows: list[tuple] = []
         self.events: list[dict] = []
         self.rounds: dict = {}
         self.current_round = None
@@ -111,6 +114,10 @@ class Recorder:
                 v, omega = float(np.hypot(*u[:2])), 0.0
             self.rows.append((t, rid, *poses[i], v, omega))
             self.trails[i].append(poses[i, :2].copy())
+
+    def estimate(self, t, estimates) -> None:
+        """The pose estimates ``(N, 3)`` at time ``t`` (``estimates.csv``)."""
+        self.estimate_rows.extend((t, rid, *est) for rid, est in zip(self.ids, estimates))
 
     def planner_info(self, step, t, info: dict, wall: float) -> None:
         rnd = info.get("round")
@@ -145,6 +152,13 @@ def write_episode(episode_dir: Path, episode: dict, rec: Recorder, world, merged
     for t, rid, x, y, th, v, om in rec.rows:
         writer.writerow([f"{t:.6f}", rid, f"{x:.6f}", f"{y:.6f}", f"{th:.6f}", f"{v:.6f}", f"{om:.6f}"])
     write_text(episode_dir / "trajectory.csv", buf.getvalue())
+    if rec.estimate_rows:
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(["t", "robot", "x", "y", "theta"])
+        for t, rid, x, y, th in rec.estimate_rows:
+            writer.writerow([f"{t:.6f}", rid, f"{x:.6f}", f"{y:.6f}", f"{th:.6f}"])
+        write_text(episode_dir / "estimates.csv", buf.getvalue())
     write_text(episode_dir / "events.jsonl", "".join(json.dumps(e, sort_keys=False) + "\n" for e in rec.events))
     save_ros_map(merged, episode_dir / "final_map.yaml")
 

@@ -14,8 +14,11 @@ the true map, or outside it) or another robot's footprint (centre distance < r_i
 begins (bisection, to 1e-4 of the step); its heading still turns (a disc's footprint does not depend on it).
 Contacts are counted once per contact event: a new event starts only after the robot (the pair) was free
 again, i.e. its footprint edge got more than ``contact_release`` metres away. Robot-obstacle and robot-robot
-events are counted separately (Fig. 2). Every robot scans (``sensing``) and keeps its own map M_i; the planner
-sees their merge (``maps.merge.merge_maps``, the paper's max rule)."""
+events are counted separately (Fig. 2). Every robot knows its pose only up to its ``localization`` bound: the
+localizer (``localization``) gives it an estimate at every sampling instant, and its scans (``sensing``), taken
+from the true pose, are registered into its own map M_i at the estimate. Dynamics, contacts and the monitor use
+the true poses; the planner sees the estimates and the merge of the robots' maps
+(``maps.merge.merge_certified``: a free mark is a certificate and wins)."""
 
 from __future__ import annotations
 
@@ -25,9 +28,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
-from ..maps.merge import merge_maps
+from ..maps.merge import merge_certified
 from ..maps.occupancy import UNKNOWN, OccupancyMap
 from ..maps.raster import distance_to_obstacles
+from .localization import LOCALIZATION_MODES, Localizer
 from .monitor import SafetyMonitor
 from .sensing import scan, solid_cells
 
@@ -56,13 +60,16 @@ class StepOutcome:
 class Simulator:
     """The team on the true map: poses, true dynamics with disturbance, contacts, lidar and own maps.
 
-    ``poses`` is ``(N, 3)`` (x, y, theta) in team order; ``own_maps[i]`` is robot i's map M_i (int8, the
-    true map's grid, starting all unknown). Call ``sense()`` at every sampling instant (the first before
-    any step), ``step(inputs)`` to advance one sampling period.
+    ``poses`` is ``(N, 3)`` (x, y, theta) in team order, the true poses; ``estimates`` the localizer's
+    ``(N, 3)`` estimates of them at the last ``sense()`` (``localization`` mode, drawn from
+    ``localization_rng``; needed only when some robot's bound is non-zero); ``own_maps[i]`` is robot i's map
+    M_i (int8, the true map's grid, starting all unknown). Call ``sense()`` at every sampling instant (the
+    first before any step), ``step(inputs)`` to advance one sampling period.
     """
 
     def __init__(self, world: OccupancyMap, team, starts: dict | None, dynamics_rng, sensing_rng,
-                 substeps: int = 10, contact_release: float = CONTACT_RELEASE_M, disturbance: str = "uniform"):
+                 substeps: int = 10, contact_release: float = CONTACT_RELEASE_M, disturbance: str = "uniform",
+                 localization_rng=None, localization: str = "uniform"):
         taus = {e.id: e.robot.sampling_time for e in team.robots}
         if len(set(taus.values())) != 1:
             raise InputError(f"all robots must share one sampling time, got {taus}", team.path, "robots")
@@ -81,6 +88,13 @@ class Simulator:
         if disturbance not in DISTURBANCE_MODES:
             raise InputError(f"disturbance must be one of {DISTURBANCE_MODES}, got {disturbance!r}")
         self.extreme = disturbance == "extreme"
+        if localization not in LOCALIZATION_MODES:
+            raise InputError(f"localization must be one of {LOCALIZATION_MODES}, got {localization!r}")
+        bounds = np.array([r.localization for r in self.robots], dtype=float).reshape(-1, 3)
+        if localization_rng is None and np.any(bounds > 0):
+            raise ValueError("a team with a localization error needs a localization_rng")
+        self.localizer = Localizer(bounds, localization, localization_rng, self.tau)
+        self.estimates = self.poses.copy()
         self.sensing_rng = sensing_rng
         self.substeps = int(substeps)
         self.contact_release = float(contact_release)
@@ -92,17 +106,20 @@ class Simulator:
 
     # --------------------------------------------------------------------------- sensing and maps
     def sense(self) -> int:
-        """Every robot scans at its pose and updates its own map; returns the number of changed cells."""
+        """The localizer's estimates at this instant (``estimates``), then every robot scans from its true
+        pose and registers the scan at its estimate in its own map; returns the number of changed cells."""
+        self.estimates = self.localizer.estimate(self.poses)
         changed = 0
         for i, robot in enumerate(self.robots):
             changed += scan(self.world.occ, self.obstacle, self.own_maps[i], self.world.resolution,
-                            self.world.origin, self.poses[i], robot.sensor, self.sensing_rng)
+                            self.world.origin, self.poses[i], robot.sensor, self.sensing_rng,
+                            estimate=self.estimates[i], localization=robot.localization)
         return changed
 
     def merged_map(self) -> OccupancyMap:
-        """The paper's merged map of the robots' own maps (``maps.merge.merge_maps``)."""
+        """The team's merge of the robots' own maps: free wins (``maps.merge.merge_certified``)."""
         w = self.world
-        return merge_maps([OccupancyMap(m, w.resolution, w.origin) for m in self.own_maps])
+        return merge_certified([OccupancyMap(m, w.resolution, w.origin) for m in self.own_maps])
 
     def distance(self, points) -> np.ndarray:
         """Collision-check distance (m) from world points to the true obstacles (numba kernel)."""
