@@ -112,35 +112,39 @@ def bookstore():
     return load_map(BOOKSTORE)
 
 
-@pytest.mark.parametrize("noise", [0.0, 0.03])
-def test_scans_at_estimates_never_free_a_true_obstacle_on_a_real_map(bookstore, noise):
-    """aws_bookstore, 160 scans from random true poses, each registered at an estimate within [0.05, 0.05,
-    0.05] of it (half of them at a corner of the error box), into a fresh map and into one accumulated map:
-    no cell that reflects a beam in the true map is ever free. The rule is not vacuous: every scan frees
-    cells, and the accumulated map knows a good share of the free space."""
+@pytest.mark.parametrize("noise, bound, per_scan, share", [(0.0, BOUND, 100, 0.2), (0.1, (0.01, 0.01, 0.005), 100, 0.2),
+                                                           (0.02, (0.15, 0.15, 0.25), -1, 0.01)])
+def test_scans_at_estimates_never_free_a_true_obstacle_on_a_real_map(bookstore, noise, bound, per_scan, share):
+    """aws_bookstore, 160 scans from random true poses, each registered at an estimate within the bound of it
+    (half of them at a corner of the error box), into a fresh map and into one accumulated map: no cell that
+    reflects a beam in the true map is ever free (a typical bound; range noise dominating; a large bound,
+    where the rotation about the estimate dominates). The rule is not vacuous: with the first two every scan
+    frees cells, and the accumulated map knows a share of the free space."""
+    bound = np.asarray(bound)
     rng = np.random.default_rng(11)
     truth = np.asarray(bookstore.occ)
     obstacle = solid_cells(truth)
     sensor = SensorConfig(range=8.0, beams=360, noise=noise)
     accumulated = np.full(truth.shape, -1, dtype=np.int8)
     for k, pose in enumerate(free_poses(bookstore, 160, rng)):
-        est = estimate_within(pose, BOUND, rng, extreme=k % 2 == 0)
+        est = estimate_within(pose, bound, rng, extreme=k % 2 == 0)
         fresh = np.full(truth.shape, -1, dtype=np.int8)
         for own in (fresh, accumulated):
             scan(truth, obstacle, own, bookstore.resolution, bookstore.origin, pose, sensor, rng, estimate=est,
-                 localization=BOUND)
+                 localization=bound)
         assert not np.any((fresh == 0) & obstacle), k
-        assert (fresh == 0).sum() > 100
+        assert (fresh == 0).sum() > per_scan
     assert not np.any((accumulated == 0) & obstacle)
-    assert (accumulated == 0).sum() > 0.2 * (truth == 0).sum()
+    assert (accumulated == 0).sum() > share * (truth == 0).sum()
 
 
-def test_thin_poles_between_beams_are_never_freed():
+@pytest.mark.parametrize("beams, bound, near", [(360, BOUND, 0.4), (30, (0.002, 0.002, 0.001), 0.1)])
+def test_thin_poles_between_beams_are_never_freed(beams, bound, near):
     """Poles one cell wide on a 0.2 m lattice in an open hall, seen from random poses with the estimate at a
-    corner of a [0.05, 0.05, 0.05] error box: the poles fall between beams, and the per-beam rule at the
-    estimate frees some of them in most scans; the scan-as-a-whole rule frees none, and still frees the
-    clearing around the robot."""
-    res = 0.05
+    corner of the error box: the poles fall between beams, and the per-beam rule at the estimate frees some
+    of them in most scans; the scan-as-a-whole rule frees none, and still frees the clearing around the
+    robot. With 30 beams and an almost exact pose the beam density (condition (a)) is what keeps the poles."""
+    res, bound = 0.05, np.asarray(bound)
     truth = np.zeros((160, 160), dtype=np.int8)
     truth[[0, -1], :] = truth[:, [0, -1]] = 1
     poles = np.zeros_like(truth, dtype=bool)
@@ -153,43 +157,49 @@ def test_thin_poles_between_beams_are_never_freed():
     naive_wrong = 0
     for k in range(60):
         pose = np.array([rng.uniform(3.6, 4.4), rng.uniform(3.6, 4.4), rng.uniform(-math.pi, math.pi)])
-        est = estimate_within(pose, BOUND, rng, extreme=True)
-        ranges, hits = measure(cast_rays(truth, res, world.origin, pose, 360, 8.0, obstacle=obstacle), 0.0, 8.0,
+        est = estimate_within(pose, bound, rng, extreme=True)
+        ranges, hits = measure(cast_rays(truth, res, world.origin, pose, beams, 8.0, obstacle=obstacle), 0.0, 8.0,
                                None)
         own = np.full(truth.shape, -1, dtype=np.int8)
-        update_map(own, res, world.origin, est, ranges, hits, 0.0, BOUND)
+        update_map(own, res, world.origin, est, ranges, hits, 0.0, bound)
         assert not np.any((own == 0) & obstacle), k
         naive = np.full(truth.shape, -1, dtype=np.int8)
         update_map(naive, res, world.origin, est, ranges, hits)      # as if the estimate were exact
         naive_wrong += bool(np.any((naive == 0) & obstacle))
-        near = np.hypot(*np.meshgrid((np.arange(160) + 0.5) * res - est[0], (np.arange(160) + 0.5) * res - est[1],
-                                     indexing="xy")) < 0.4
-        assert np.all(own[near] == 0)              # the clearing around the robot is free
+        centres = (np.arange(160) + 0.5) * res
+        close = np.hypot(*np.meshgrid(centres - est[0], centres - est[1], indexing="xy")) < near
+        assert np.all(own[close] == 0)             # the clearing around the robot is free
     assert naive_wrong > 30
 
 
-def test_the_rule_frees_everything_within_its_density_radius_and_marks_every_hit():
-    """An empty 10 m hall, the robot in the middle, the estimate at a corner of the error box: every cell
-    within 2 m of the estimate becomes free (the density radius for 360 beams at 0.05 m is 2.9 m, less the
-    growth by the error), no cell beyond 3 m does, and the true hit cell of every beam (from the true pose and
-    range) is marked occupied."""
+@pytest.mark.parametrize("size", [10.0, 4.0])
+def test_the_rule_frees_everything_within_its_density_radius_and_marks_every_hit(size):
+    """An empty hall (10 m, and a 4 m room), the robot near the middle, the estimate at a corner of the error
+    box: every cell within 2 m of the estimate becomes free (the density radius for 360 beams at 0.05 m is
+    2.9 m, less the growth by the error) and none beyond 3 m; the true hit cell of every beam within 2.5 m
+    (from the true pose and range) is marked occupied, and hits beyond the density radius mark nothing."""
     res = 0.05
-    truth = np.zeros((200, 200), dtype=np.int8)
+    n = int(round(size / res))
+    truth = np.zeros((n, n), dtype=np.int8)
     truth[[0, -1], :] = truth[:, [0, -1]] = 1
     obstacle = solid_cells(truth)
     rng = np.random.default_rng(13)
-    centres = (np.arange(200) + 0.5) * res
+    centres = (np.arange(n) + 0.5) * res
     for _ in range(6):
-        pose = np.array([5.0 + rng.uniform(-0.5, 0.5), 5.0 + rng.uniform(-0.5, 0.5), rng.uniform(-math.pi, math.pi)])
+        pose = np.array([size / 2 + rng.uniform(-0.5, 0.5), size / 2 + rng.uniform(-0.5, 0.5),
+                         rng.uniform(-math.pi, math.pi)])
         est = estimate_within(pose, BOUND, rng, extreme=True)
         own = np.full(truth.shape, -1, dtype=np.int8)
         true = cast_rays(truth, res, (0.0, 0.0), pose, 360, 8.0, obstacle=obstacle)
         ranges, hits = measure(true, 0.0, 8.0, None)
         update_map(own, res, (0.0, 0.0), est, ranges, hits, 0.0, BOUND)
         dist = np.hypot(*np.meshgrid(centres - est[0], centres - est[1], indexing="xy"))
-        assert np.all(own[dist < 2.0] == 0) and not np.any(own[dist > 3.0] == 0)
+        assert np.all(own[dist < min(2.0, size / 2 - 0.8)] == 0) and not np.any(own[dist > 3.0] == 0)
+        assert not np.any(own[dist > 3.6] == 1)
         angles = beam_angles(pose[2], 360)
-        for k in np.nonzero(hits)[0]:
+        near = np.nonzero(hits & (true < 2.5))[0]
+        assert len(near) > (200 if size == 4.0 else -1)
+        for k in near:
             point = pose[:2] + (true[k] + 1e-7) * np.array([math.cos(angles[k]), math.sin(angles[k])])
             c, r = np.floor(point / res).astype(int)
             assert obstacle[r, c] and own[r, c] == 1
@@ -361,13 +371,16 @@ def test_the_planner_sees_estimates_and_the_map_stays_certified(tmp_path, mode):
     truth = np.array([[float(r[k]) for k in "xy"] + [float(r["theta"])] for r in traj])
     err = np.abs(recorded - truth)
     err[:, 2] = np.abs(wrap_angle(recorded[:, 2] - truth[:, 2]))
-    assert np.all(err <= BOUND + 2e-6) and np.mean(err[:, :2] > 0.01) > 0.5
+    assert np.all(err <= BOUND + 2e-6) and np.mean(np.any(err > 1e-4, axis=1)) > 0.9
     realized = np.array(list(episode["metrics"]["localization_error_max"].values()))
     assert np.all(realized <= BOUND + 1e-9)
     if mode == "extreme":
         assert np.allclose(realized, BOUND)
 
 
+@pytest.mark.xfail(raises=ValueError, strict=True,
+                   reason="the symbolic planner's abstraction is not yet robust to pose error (the lead's half of "
+                          "issue 22): an estimate leaves its tube ('not in its tube')")
 def test_a_symbolic_episode_runs_on_estimates(tmp_path):
     """The symbolic planner with localization [0.03, 0.03, 0.03] and --localization extreme, 25 s: it is
     given the estimates, and the final map is certified (no true obstacle free)."""

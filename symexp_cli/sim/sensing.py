@@ -152,18 +152,29 @@ def _update(occ, gx, gy, angles, ranges, hits, bound):
 
 
 @nb.njit(cache=True)
+def _density_radius(beams):
+    """Condition (a) of ``update_map``, in cells: a disc of radius 1/2 whose farthest point is at distance
+    ``D`` from the estimate spans more than the beam spacing iff ``D`` is below this (for two beams or fewer
+    only a disc around the estimate is certainly crossed). Shrunk by a rounding margin."""
+    spacing = 2.0 * math.pi / beams
+    d_lim = 1.0 if spacing >= math.pi else 0.5 + 0.5 / math.sin(0.5 * spacing)
+    return d_lim * (1.0 - 1e-9) - 1e-9
+
+
+@nb.njit(cache=True)
 def _mark_possible_hits(occ, gx, gy, theta, ranges, hits, noise, ex, ey, et):
-    """Mark occupied every unknown cell that the true hit point of a hit beam may lie in, for every true pose
-    within the bound (lengths in cells, angles in rad; ``update_map``): the beam's points at ``s`` in
-    ``[range - noise, range + noise]`` from the estimate, each grown by ``(ex + s et, ey + s et)``. Walked in
-    segments of at most half a cell; a segment's boxes lie in the hull of its two end boxes (centre and
-    half-width are linear in ``s``). Returns the number of cells changed."""
+    """Mark occupied every unknown cell that the true hit point of a hit beam within the density radius may
+    lie in, for every true pose within the bound (lengths in cells, angles in rad; ``update_map``): the beam's
+    points at ``s`` in ``[range - noise, range + noise]`` from the estimate, each grown by ``(ex + s et,
+    ey + s et)``. Walked in segments of at most half a cell; a segment's boxes lie in the hull of its two end
+    boxes (centre and half-width are linear in ``s``). Returns the number of cells changed."""
     rows, cols = occ.shape
     beams = ranges.shape[0]
+    reach = _density_radius(beams)
     tol = 1e-9
     changed = 0
     for k in range(beams):
-        if not hits[k]:
+        if not hits[k] or ranges[k] - noise > reach:
             continue
         a = theta + 2.0 * math.pi * k / beams
         ux, uy = math.cos(a), math.sin(a)
@@ -196,10 +207,7 @@ def _free_certain_cells(occ, gx, gy, theta, ranges, noise, ex, ey, et):
     spacing = 2.0 * math.pi / beams
     tol = 1e-9
     certain = ranges - noise
-    # (a): a disc of radius 1/2 whose farthest point is within D of the estimate spans more than the beam
-    # spacing iff D < d_lim (for two beams or fewer only a disc around the estimate is certainly crossed)
-    d_lim = 1.0 if spacing >= math.pi else 0.5 + 0.5 / math.sin(0.5 * spacing)
-    d_lim = d_lim * (1.0 - 1e-9) - tol
+    d_lim = _density_radius(beams)                 # condition (a)
     reach = min(d_lim, certain.max())
     lowest = certain.min()
     shift = math.hypot(ex, ey)
@@ -337,9 +345,12 @@ def update_map(occ: np.ndarray, resolution: float, origin, pose, ranges: np.ndar
       ``q`` before its true hit, so ``q`` is free. This holds for every ``g``: ``q`` becomes free.
 
     Beyond the density radius (2.9 m for 360 beams at 0.05 m cells) a scan frees nothing: that is the price
-    of the pose error. Occupied: the unknown cells that meet the hit band ``[range - noise, range + noise]``
-    grown by ``(ex + s etheta, ey + s etheta)`` at distance ``s`` (``_mark_possible_hits``), so every
-    possible true hit cell is marked.
+    of the pose error. Occupied: for each hit within the density radius (``range - noise`` below it), the
+    unknown cells that meet the hit band ``[range - noise, range + noise]`` grown by ``(ex + s etheta,
+    ey + s etheta)`` at distance ``s`` (``_mark_possible_hits``), so every possible true hit cell is marked.
+    Farther hits mark nothing: next to nothing this scan frees, their bands (up to ``2 (ex + 8 etheta)``
+    thick at 8 m) would only hide frontiers (a corridor seen through a door would be walled off), and
+    occupied marks certify nothing (unknown cells are obstacles to every planner too).
     """
     bound = np.zeros(3) if localization is None else np.asarray(localization, dtype=float)
     theta = float(pose[2]) if len(pose) > 2 else 0.0
