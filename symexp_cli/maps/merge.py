@@ -25,11 +25,7 @@ def merge_maps(maps: Sequence[OccupancyMap], names: Sequence[str] | None = None)
     >>> merge_maps([a, b]).occ.tolist()
     [[1, 0, 1]]
     """
-    stack, first = _same_grid(maps, names)
-    out = np.full(first.shape, UNKNOWN, dtype=np.int8)
-    out[(stack == FREE).any(axis=0)] = FREE
-    out[(stack == OCCUPIED).any(axis=0)] = OCCUPIED
-    return OccupancyMap(out, first.resolution, first.origin)
+    return _merge(maps, names, FREE, OCCUPIED)
 
 
 def merge_certified(maps: Sequence[OccupancyMap], names: Sequence[str] | None = None) -> OccupancyMap:
@@ -42,21 +38,17 @@ def merge_certified(maps: Sequence[OccupancyMap], names: Sequence[str] | None = 
     certified free occupied, under a plan made on it (issue 22). Here a known-free cell stays free. With exact
     ranges and poses no cell is both free and occupied, and the two merges agree.
 
-    >>> a = OccupancyMap(np.array([[0, -1, 1]]), 1.0, (0.0, 0.0))
-    >>> b = OccupancyMap(np.array([[1, 0, -1]]), 1.0, (0.0, 0.0))
-    >>> merge_certified([a, b]).occ.tolist()
-    [[0, 0, 1]]
+    >>> seen = [OccupancyMap(np.array([[0, 1, -1, -1]]), 1.0, (0.0, 0.0)),
+    ...         OccupancyMap(np.array([[1, 1, 0, -1]]), 1.0, (0.0, 0.0))]
+    >>> merge_certified(seen).occ.tolist(), merge_maps(seen).occ.tolist()
+    ([[0, 1, 0, -1]], [[1, 1, 0, -1]])
     """
-    stack, first = _same_grid(maps, names)
-    out = np.full(first.shape, UNKNOWN, dtype=np.int8)
-    out[(stack == OCCUPIED).any(axis=0)] = OCCUPIED
-    out[(stack == FREE).any(axis=0)] = FREE
-    return OccupancyMap(out, first.resolution, first.origin)
+    return _merge(maps, names, OCCUPIED, FREE)
 
 
-def _same_grid(maps: Sequence[OccupancyMap], names: Sequence[str] | None):
-    """The maps' ``occ`` stacked ``(n, rows, cols)`` and the first map, after checking that they share one
-    grid (``merge_maps``); ``InputError`` naming the map otherwise."""
+def _merge(maps: Sequence[OccupancyMap], names: Sequence[str] | None, weaker: int, stronger: int) -> OccupancyMap:
+    """Cell by cell: ``stronger`` where any map says it, else ``weaker`` where any map says it, else unknown,
+    after checking that the maps share one grid (``merge_maps``; ``InputError`` naming the map otherwise)."""
     maps = list(maps)
     if not maps:
         raise InputError("no maps to merge")
@@ -80,7 +72,11 @@ def _same_grid(maps: Sequence[OccupancyMap], names: Sequence[str] | None):
         tol = 1e-6 * first.resolution
         if abs(m.origin[0] - first.origin[0]) > tol or abs(m.origin[1] - first.origin[1]) > tol:
             fail(i, f"origin {m.origin!r} differs from {label(0)} origin {first.origin!r}")
-    return np.stack([m.occ for m in maps]), first
+    stack = np.stack([m.occ for m in maps])
+    out = np.full(first.shape, UNKNOWN, dtype=np.int8)
+    out[(stack == weaker).any(axis=0)] = weaker
+    out[(stack == stronger).any(axis=0)] = stronger
+    return OccupancyMap(out, first.resolution, first.origin)
 
 
 def coarsen(m: OccupancyMap, factor: int) -> OccupancyMap:
