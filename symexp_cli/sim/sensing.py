@@ -198,6 +198,23 @@ def _mark_possible_hits(occ, gx, gy, theta, ranges, hits, noise, ex, ey, et):
 
 
 @nb.njit(cache=True)
+def _beams_leave_box(certain, ux, uy, k0, k1, gx, gy, bx0, bx1, by0, by1, far, tol):
+    """Condition (b) of ``update_map`` for beams ``k0 .. k1`` (mod the beam count) from ``(gx, gy)``: each
+    certain range reaches the distance at which the beam leaves the box ``[bx0, bx1] x [by0, by1]`` (at most
+    ``far``; a beam that misses the box is held to the smaller of its far-slab distances, harmlessly)."""
+    beams = certain.shape[0]
+    for k in range(k0, k1 + 1):
+        j = k % beams
+        if certain[j] >= far + tol:
+            continue
+        t_x = (bx1 - gx) / ux[j] if ux[j] > 0.0 else ((bx0 - gx) / ux[j] if ux[j] < 0.0 else math.inf)
+        t_y = (by1 - gy) / uy[j] if uy[j] > 0.0 else ((by0 - gy) / uy[j] if uy[j] < 0.0 else math.inf)
+        if certain[j] < min(t_x, t_y, far) + tol:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
 def _free_certain_cells(occ, gx, gy, theta, ranges, noise, ex, ey, et):
     """Mark free every cell that some beam's true ray crosses before its true hit, whatever the true pose
     within the bound (lengths in cells, angles in rad; the rule and its proof are ``update_map``'s). Free
@@ -210,6 +227,8 @@ def _free_certain_cells(occ, gx, gy, theta, ranges, noise, ex, ey, et):
     d_lim = _density_radius(beams)                 # condition (a)
     reach = min(d_lim, certain.max())
     lowest = certain.min()
+    ux = np.cos(theta + spacing * np.arange(beams))
+    uy = np.sin(theta + spacing * np.arange(beams))
     shift = math.hypot(ex, ey)
     changed = 0
     for r in range(max(0, int(math.floor(gy - reach))), min(rows - 1, int(math.floor(gy + reach))) + 1):
@@ -222,9 +241,10 @@ def _free_certain_cells(occ, gx, gy, theta, ranges, noise, ex, ey, et):
             far = math.hypot(max(abs(bx0 - gx), abs(bx1 - gx)), max(abs(by0 - gy), abs(by1 - gy)))
             if far >= d_lim:
                 continue
-            need = far + tol
-            if bx0 <= gx <= bx1 and by0 <= gy <= by1:   # every beam may be the one that crosses
-                ok = lowest >= need
+            if lowest >= far + tol:                      # every beam runs past B
+                ok = True
+            elif bx0 <= gx <= bx1 and by0 <= gy <= by1:   # every beam may be the one that crosses
+                ok = _beams_leave_box(certain, ux, uy, 0, beams - 1, gx, gy, bx0, bx1, by0, by1, far, tol)
             else:   # the beams within B's angular extent, seen from the estimate (less than pi wide)
                 mid = math.atan2(0.5 * (by0 + by1) - gy, 0.5 * (bx0 + bx1) - gx)
                 lo, hi = math.inf, -math.inf
@@ -234,11 +254,7 @@ def _free_certain_cells(occ, gx, gy, theta, ranges, noise, ex, ey, et):
                     lo, hi = min(lo, d), max(hi, d)
                 k0 = int(math.ceil((mid + lo - theta) / spacing - 1e-7))
                 k1 = int(math.floor((mid + hi - theta) / spacing + 1e-7))
-                ok = True
-                for k in range(k0, k1 + 1):
-                    if certain[k % beams] < need:
-                        ok = False
-                        break
+                ok = _beams_leave_box(certain, ux, uy, k0, k1, gx, gy, bx0, bx1, by0, by1, far, tol)
             if ok:
                 occ[r, c] = 0
                 changed += 1
@@ -339,10 +355,11 @@ def update_map(occ: np.ndarray, resolution: float, origin, pose, ranges: np.ndar
       it). (a) If that exceeds the beam spacing ``2 pi / beams`` (``D`` below the density radius
       ``res/2 + res / (2 sin(pi / beams))``), some registered beam crosses the disc's interior, at a
       distance below ``D``.
-    * That beam lies in ``B``'s angular extent from ``p^`` (every beam if ``p^`` is in ``B``). (b) If every
-      such beam has ``range - noise >= D`` (a max-range reading counts with ``max range - noise``: the true
-      range is at least that or there is no hit), the true ray of the crossing beam passes the interior of
-      ``q`` before its true hit, so ``q`` is free. This holds for every ``g``: ``q`` becomes free.
+    * That beam lies in ``B``'s angular extent from ``p^`` (every beam if ``p^`` is in ``B``), and it crosses
+      the disc before it leaves ``B`` (convex), at distance ``t_exit`` along it. (b) If every such beam has
+      ``range - noise >= t_exit`` (at most ``D``; a max-range reading counts with ``max range - noise``: the
+      true range is at least that or there is no hit), the true ray of the crossing beam passes the interior
+      of ``q`` before its true hit, so ``q`` is free. This holds for every ``g``: ``q`` becomes free.
 
     Beyond the density radius (2.9 m for 360 beams at 0.05 m cells) a scan frees nothing: that is the price
     of the pose error. Occupied: for each hit within the density radius (``range - noise`` below it), the
