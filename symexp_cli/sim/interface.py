@@ -40,8 +40,10 @@ class Planner(Protocol):
 
     * ``step``: int, the sampling instant k (time k * tau);
     * ``merged_map``: ``maps.occupancy.OccupancyMap``, the merge of the robots' maps after the scans at time k;
-    * ``poses``: list of ``(3,)`` float arrays (x, y, theta), in team order; a model's state is
-      ``pose[:model.n]`` (omni robots: theta is carried along unchanged and means nothing);
+    * ``poses``: list of ``(3,)`` float arrays (x, y, theta), in team order: the robots' pose *estimates*
+      (``sim.localization``: within each robot's ``localization`` bound of the true pose, which the planner
+      never sees; the true poses when the bounds are 0); a model's state is ``pose[:model.n]`` (omni robots:
+      theta is carried along and means nothing to the controller, but the scans are registered with it);
     * ``inputs``: list of per-robot input vectors, shape ``(robot.model.m,)``, e.g. (v, omega) or (vx, vy);
       the simulator saturates each component to the robot's input bounds (an actuator limit) and logs a
       "saturated" event when it had to;
