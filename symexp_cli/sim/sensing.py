@@ -335,7 +335,8 @@ def update_map(occ: np.ndarray, resolution: float, origin, pose, ranges: np.ndar
     number of cells that changed.
 
     **Exact pose** (bound 0): per beam, the cells it certainly entered (before ``range - noise``) become
-    free; on a hit the unknown cells it enters within ``range +- noise`` become occupied (``_update``).
+    free; on a hit the unknown cells it enters within ``range +- noise`` become occupied (``_update``; both
+    cells the beam enters at its range where it passes a grid corner there, either of which may reflect).
 
     **Pose error.** The per-beam rule is unsound (the true beam is shifted by up to ``ex + rho etheta`` at
     distance ``rho``), and a per-beam "free for every pose" rule frees almost nothing (once the shift passes
@@ -348,7 +349,8 @@ def update_map(occ: np.ndarray, resolution: float, origin, pose, ranges: np.ndar
 
     * Every ``g^-1(q)`` lies in ``B = q`` grown by ``delta = (ex + rho' etheta, ey + rho' etheta)``, with
       ``rho' = rho_q + hypot(ex, ey)``, ``rho_q`` the farthest corner of ``q`` from ``p^``: for ``w`` in
-      ``g^-1(q)``, ``|w - p^| = |g(w) - p| <= rho_q + |p^ - p|``, so ``|w - g(w)| <= delta``.
+      ``g^-1(q)``, ``|w - p^| = |g(w) - p| <= rho_q + |p^ - p|`` (``g`` is rigid and maps ``p^`` to ``p``;
+      tighter than bounding ``|w - p^|`` through ``|w - g(w)|``), so ``|w - g(w)| <= delta``.
     * ``g^-1(q)`` is a square of side ``res``; its inscribed disc (radius ``res/2``) lies in ``B``, so its
       centre is at most ``D - res/2`` from ``p^``, ``D`` = the farthest corner of ``B``, and the disc spans
       an open angle of at least ``2 asin(res / (2 (D - res/2)))`` from ``p^`` (every angle if ``p^`` is in
