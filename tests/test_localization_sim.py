@@ -139,6 +139,26 @@ def test_scans_at_estimates_never_free_a_true_obstacle_on_a_real_map(bookstore, 
 
 
 @pytest.mark.parametrize("beams, bound, near", [(360, BOUND, 0.4), (30, (0.002, 0.002, 0.001), 0.1)])
+@pytest.mark.long
+@pytest.mark.parametrize("path", ["aws_bookstore/map.yaml", "nav2_warehouse/warehouse.yaml",
+                                  "willow_full/willow-full-0.05.yaml", "arena_blocks/arena_blocks.yaml"])
+def test_many_scans_at_estimates_never_free_a_true_obstacle(path):
+    """The sampling above at length: 1500 scans per map (0.02-0.05 m cells), noise 0.03, bounds drawn per
+    scan up to [0.1, 0.1, 0.1], estimates at corners of the error box or uniform in it."""
+    world = load_map(ROOT / "maps" / path)
+    truth = np.asarray(world.occ)
+    obstacle = solid_cells(truth)
+    rng = np.random.default_rng(16)
+    sensor = SensorConfig(range=8.0, beams=360, noise=0.03)
+    for k, pose in enumerate(free_poses(world, 1500, rng)):
+        bound = rng.uniform(0.0, 0.1, 3)
+        est = estimate_within(pose, bound, rng, extreme=k % 2 == 0)
+        own = np.full(truth.shape, -1, dtype=np.int8)
+        scan(truth, obstacle, own, world.resolution, world.origin, pose, sensor, rng, estimate=est,
+             localization=bound)
+        assert not np.any((own == 0) & obstacle), (k, pose, est, bound)
+
+
 def test_thin_poles_between_beams_are_never_freed(beams, bound, near):
     """Poles one cell wide on a 0.2 m lattice in an open hall, seen from random poses with the estimate at a
     corner of the error box: the poles fall between beams, and the per-beam rule at the estimate frees some
@@ -376,6 +396,21 @@ def test_the_planner_sees_estimates_and_the_map_stays_certified(tmp_path, mode):
     assert np.all(realized <= BOUND + 1e-9)
     if mode == "extreme":
         assert np.allclose(realized, BOUND)
+
+
+@pytest.mark.long
+def test_twenty_frontier_episodes_with_localization_error_keep_their_maps_certified(tmp_path):
+    """20 seeds of the frontier baseline with localization [0.05, 0.05, 0.05] (extreme) and lidar noise 0.02
+    on arena_rooms, 300 s: no merged map the planner ever sees calls a true obstacle free, and no known-free
+    cell turns non-free."""
+    world = load_map(ROOMS)
+    obstacle = solid_cells(world.occ)
+    team = team_with(tmp_path, BOUND, noise=0.02)
+    for seed in range(20):
+        planner = Recording(get_planner("frontier"))
+        run_episode(world, team, planner, tmp_path / f"ep{seed}", seed=seed, max_time=300.0, localization="extreme")
+        assert not any(np.any(free & obstacle) for free in planner.free), seed
+        assert all(not np.any(a & ~b) for a, b in zip(planner.free, planner.free[1:])), seed
 
 
 @pytest.mark.xfail(raises=ValueError, strict=True,
