@@ -138,7 +138,6 @@ def test_scans_at_estimates_never_free_a_true_obstacle_on_a_real_map(bookstore, 
     assert (accumulated == 0).sum() > share * (truth == 0).sum()
 
 
-@pytest.mark.parametrize("beams, bound, near", [(360, BOUND, 0.4), (30, (0.002, 0.002, 0.001), 0.1)])
 @pytest.mark.long
 @pytest.mark.parametrize("path", ["aws_bookstore/map.yaml", "nav2_warehouse/warehouse.yaml",
                                   "willow_full/willow-full-0.05.yaml", "arena_blocks/arena_blocks.yaml"])
@@ -159,6 +158,7 @@ def test_many_scans_at_estimates_never_free_a_true_obstacle(path):
         assert not np.any((own == 0) & obstacle), (k, pose, est, bound)
 
 
+@pytest.mark.parametrize("beams, bound, near", [(360, BOUND, 0.4), (30, (0.002, 0.002, 0.001), 0.1)])
 def test_thin_poles_between_beams_are_never_freed(beams, bound, near):
     """Poles one cell wide on a 0.2 m lattice in an open hall, seen from random poses with the estimate at a
     corner of the error box: the poles fall between beams, and the per-beam rule at the estimate frees some
