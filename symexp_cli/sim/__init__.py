@@ -3,7 +3,8 @@ sections III and IV).
 
 * ``interface``: what a planner sees and must provide (``WorldInfo``, the ``Planner`` protocol).
 * ``world``: the robots on the true map with their true dynamics, disturbances and contacts.
-* ``sensing``: 2D lidar by ray casting and each robot's own map M_i.
+* ``localization``: each robot's pose estimate within its localization bound (what the planner sees).
+* ``sensing``: 2D lidar by ray casting and each robot's own map M_i, registered at the estimate.
 * ``monitor``: the independent safety monitor (exact distances to the true obstacles).
 * ``starts``: valid start configurations (Remark 3.14).
 * ``metrics``: Explore-Bench metrics of an episode.
