@@ -93,6 +93,23 @@ def test_the_localizer_stays_within_its_bound_and_is_correlated_in_time(mode):
         assert np.count_nonzero((np.abs(e[:-1]) > 0.9) & (np.abs(e[1:]) < 0.25)) >= 3
 
 
+@pytest.mark.parametrize("mode", LOCALIZATION_MODES)
+def test_a_rate_bound_limits_every_change_of_the_error(mode):
+    """With ``localization_rate`` the error moves by at most rate * tau per instant and component, in every
+    mode, and stays within its bound; at the extreme it slides from side to side at the rate."""
+    bounds = np.array([[0.05, 0.05, 0.05], [0.1, 0.02, 0.2]])
+    rates = np.array([[0.01, 0.01, 0.005], [np.inf, 0.004, 0.02]])
+    tau = 0.5
+    loc = Localizer(bounds, mode, np.random.default_rng(5), tau, rates)
+    true = np.zeros((2, 3))
+    errors = np.array([loc.estimate(true) for _ in range(3000)])
+    assert np.all(np.abs(errors) <= bounds + 1e-12)
+    steps = np.abs(np.diff(errors, axis=0))
+    assert np.all(steps <= rates * tau + 1e-12)
+    if mode == "extreme":   # full-rate slides happen, and the error spends most of its time at the bound
+        assert np.isclose(steps[:, 0, 0].max(), 0.005) and np.mean(np.isclose(np.abs(errors[:, 0, 0]), 0.05)) > 0.5
+
+
 def test_the_localizer_is_seeded_and_a_zero_bound_draws_nothing():
     bounds = np.array([[0.05, 0.05, 0.05]])
     a, b = (Localizer(bounds, "uniform", np.random.default_rng(9), 1.0) for _ in range(2))
@@ -320,15 +337,20 @@ class Recording:
         return self.inner.act(step, merged_map, poses)
 
 
-def team_with(tmp_path, localization=None, noise=0.0, starts=None):
-    """The paper's three robots with a localization bound and lidar noise (starts off the grid's corners)."""
+def team_with(tmp_path, localization=None, noise=0.0, starts=None, rate=None, ids=("R1", "R2", "R3")):
+    """The paper's robots ``ids`` with a localization bound (and rate) and lidar noise (starts off the grid's
+    corners)."""
     starts = starts or {"R1": [1.013, 1.007, 0.1], "R2": [3.011, 1.017], "R3": [3.019, 3.009]}
     robots = []
     for rid, name in (("R1", "r1_unicycle"), ("R2", "r2_omni"), ("R3", "r3_omni")):
+        if rid not in ids:
+            continue
         data = yaml.safe_load((ROBOTS / f"{name}.yaml").read_text())
         data["sensor"]["noise"] = noise
         if localization is not None:
             data["localization"] = [float(v) for v in localization]
+        if rate is not None:
+            data["localization_rate"] = [float(v) for v in rate]
         (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(data))
         robots.append({"id": rid, "robot": f"{name}.yaml", "start": starts[rid]})
     (tmp_path / "team.yaml").write_text(yaml.safe_dump({"robots": robots}))
@@ -413,24 +435,25 @@ def test_twenty_frontier_episodes_with_localization_error_keep_their_maps_certif
         assert all(not np.any(a & ~b) for a, b in zip(planner.free, planner.free[1:])), seed
 
 
-@pytest.mark.xfail(raises=ValueError, strict=True,
-                   reason="the symbolic planner's abstraction is not yet robust to pose error (the lead's half of "
-                          "issue 22): an estimate leaves its tube ('not in its tube')")
-def test_a_symbolic_episode_runs_on_estimates(tmp_path):
-    """The symbolic planner with localization [0.03, 0.03, 0.03] and --localization extreme, 25 s: it is
-    given the estimates, and the final map is certified (no true obstacle free)."""
+@pytest.mark.parametrize("ids, max_time", [(("R2", "R3"), 12.0),
+                                           pytest.param(("R1", "R2", "R3"), 120.0, marks=pytest.mark.long)])
+def test_a_symbolic_episode_runs_on_estimates(tmp_path, ids, max_time):
+    """The symbolic planner with localization [0.03, 0.03, 0.03], rate [0.01, 0.01, 0.005] and
+    --localization extreme (the omni pair 12 s; the paper team 120 s in the long run): it is given the
+    estimates, every map it sees is certified, and on the true poses no robot touches anything and every pair
+    keeps d_ij (infinity norm)."""
     world = load_map(ROOMS)
-    team = team_with(tmp_path, [0.03, 0.03, 0.03])
+    team = team_with(tmp_path, [0.03, 0.03, 0.03], rate=[0.01, 0.01, 0.005], ids=ids)
     planner = Recording(get_planner("symbolic"))
     planner.deadline = None
     out = tmp_path / "ep"
-    episode = run_episode(world, team, planner, out, seed=0, max_time=25.0, localization="extreme")
-    est = read_estimates(out)
-    recorded = np.array([[float(r[k]) for k in "xy"] for r in est])
-    assert np.allclose(np.concatenate(planner.poses)[:, :2], recorded[: 3 * len(planner.poses)], atol=1e-6)
-    final = np.asarray(load_map(out / "final_map.yaml").occ)
-    assert not np.any((final == 0) & solid_cells(world.occ))
-    assert episode["metrics"]["explored_fraction"] > 0.2
+    m = run_episode(world, team, planner, out, seed=0, max_time=max_time, localization="extreme")["metrics"]
+    recorded = np.array([[float(r[k]) for k in "xy"] for r in read_estimates(out)])
+    assert np.allclose(np.concatenate(planner.poses)[:, :2], recorded[: len(ids) * len(planner.poses)], atol=1e-6)
+    assert not any(np.any(free & solid_cells(world.occ)) for free in planner.free)
+    assert m["robot_obstacle_collisions"] == 0 and m["robot_robot_collisions"] == 0 and m["min_clearance_m"] >= 0
+    assert m["min_separation_inf_m"] >= min(team.d_ij(a, b) for a in team.ids for b in team.ids if a != b) - 1e-9
+    assert max(m["path_length_m"].values()) > 0.5
 
 
 def test_cli_localization_option(tmp_path):

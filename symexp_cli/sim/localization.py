@@ -14,7 +14,10 @@ modes (``simulate --localization``):
   there, until a re-localization (on average every ``RELOCALIZE_S`` seconds) resets it near 0 and picks a new
   corner.
 
-A robot whose bound is 0 gets its true pose exactly (the same floats): today's episodes are unchanged.
+Where the robot file bounds how fast the error changes (``localization_rate``), every mode moves the error by
+at most ``rate * tau`` per sampling period and component: the extreme mode's flips become slides at that rate,
+the drift's re-localizations too. A robot whose bound is 0 gets its true pose exactly (the same floats):
+today's episodes are unchanged.
 
 >>> import numpy as np
 >>> loc = Localizer(np.array([[0.05, 0.05, 0.05], [0.0, 0.0, 0.0]]), "extreme", np.random.default_rng(0), 0.5)
@@ -60,15 +63,18 @@ class Localizer:
 
     ``bounds``: ``(N, 3)`` float, each robot's ``[ex, ey, etheta]`` (m, m, rad); ``mode``: one of
     ``LOCALIZATION_MODES``; ``rng``: the localizer's own ``numpy.random.Generator`` (the episode seed's 4th
-    child); ``tau``: the sampling time (s). ``estimate(true_poses)`` advances the error by one instant and
-    returns the estimates; ``max_error`` is the largest ``|estimate - true|`` realized so far, per robot and
-    component (heading wrapped). Robots with a zero bound draw nothing and get their true pose.
+    child); ``tau``: the sampling time (s); ``rates``: ``(N, 3)`` bounds on how fast each error changes (per
+    second; ``inf``: unbounded; None: all unbounded). ``estimate(true_poses)`` advances the error by one
+    instant and returns the estimates; ``max_error`` is the largest ``|estimate - true|`` realized so far, per
+    robot and component (heading wrapped). Robots with a zero bound draw nothing and get their true pose.
     """
 
-    def __init__(self, bounds, mode: str, rng: np.random.Generator, tau: float):
+    def __init__(self, bounds, mode: str, rng: np.random.Generator, tau: float, rates=None):
         if mode not in LOCALIZATION_MODES:
             raise ValueError(f"localization mode must be one of {LOCALIZATION_MODES}, got {mode!r}")
         self.bounds = np.asarray(bounds, dtype=float).reshape(-1, 3)
+        rates = np.full(self.bounds.shape, np.inf) if rates is None else np.asarray(rates, dtype=float)
+        self.max_change = rates.reshape(self.bounds.shape) * float(tau)
         self.mode, self.rng, self.tau = mode, rng, float(tau)
         self.active = np.any(self.bounds > 0, axis=1)
         self.error = np.zeros_like(self.bounds)
@@ -97,7 +103,8 @@ class Localizer:
         return est
 
     def _advance(self) -> None:
-        """One sampling period of the error process (the module docstring's modes)."""
+        """One sampling period of the error process (the module docstring's modes), the change limited to
+        ``max_change``; the first instant draws the error from the mode's start, unlimited."""
         b, rng, shape = self.bounds, self.rng, self.bounds.shape
         if not self.started:
             self.started = True
@@ -108,11 +115,11 @@ class Localizer:
             return
         if self.mode == "uniform":
             step = rng.normal(0.0, 1.0, shape) * 2.0 * b * math.sqrt(self.tau / WANDER_S)
-            self.error = reflect(self.error + step, b)
+            target = reflect(self.error + np.clip(step, -self.max_change, self.max_change), b)
         elif self.mode == "extreme":
             flip = rng.random(shape) < self.tau / FLIP_S
             self.corner = np.where(flip, -self.corner, self.corner)
-            self.error = b * self.corner
+            target = b * self.corner
         else:
             relocalize = rng.random(len(b)) < self.tau / RELOCALIZE_S
             corner = np.where(rng.random(shape) < 0.5, -1.0, 1.0)
@@ -120,4 +127,6 @@ class Localizer:
             toward = b * self.corner - self.error
             drifted = self.error + np.clip(toward, -b * self.tau / DRIFT_S, b * self.tau / DRIFT_S)
             self.corner = np.where(relocalize[:, None], corner, self.corner)
-            self.error = np.clip(np.where(relocalize[:, None], reset, drifted), -b, b)
+            target = np.where(relocalize[:, None], reset, drifted)
+        limited = np.clip(target, self.error - self.max_change, self.error + self.max_change)
+        self.error = np.clip(limited, -b, b)

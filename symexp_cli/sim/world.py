@@ -93,7 +93,9 @@ class Simulator:
         bounds = np.array([r.localization for r in self.robots], dtype=float).reshape(-1, 3)
         if localization_rng is None and np.any(bounds > 0):
             raise ValueError("a team with a localization error needs a localization_rng")
-        self.localizer = Localizer(bounds, localization, localization_rng, self.tau)
+        rates = np.array([np.inf * np.ones(3) if r.localization_rate is None else r.localization_rate
+                          for r in self.robots], dtype=float).reshape(-1, 3)
+        self.localizer = Localizer(bounds, localization, localization_rng, self.tau, rates)
         self.estimates = self.poses.copy()
         self.sensing_rng = sensing_rng
         self.substeps = int(substeps)
