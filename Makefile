@@ -4,8 +4,13 @@
 PYTHON ?= python3
 VENV ?= .venv
 VPY := $(VENV)/bin/python
-export NUMBA_CACHE_DIR ?= $(CURDIR)/.numba_cache
-export MPLCONFIGDIR ?= $(CURDIR)/.numba_cache/mpl
+# An environment variable set to the empty string counts as unset (make's ?= would keep the empty value).
+ifeq ($(strip $(NUMBA_CACHE_DIR)),)
+export NUMBA_CACHE_DIR := $(CURDIR)/.numba_cache
+endif
+ifeq ($(strip $(MPLCONFIGDIR)),)
+export MPLCONFIGDIR := $(CURDIR)/.numba_cache/mpl
+endif
 OUT ?= out
 SYMEXP ?= $(VPY) -m symexp_cli
 
@@ -33,8 +38,9 @@ bench: $(VENV)/.install.stamp
 demo: $(VENV)/.install.stamp
 	$(SYMEXP) simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/demo3.yaml --planner symbolic \
 		--seed 0 -o $(OUT)/episode --overwrite --json
-	$(SYMEXP) animate $(OUT)/episode -o $(OUT)/episode/episode.gif
-	$(SYMEXP) report $(OUT)/episode -o $(OUT)/report
+	$(SYMEXP) animate $(OUT)/episode -o $(OUT)/episode/episode.gif --overwrite
+	$(SYMEXP) report $(OUT)/episode -o $(OUT)/report --overwrite
+	$(SYMEXP) export $(OUT)/episode -o $(OUT)/episode.mcap --overwrite
 
 clean:
 	rm -rf $(OUT) .install.stamp $(VENV)/.install.stamp .numba_cache .pytest_cache

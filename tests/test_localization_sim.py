@@ -367,10 +367,11 @@ def digests(folder: Path) -> dict:
 
 def test_a_zero_bound_gives_the_episode_of_the_code_before_localization(tmp_path):
     """The default (no localization key, and an explicit 0) reproduces, byte for byte, the trajectory,
-    events and final map that the code before issue 22 (commit 0cf82f0) wrote for this episode (starts off
-    the grid's corners, where that code's exact-range rule was sound), and writes no estimates.csv."""
+    events and final map that the simulator without a localizer (main at 3029b9f; the same events and map
+    since 0cf82f0) wrote for this episode (starts off the grid's corners, where that code's exact-range rule
+    was sound), and writes no estimates.csv."""
     world = load_map(ROOMS)
-    before = {"trajectory.csv": "913102f2df7becaf", "events.jsonl": "3276c61e8259de39",
+    before = {"trajectory.csv": "dd730ad0c92ae1eb", "events.jsonl": "3276c61e8259de39",
               "final_map.pgm": "9833d2366d8c0d1d"}
     for localization in (None, [0.0, 0.0, 0.0]):
         team = team_with(tmp_path, localization)

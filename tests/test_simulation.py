@@ -260,7 +260,7 @@ def test_same_seed_same_episode_and_the_folder_is_complete(tmp_path):
     assert not (first / "decisions").exists()  # the frontier planner writes no decisions
     assert (first / "episode.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     header = (first / "trajectory.csv").read_text().splitlines()[0]
-    assert header == "t,robot,x,y,theta,v,omega"
+    assert header == "t,robot,x,y,theta,v,omega,vx,vy"
     final = load_map(first / "final_map.yaml")
     assert final.shape == world.shape and final.origin == world.origin
     episode = json.loads((first / "episode.json").read_text())
@@ -324,7 +324,7 @@ def test_cli_refuses_a_missing_planner_and_a_used_folder(tmp_path):
     used.mkdir()
     (used / "something").write_text("x")
     result = run_cli("simulate", ROOMS, "--team", PAPER3, "--planner", "frontier", "-o", used)
-    assert result.exit_code == 2 and "not empty" in result.stderr
+    assert result.exit_code == 2 and "exists already" in result.stderr
 
 
 @pytest.mark.parametrize("name, expected", [("unicycle", (0.2, -0.1)), ("unicycle_euler", (0.2, -0.1)),
@@ -339,4 +339,4 @@ def test_trajectory_rows_record_speed_and_turn_rate_by_the_models_inputs(name, e
     model = MODELS[name]()
     recorder = Recorder(["R1"], 0.5)
     recorder.trajectory(0.0, np.zeros((1, model.n)), [np.array([0.2, -0.1])], [SimpleNamespace(model=model)])
-    assert recorder.rows[0][-2:] == pytest.approx(expected)
+    assert recorder.rows[0][-4:-2] == pytest.approx(expected)  # (t, robot, *pose, v, omega, vx, vy)
