@@ -439,6 +439,7 @@ class ReservationPlanner:
         if not out:
             # stand where the robot's whole cell is clear, not just its centre: a controller can hold there
             slack = min(float(np.max(entry.robot.eta[:2])), 0.05)  # half a coarse cell: refinement does the rest
+            slack += float(np.max(entry.robot.localization_error[:2]))  # where the true position may be
             visit = self._visit(entry, known, geodesic_from(known, entry.radius + slack, np.asarray(state)[None, :2]),
                                 slack)
             if visit is not None:
@@ -467,7 +468,8 @@ class ReservationPlanner:
         q = int(np.searchsorted(along, fraction * self.params["max_target_m"]))
         q = min(max(q, 1), len(cells) - 1)
         px, py = known.cell_center(cells[q, 0], cells[q, 1])
-        w = max(2.0 * float(np.max(entry.robot.eta[:2])), 0.1)
+        # the target cells must hold the robot's true position: the box grows by its localization error
+        w = max(2.0 * float(np.max(entry.robot.eta[:2])), 0.1) + float(np.max(entry.robot.localization_error[:2]))
         return {"label": f"transit towards {far['label']}", "rank": None,
                 "box": (float(px) - w, float(px) + w, float(py) - w, float(py) + w),
                 "T": [[float(px) - w, float(py) - w], [float(px) + w, float(py) + w]], "S": None, "F": None,

@@ -16,7 +16,10 @@ modes (``simulate --localization``):
 
 Where the robot file bounds how fast the error changes (``localization_rate``), every mode moves the error by
 at most ``rate * tau`` per sampling period and component: the extreme mode's flips become slides at that rate,
-the drift's re-localizations too. A robot whose bound is 0 gets its true pose exactly (the same floats):
+the drift's re-localizations too; and the estimate of such a robot does not change while the robot rests (AMCL
+updates only after the robot moved by ``update_min_d`` / ``update_min_a``; a scan matcher at rest returns the
+same pose): the controllers rely on it (``symbolic.abstraction``: the rate bounds the error's change between
+two estimates the controller uses, and a resting robot keeps using the one it stopped with). A robot whose bound is 0 gets its true pose exactly (the same floats):
 today's episodes are unchanged.
 
 >>> import numpy as np
@@ -87,12 +90,19 @@ class Localizer:
         """Whether some robot has a non-zero bound (then the episode records its estimates)."""
         return bool(self.active.any())
 
-    def estimate(self, true_poses) -> np.ndarray:
-        """The estimates ``(N, 3)`` at this sampling instant, for the true poses ``(N, 3)`` (x, y, theta)."""
+    def estimate(self, true_poses, resting=None) -> np.ndarray:
+        """The estimates ``(N, 3)`` at this sampling instant, for the true poses ``(N, 3)`` (x, y, theta);
+        ``resting``: ``(N,)`` bool, the robots that rested (zero input) during the last period, whose error
+        stays where it was when their rate is bounded (module docstring)."""
         true_poses = np.asarray(true_poses, dtype=float)
         if not self.any_error:
             return true_poses.copy()
+        before = self.error.copy()
+        started = self.started
         self._advance()
+        if started and resting is not None:
+            frozen = np.asarray(resting, dtype=bool) & np.all(np.isfinite(self.max_change), axis=1)
+            self.error[frozen] = before[frozen]
         est = true_poses.copy()
         a = self.active
         est[a, :2] = true_poses[a, :2] + self.error[a, :2]

@@ -97,6 +97,7 @@ class Simulator:
                           for r in self.robots], dtype=float).reshape(-1, 3)
         self.localizer = Localizer(bounds, localization, localization_rng, self.tau, rates)
         self.estimates = self.poses.copy()
+        self.step_u = None  # the inputs of the last period (None before the first step)
         self.sensing_rng = sensing_rng
         self.substeps = int(substeps)
         self.contact_release = float(contact_release)
@@ -110,7 +111,8 @@ class Simulator:
     def sense(self) -> int:
         """The localizer's estimates at this instant (``estimates``), then every robot scans from its true
         pose and registers the scan at its estimate in its own map; returns the number of changed cells."""
-        self.estimates = self.localizer.estimate(self.poses)
+        resting = None if self.step_u is None else [not np.any(u != 0.0) for u in self.step_u]
+        self.estimates = self.localizer.estimate(self.poses, resting)
         changed = 0
         for i, robot in enumerate(self.robots):
             changed += scan(self.world.occ, self.obstacle, self.own_maps[i], self.world.resolution,
