@@ -18,19 +18,27 @@ $(VENV)/.install.stamp: pyproject.toml | $(VPY)
 	$(VPY) -m pip install -q -e '.[test,plot,cluster,ros]'
 	@touch $@
 
-install: $(VENV)/.install.stamp
+# The synthesis kernels compiled ahead of time into NUMBA_CACHE_DIR (`symexp warmup`), so that a first run is
+# not a cold one; redone when a source changes (a no-op unless a kernel did). Without a C compiler runs use
+# numba's cache, with the same results, so a failed warm-up does not stop make.
+WARMUP := $(NUMBA_CACHE_DIR)/symexp-aot/.warmup.stamp
+$(WARMUP): $(VENV)/.install.stamp $(wildcard symexp_cli/*.py symexp_cli/*/*.py)
+	$(SYMEXP) warmup -q || echo "make: symexp warmup failed (see above); runs use numba's cache" >&2
+	@mkdir -p $(@D) && touch $@
 
-test: $(VENV)/.install.stamp
+install: $(WARMUP)
+
+test: $(WARMUP)
 	$(VPY) -m pytest -q -n 2
 
 # The long statistical runs that `make test` deselects (pyproject.toml's `long` marker).
-check-long: $(VENV)/.install.stamp
+check-long: $(WARMUP)
 	$(VPY) -m pytest -q -m long
 
-bench: $(VENV)/.install.stamp
+bench: $(WARMUP)
 	for b in bench/bench_*.py; do $(VPY) $$b || exit 1; done
 
-demo: $(VENV)/.install.stamp
+demo: $(WARMUP)
 	$(SYMEXP) simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/demo3.yaml --planner symbolic \
 		--seed 0 -o $(OUT)/episode --overwrite --json
 	$(SYMEXP) animate $(OUT)/episode -o $(OUT)/episode/episode.gif

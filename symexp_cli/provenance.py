@@ -1,11 +1,13 @@
-"""What made a result: the versions of symexp and of its numeric stack, and the peak memory of the process.
+"""What made a result: the versions of symexp and of its numeric stack, and the peak memory and age of the process.
 
 Episode files, synthesis statistics and sweep records carry them, so a result describes itself (after evo)."""
 
 from __future__ import annotations
 
+import os
 import platform
 import sys
+import time
 
 import numpy as np
 
@@ -31,3 +33,14 @@ def peak_rss_mb() -> float:
     import resource
 
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def process_age_s() -> float | None:
+    """Seconds since this process started, the interpreter's own start-up included (Linux: ``/proc/self/stat``,
+    in steps of a clock tick, 10 ms); None where that is not known."""
+    try:
+        with open("/proc/self/stat") as stat:
+            fields = stat.read().rsplit(")", 1)[1].split()  # field 22, starttime, is [19]
+        return time.clock_gettime(time.CLOCK_BOOTTIME) - int(fields[19]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, AttributeError):
+        return None

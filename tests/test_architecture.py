@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "symexp_cli"
-ROOT_HELPERS = {"errors", "config", "fileio", "budget", "angles", "provenance"}
+ROOT_HELPERS = {"errors", "config", "fileio", "budget", "angles", "provenance", "aot", "aot_build"}
 
 # Which subpackages each subpackage may import (besides itself and the root helpers); docs/architecture.md.
 MAY_IMPORT = {

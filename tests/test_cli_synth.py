@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -30,8 +31,8 @@ def test_synth_json_summary_and_verify(tmp_path):
     result = run("synth", BLOCKS, "--robot", R1, "--target", TARGET, "--start", "0.5,0.5,1.57", "-o", out, "--json")
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout.strip().splitlines()[-1])
-    for key in ("cells", "inputs", "inputs_after_pruning", "winning_cells", "abstraction_s", "synthesis_s",
-                "peak_rss_mb", "start_value"):
+    for key in ("cells", "inputs", "inputs_after_pruning", "winning_cells", "startup_s", "read_s", "domain_s",
+                "abstraction_s", "synthesis_s", "write_s", "peak_rss_mb", "start_value"):
         assert key in summary
     assert summary["inputs"] == 529 and summary["inputs_after_pruning"] < 529 * 63
     assert summary["start_value"] > 0
@@ -110,8 +111,15 @@ def test_verify_bad_files_exit_2(tmp_path):
 
 def test_synth_as_a_real_process_writes_json_to_stdout_only(tmp_path):
     out = tmp_path / "R2.npz"
+    t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "symexp_cli", "synth", BLOCKS, "--robot", R2, "--target", TARGET,
                            "-o", str(out), "--json"], capture_output=True, text=True, timeout=300)
+    wall = time.perf_counter() - t0
     assert proc.returncode == 0, proc.stderr
-    assert json.loads(proc.stdout)["winning_cells"] > 0
+    summary = json.loads(proc.stdout)
+    assert summary["winning_cells"] > 0
     assert out.exists()
+    # the parts of the process's time are disjoint: together no more than its wall time (the interpreter's
+    # start-up, in startup_s, is measured in clock ticks of 10 ms)
+    parts = [summary[k] for k in ("startup_s", "read_s", "domain_s", "abstraction_s", "synthesis_s", "write_s")]
+    assert min(parts) >= 0 and summary["startup_s"] > 0 and sum(parts) <= wall + 0.01

@@ -25,6 +25,7 @@ from .sweep_cmd import sweep
 from .synth_cmd import synth
 from .targets_cmd import targets
 from .verify_cmd import verify
+from .warmup_cmd import warmup
 
 
 class _SymexpGroup(click.Group):
@@ -97,7 +98,7 @@ def main(max_memory) -> None:
 
 main.params.extend(verbosity_options())
 for _command in (ingest, info, merge, targets, synth, verify, compose, simulate, sweep, report, animate,
-                 export, run):  # export and run: ROS interop (issue 17)
+                 export, run, warmup):  # export and run: ROS interop (issue 17)
     # -v/-q after the subcommand too: they add to the same context verbosity as before it.
     _command.params.extend(verbosity_options())
     main.add_command(_command)

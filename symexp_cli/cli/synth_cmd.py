@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import click
 
 from ..errors import InputError, SymexpFailure
@@ -77,11 +79,14 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
     from ..fileio import write_npz
     from ..formats.controller_file import value_at
     from ..maps.map_files import load_map
+    from ..provenance import process_age_s
     from ..robots.robot import load_robot
     from ..symbolic.controller_files import controller_arrays
     from ..symbolic.synthesis import synthesize
     from ..targets import target_file
 
+    t_read = time.perf_counter()
+    started_s = process_age_s() or 0.0  # Python, symexp and its libraries imported
     if (target is None) == (targets_path is None):
         raise click.UsageError("give exactly one of --target or --targets")
     if targets_path is not None and not robot_id:
@@ -104,14 +109,17 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
         targets_data = target_file.read(targets_path) if targets_data is None else targets_data
         target_file.check_map(targets_data, occ_map.digest, targets_path)
         box = target_file.target_of(targets_data, robot_id, rank, targets_path)
+    read_s = time.perf_counter() - t_read
 
     grid = None
+    t_domain = time.perf_counter()
     if start_state is not None and window:
         # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
         from ..symbolic.domains import domain_for
 
         padded = np.asarray(start_state + [0.0] * (robot.model.n - len(start_state)))[: robot.model.n]
         grid = domain_for(occ_map, robot, padded, box, margin=window_margin).grid
+    domain_s = time.perf_counter() - t_domain
     _check_synthesis_budget(occ_map, robot, grid, "--eta" if eta else None, None if eta else robot_path)
     log(f"symexp synth: {robot.model.name} on {map_path}, target {box}", level=1)
     with progress_callback("fixed point") as report:
@@ -136,7 +144,11 @@ def synth(map_path, robot_path, target, targets_path, robot_id, rank, start, eta
                    f"the narrowest passage on the way is {width:.2f} m (the robot is {2 * robot.radius:.3f} m "
                    f"across, cells {robot.eta[0]:g} m); try --eta {eta_xy}")
             raise SymexpFailure(f"start {start_state} is outside the winning domain for target {box}: {why}")
+    t_write = time.perf_counter()
     write_npz(output, **controller_arrays(ctrl))
+    # the process's start-up is the kernels' load and everything before the inputs were read
+    stats.update(startup_s=round(started_s + stats["startup_s"], 4), read_s=round(read_s, 4),
+                 domain_s=round(domain_s, 4), write_s=round(time.perf_counter() - t_write, 4))
     stats["start_value"] = start_value
     stats["output"] = str(output)
     if as_json:

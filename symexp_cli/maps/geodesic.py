@@ -15,9 +15,11 @@ import numba as nb
 import numpy as np
 from scipy import ndimage
 
+from .. import aot
 from .footprint import footprint_cells
 
 
+@aot.ahead_of_time("Tuple((i4[:, ::1], f8[:, ::1]))(b1[:, ::1], i8[::1], i8[::1])")
 @nb.njit(cache=True)
 def _multi_source_dijkstra(free, src_rows, src_cols):
     rows, cols = free.shape

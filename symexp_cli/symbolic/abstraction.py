@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from .. import aot
 from ..maps.raster import box_sums, summed_area_table
 from .grid import Grid
 from .reach import reach_box, sweep_box
@@ -140,6 +141,7 @@ def successor_stencils(robot, grid: Grid, inputs: np.ndarray, intersample: bool 
     return Stencils(succ=succ.reshape(nk, nu, 6).astype(np.int32), check=check.reshape(nk, nu, 4).astype(np.int32))
 
 
+@aot.ahead_of_time("b1[:, ::1](i4[:, :, ::1], i4[:, :, ::1], i8)")
 @nb.njit(cache=True)
 def _dominated(succ, check, nk_full):
     nk, nu, _ = succ.shape

@@ -11,7 +11,8 @@ the number of its successors that are not yet winning. When a cell wins at value
 predecessors are decremented; a counter reaching zero makes its cell win at v + 1 (BFS order makes that the
 minimum). Work is proportional to the number of transitions, and no transition is ever stored: predecessors
 are enumerated from the stencils. Counters are laid out ``(slot, i, j)`` so the innermost loop walks
-contiguous memory.
+contiguous memory. The kernels are compiled ahead of time where ``symexp warmup`` built them (``aot``), and the
+time to get them ready is the controller's ``stats["startup_s"]``, apart from ``abstraction_s``.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from .. import budget
+from .. import aot, budget
 from ..maps.raster import box_sum, summed_area_table
 from ..provenance import peak_rss_mb
 from .abstraction import all_stencil_slots, obstacle_cells, prune_stencils, successor_stencils, target_mask
@@ -51,7 +52,8 @@ class ReachController:
         return int((self.value >= 0).sum())
 
 
-@nb.njit(cache=True, parallel=False)
+@aot.ahead_of_time("u2[:, :, ::1](b1[:, ::1], i8[:, ::1], b1[:, :, ::1], b1, i4[::1], i4[:, ::1], i4[:, ::1])")
+@nb.njit(cache=True)
 def _init_counters(obstacles, sat, target, periodic_k, slot_k, succ, check):
     """Counter per (slot, i, j): successor count if the transition exists, else the sentinel."""
     nx, ny = obstacles.shape
@@ -80,6 +82,8 @@ def _init_counters(obstacles, sat, target, periodic_k, slot_k, succ, check):
     return counters
 
 
+@aot.ahead_of_time("UniTuple(i8, 2)(u2[:, :, ::1], i4[::1], i4[::1], i8[::1], i8, i8, i8, UniTuple(i8, 3), b1, "
+                   "i4[::1], i4[:, ::1], i8[::1], i4[::1], i8, i8)")
 @nb.njit(cache=True)
 def _reach_fixed_point(counters, value, best, queue, head, tail, max_pops, shape3, periodic_k, slot_input, succ,
                        pred_ptr, pred_slot, dmin, dmax):
@@ -163,6 +167,7 @@ def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bo
     """
     method = method or robot.reach
     inputs = robot.inputs if inputs is None else np.asarray(inputs, dtype=float)
+    startup_s = aot.prepare(__package__)  # the kernels' load is start-up, not abstraction
     t0 = time.perf_counter()
     if grid is None:
         grid = grid_for_map(occ_map, robot)
@@ -221,6 +226,7 @@ def synthesize(occ_map, robot, target, grid: Grid | None = None, intersample: bo
         "target_cells": int(tmask.sum()),
         "winning_cells": int((value >= 0).sum()),
         "max_value": int(value.max()),
+        "startup_s": round(startup_s, 4),
         "abstraction_s": round(t1 - t0, 4),
         "synthesis_s": round(t2 - t1, 4),
         "peak_rss_mb": round(peak_rss_mb(), 1),

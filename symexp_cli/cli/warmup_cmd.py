@@ -1,0 +1,44 @@
+"""`symexp warmup`: the synthesis kernels compiled ahead of time, so that a first run is not a cold one
+(library: ``aot``, ``aot_build``)."""
+
+from __future__ import annotations
+
+import click
+
+from .common import emit_json, json_option, log
+
+
+@click.command()
+@click.option("--force", is_flag=True, help="Build again even when the build is current.")
+@json_option
+def warmup(force, as_json):
+    """Compile the synthesis kernels ahead of time (`make` runs this after installing).
+
+    numba's kernels of the synthesis path are compiled into one extension module in NUMBA_CACHE_DIR
+    (symexp-aot/; it needs a C compiler), so `symexp synth` and every synthesis of an episode run them
+    without numba's start-up (about half a second a process). Nothing is done while the build is current;
+    after a change to a kernel, or without a build, runs use numba's own cache, with the same results.
+
+    \b
+      $ symexp warmup --json
+    """
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from .. import aot, aot_build
+    from ..errors import InputError, SymexpFailure
+    from ..symbolic import domains, synthesis  # noqa: F401  (they register the kernels: synthesis, geodesics)
+
+    folder = aot.build_dir()
+    if folder is None:
+        raise InputError("is not set and symexp found no writable folder for it", key="NUMBA_CACHE_DIR")
+    summary = {"folder": str(folder), "kernels": sorted(aot.REGISTRY), "built": False}
+    if force or not aot_build.is_current(folder):
+        log(f"symexp warmup: compiling {len(aot.REGISTRY)} kernels ahead of time into {folder}", level=1)
+        try:
+            summary.update(aot_build.build(folder), built=True)
+        except Exception as exc:  # no C compiler (distutils' CompileError, LinkError, OSError), no setuptools
+            why = f"{type(exc).__name__}: {exc}".splitlines()[0]
+            raise SymexpFailure(f"no kernels compiled ahead of time ({why}); runs use numba's cache") from None
+    if as_json:
+        emit_json(summary)
+    else:
+        log(f"symexp warmup: {len(aot.REGISTRY)} kernels compiled ahead of time in {folder}", level=1)

@@ -1,0 +1,104 @@
+"""Kernels compiled ahead of time (``aot``, ``aot_build``, ``symexp warmup``): the same controllers as before,
+bit for bit, and the njit kernels wherever the build does not apply."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from symexp_cli import aot, aot_build
+from symexp_cli.cli import main
+from symexp_cli.maps.map_files import load_map
+from symexp_cli.robots.robot import load_robot
+from symexp_cli.symbolic.synthesis import synthesize
+
+ROOT = Path(__file__).resolve().parents[1]
+REFERENCE = ROOT / "tests" / "fixtures" / "reference_controller" / "r1_eta0.1.npz"  # SOURCE.txt: made before aot
+SYNTHESIS = [k for name, k in aot.REGISTRY.items() if name.startswith("symexp_cli.symbolic.")]
+
+
+@pytest.fixture(scope="module")
+def built():
+    """The build in this session's NUMBA_CACHE_DIR (made here where `make`'s warm-up did not)."""
+    folder = aot.build_dir()
+    if not aot_build.is_current(folder):
+        aot_build.build(folder)
+    return folder
+
+
+def reference_problem():
+    """bench/bench_synth.py's case r1_eta0.1, as REFERENCE was made."""
+    return synthesize(load_map(ROOT / "maps" / "arena_blocks" / "arena_blocks.yaml"),
+                      load_robot(ROOT / "bench" / "r1_reference.yaml"), (5.0, 5.6, 0.4, 1.0))
+
+
+def refuse(*args):
+    raise AssertionError("the njit dispatcher ran where the build applies")
+
+
+def test_the_reference_controller_is_unchanged_ahead_of_time_and_with_njit(built, monkeypatch):
+    assert len(SYNTHESIS) == 3
+    for kernel in SYNTHESIS:
+        monkeypatch.setattr(kernel, "_compiled", None)  # look the build up again
+        assert kernel.compiled()
+        monkeypatch.setattr(kernel, "dispatcher", refuse)
+    ahead = reference_problem()
+    monkeypatch.undo()
+    for kernel in SYNTHESIS:
+        monkeypatch.setattr(kernel, "_compiled", False)
+    jit = reference_problem()
+    with np.load(REFERENCE) as ref:
+        for ctrl in (ahead, jit):
+            assert np.array_equal(ctrl.grid.lower, ref["lower"]) and list(ctrl.grid.shape) == list(ref["shape"])
+            assert np.array_equal(ctrl.value, ref["value"]) and np.array_equal(ctrl.best_input, ref["best_input"])
+    assert ahead.stats["startup_s"] < 0.05  # a lookup; numba's cache load is about half a second
+
+
+def test_a_build_of_other_code_is_not_run(built, tmp_path, monkeypatch):
+    copy = tmp_path / "symexp-aot"
+    shutil.copytree(built, copy)
+    manifest = json.loads((copy / aot.MANIFEST).read_text())
+    changed = "symexp_cli.symbolic.synthesis._reach_fixed_point"
+    manifest["kernels"][changed]["digest"] = "0" * 64  # as if the kernel's source had changed since the build
+    (copy / aot.MANIFEST).write_text(json.dumps(manifest))
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    for kernel in SYNTHESIS:
+        monkeypatch.setattr(kernel, "_compiled", None)
+    assert {k.name: bool(k.compiled()) for k in SYNTHESIS} == {k.name: k.name != changed for k in SYNTHESIS}
+    assert not aot_build.is_current(copy) and aot_build.is_current(built)
+
+
+def test_the_digest_covers_the_kernels_callees_and_constants():
+    kernel = aot.REGISTRY["symexp_cli.symbolic.synthesis._init_counters"]
+    files, constants = aot.dependencies(kernel.dispatcher.py_func)
+    assert {Path(f).name for f in files} == {"synthesis.py", "raster.py"}  # box_sum lives in maps.raster
+    assert constants == {"symexp_cli.symbolic.synthesis._SENTINEL": "65535"}
+
+
+def test_arguments_of_other_types_run_the_njit_kernel(built):
+    kernel = aot.REGISTRY["symexp_cli.symbolic.abstraction._dominated"]
+    assert kernel.compiled()
+    rng = np.random.default_rng(0)
+    succ = np.sort(rng.integers(-3, 4, size=(5, 40, 6)), axis=-1).astype(np.int32)
+    check = np.sort(rng.integers(-3, 4, size=(5, 40, 4)), axis=-1).astype(np.int32)
+    expected = kernel.dispatcher(succ, check, 5)
+    assert np.array_equal(kernel(succ, check, 5), expected)
+    # the compiled wrapper does not check types (it would crash): these go to the dispatcher
+    for args in ((succ.astype(np.int64), check, 5), (np.asfortranarray(succ), check, 5), (succ, check, 5.0)):
+        assert np.array_equal(kernel(*args), expected)
+
+
+def test_warmup_without_a_compiler_fails_in_one_line(tmp_path, monkeypatch):
+    def no_compiler(folder):
+        raise OSError("command 'gcc' failed: No such file or directory")
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(aot_build, "build", no_compiler)
+    result = CliRunner().invoke(main, ["warmup", "--json"])
+    assert result.exit_code == 1 and result.stdout == ""
+    assert result.stderr.count("\n") == 1 and "gcc" in result.stderr and "numba's cache" in result.stderr
