@@ -10,6 +10,7 @@ OUT ?= out
 SYMEXP ?= $(VPY) -m symexp_cli
 
 .PHONY: install test check-long bench demo clean
+.DEFAULT_GOAL := install
 
 $(VPY):
 	$(PYTHON) -m venv $(VENV) || { echo "make: '$(PYTHON) -m venv' failed: install venv (Debian/Ubuntu: apt install python3-venv) or set PYTHON=/path/to/python3.10+" >&2; exit 1; }

@@ -15,6 +15,7 @@ import shutil
 import tempfile
 import time
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from numba.core.errors import NumbaPendingDeprecationWarning
@@ -25,6 +26,21 @@ from .fileio import write_json
 # numba.pycc is "pending deprecation" since numba 0.57 with no replacement yet; it warns once, on import.
 warnings.filterwarnings("ignore", category=NumbaPendingDeprecationWarning, message="The 'pycc' module")
 from numba.pycc import CC  # noqa: E402
+
+
+class _OverlappedCC(CC):
+    """numba.pycc's compiler with its C helpers (about 3 s of C compiler on one core) compiled while numba
+    compiles the kernels: the two are independent, and ``CC.compile`` runs one after the other."""
+
+    def _compile_object_files(self, build_dir):
+        with ThreadPoolExecutor(1) as pool:
+            self._helpers = pool.submit(super()._compile_mixins, build_dir)
+            objects = super()._compile_object_files(build_dir)
+            self._helpers.result()  # wait, and raise the C compiler's error here
+        return objects
+
+    def _compile_mixins(self, build_dir):
+        return self._helpers.result()
 
 
 def is_current(folder: Path) -> bool:
@@ -45,7 +61,7 @@ def build(folder: Path) -> dict:
     name = "symexp_kernels_" + hashlib.sha256("".join(sorted(digests.values())).encode()).hexdigest()[:16]
     folder.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
-        cc = CC(name)
+        cc = _OverlappedCC(name)
         cc.output_dir = tmp
         exports = {}
         for n, kernel in enumerate(kernels):
