@@ -19,13 +19,13 @@ $(VENV)/.install.stamp: pyproject.toml | $(VPY)
 	$(VPY) -m pip install -q -e '.[test,plot,cluster,ros]'
 	@touch $@
 
-# The synthesis kernels compiled ahead of time into NUMBA_CACHE_DIR (`symexp warmup`), so that a first run is
-# not a cold one; redone when a source changes (a no-op unless a kernel did). Without a C compiler runs use
-# numba's cache, with the same results, so a failed warm-up does not stop make.
-WARMUP := $(NUMBA_CACHE_DIR)/symexp-aot/.warmup.stamp
+# The synthesis kernels compiled ahead of time into the installed package (`symexp warmup`), so that a first
+# run is not a cold one; redone when a source changes (a no-op unless a kernel did). Without a C compiler runs
+# use numba's cache, with the same results, so a failed warm-up does not stop make.
+WARMUP := $(VENV)/.warmup.stamp
 $(WARMUP): $(VENV)/.install.stamp $(wildcard symexp_cli/*.py symexp_cli/*/*.py)
 	$(SYMEXP) warmup -q || echo "make: symexp warmup failed (see above); runs use numba's cache" >&2
-	@mkdir -p $(@D) && touch $@
+	@touch $@
 
 install: $(WARMUP)
 
@@ -46,4 +46,5 @@ demo: $(WARMUP)
 	$(SYMEXP) report $(OUT)/episode -o $(OUT)/report
 
 clean:
-	rm -rf $(OUT) .install.stamp $(VENV)/.install.stamp .numba_cache .pytest_cache
+	rm -rf $(OUT) .install.stamp $(VENV)/.install.stamp $(VENV)/.warmup.stamp .numba_cache .pytest_cache \
+		symexp_cli/aot_kernels

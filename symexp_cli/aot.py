@@ -4,8 +4,8 @@ A kernel loaded from numba's cache still costs a process about half a second the
 numba builds its typing and target registries and imports ``scipy.linalg`` for its BLAS check, for a kernel
 that needs neither (issue 25 profiles it; a second and third kernel then load in milliseconds, so fewer,
 larger kernels would not help). ``ahead_of_time(signature)`` registers an ``njit`` kernel for one extension
-module that ``symexp warmup`` (run by ``make``; ``aot_build``) compiles with ``numba.pycc`` into
-``NUMBA_CACHE_DIR/symexp-aot/``. A call then runs the compiled function, without numba's dispatcher.
+module that ``symexp warmup`` (run by ``make``; ``aot_build``) compiles with ``numba.pycc`` into the installed
+package (``build_dir``). A call then runs the compiled function, without numba's dispatcher.
 
 The kernel stays an ordinary ``njit`` function and the fallback is always there: a call whose argument types
 are not exactly the signature's, a kernel whose digest (its source file, the files of the ``njit`` functions
@@ -97,19 +97,19 @@ def prepare(package: str) -> float:
     return sum(k.prepare() for name, k in REGISTRY.items() if name.startswith(package + "."))
 
 
-def build_dir() -> Path | None:
-    """Where the build lives: ``NUMBA_CACHE_DIR/symexp-aot`` (``symexp_cli`` sets NUMBA_CACHE_DIR to a
-    writable folder when it is unset); None without one."""
-    cache = os.environ.get("NUMBA_CACHE_DIR")
-    return Path(cache) / "symexp-aot" if cache else None
+def build_dir() -> Path:
+    """Where the build lives: ``aot_kernels/<interpreter>-<machine>/`` beside this file, in the installed
+    package, so that every process of the installation finds it, whatever its NUMBA_CACHE_DIR (``make`` sets
+    one for its own runs; a shell has another)."""
+    return Path(__file__).parent / "aot_kernels" / f"{sys.implementation.cache_tag}-{platform.machine()}"
 
 
-def read_manifest(folder: Path | None) -> dict:
+def read_manifest(folder: Path) -> dict:
     """The build's manifest: ``{"module": file name, "kernels": {name: {"export", "digest"}}}`` (empty
     without a build)."""
     try:
         return json.loads((folder / MANIFEST).read_text())
-    except (TypeError, OSError, ValueError):
+    except (OSError, ValueError):
         return {}
 
 
@@ -117,7 +117,10 @@ _MODULES: dict[str, object] = {}  # the loaded build's extension module, by file
 
 
 def _load(kernel: AheadOfTime):
-    """The current build's function for ``kernel``, or None."""
+    """The current build's function for ``kernel``, or None (always None under ``SYMEXP_NO_AOT=1``, which
+    the benchmark uses to time the njit kernels alone)."""
+    if os.environ.get("SYMEXP_NO_AOT"):
+        return None
     folder = build_dir()
     manifest = read_manifest(folder)
     entry = manifest.get("kernels", {}).get(kernel.name)

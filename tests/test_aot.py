@@ -24,7 +24,7 @@ SYNTHESIS = [k for name, k in aot.REGISTRY.items() if name.startswith("symexp_cl
 
 @pytest.fixture(scope="module")
 def built():
-    """The build in this session's NUMBA_CACHE_DIR (made here where `make`'s warm-up did not)."""
+    """The installation's build (made here where `make`'s warm-up did not)."""
     folder = aot.build_dir()
     if not aot_build.is_current(folder):
         aot_build.build(folder)
@@ -60,17 +60,21 @@ def test_the_reference_controller_is_unchanged_ahead_of_time_and_with_njit(built
 
 
 def test_a_build_of_other_code_is_not_run(built, tmp_path, monkeypatch):
-    copy = tmp_path / "symexp-aot"
+    copy = tmp_path / "aot_kernels"
     shutil.copytree(built, copy)
     manifest = json.loads((copy / aot.MANIFEST).read_text())
     changed = "symexp_cli.symbolic.synthesis._reach_fixed_point"
     manifest["kernels"][changed]["digest"] = "0" * 64  # as if the kernel's source had changed since the build
     (copy / aot.MANIFEST).write_text(json.dumps(manifest))
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(aot, "build_dir", lambda: copy)
     for kernel in SYNTHESIS:
         monkeypatch.setattr(kernel, "_compiled", None)
     assert {k.name: bool(k.compiled()) for k in SYNTHESIS} == {k.name: k.name != changed for k in SYNTHESIS}
     assert not aot_build.is_current(copy) and aot_build.is_current(built)
+    monkeypatch.setenv("SYMEXP_NO_AOT", "1")
+    for kernel in SYNTHESIS:
+        monkeypatch.setattr(kernel, "_compiled", None)
+    assert not any(k.compiled() for k in SYNTHESIS)
 
 
 def test_the_digest_covers_the_kernels_callees_and_constants():
@@ -97,7 +101,7 @@ def test_warmup_without_a_compiler_fails_in_one_line(tmp_path, monkeypatch):
     def no_compiler(folder):
         raise OSError("command 'gcc' failed: No such file or directory")
 
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(aot, "build_dir", lambda: tmp_path)  # no build there
     monkeypatch.setattr(aot_build, "build", no_compiler)
     result = CliRunner().invoke(main, ["warmup", "--json"])
     assert result.exit_code == 1 and result.stdout == ""

@@ -14,28 +14,27 @@ from .common import emit_json, json_option, log
 def warmup(force, as_json):
     """Compile the synthesis kernels ahead of time (`make` runs this after installing).
 
-    numba's kernels of the synthesis path are compiled into one extension module in NUMBA_CACHE_DIR
-    (symexp-aot/; it needs a C compiler), so `symexp synth` and every synthesis of an episode run them
-    without numba's start-up (about half a second a process). Nothing is done while the build is current;
-    after a change to a kernel, or without a build, runs use numba's own cache, with the same results.
+    numba's kernels of synthesis and of the geodesic fields are compiled into one extension module in the
+    installed package (symexp_cli/aot_kernels/; it needs a C compiler), so `symexp synth` and every synthesis
+    of an episode run them without numba's start-up (about half a second a process). Nothing is done while
+    the build is current; after a change to a kernel, or without a build, runs use numba's own cache, with
+    the same results.
 
     \b
       $ symexp warmup --json
     """
     # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from .. import aot, aot_build
-    from ..errors import InputError, SymexpFailure
+    from ..errors import SymexpFailure
     from ..symbolic import domains, synthesis  # noqa: F401  (they register the kernels: synthesis, geodesics)
 
     folder = aot.build_dir()
-    if folder is None:
-        raise InputError("is not set and symexp found no writable folder for it", key="NUMBA_CACHE_DIR")
     summary = {"folder": str(folder), "kernels": sorted(aot.REGISTRY), "built": False}
     if force or not aot_build.is_current(folder):
         log(f"symexp warmup: compiling {len(aot.REGISTRY)} kernels ahead of time into {folder}", level=1)
         try:
             summary.update(aot_build.build(folder), built=True)
-        except Exception as exc:  # no C compiler (distutils' CompileError, LinkError, OSError), no setuptools
+        except Exception as exc:  # no C compiler (distutils' CompileError, LinkError), a read-only install
             why = f"{type(exc).__name__}: {exc}".splitlines()[0]
             raise SymexpFailure(f"no kernels compiled ahead of time ({why}); runs use numba's cache") from None
     if as_json:
