@@ -1,8 +1,16 @@
-"""Benchmark: the whole `symexp synth` process on the reference problem, numba's cache warm.
+"""Benchmark: the whole `symexp synth` process on the reference problem, and what a process pays to start.
 
 Reference problem: R1 with all 529 inputs on maps/arena_blocks (6 m x 6 m, 0.1 m walls, blocks
 [1.5, 2.0] x [0, 4] and [3.5, 4.0] x [2, 6]), target [5.0, 5.6] x [0.4, 1.0], any heading, at
-eta (0.1, 0.1, 2*pi/63) and (0.05, 0.05, 2*pi/63). Targets: 0.8 s / 300 MB and 5 s / 1 GB.
+eta (0.1, 0.1, 2*pi/63) and (0.05, 0.05, 2*pi/63). Targets (issue 25): at eta 0.1 the process in at most
+0.8 s and abstraction plus synthesis in at most 0.4 s, 300 MB; at eta 0.05 5 s, 1 GB; `symexp --help` under
+0.3 s; a first run after `make` (`symexp warmup` into an empty NUMBA_CACHE_DIR) no slower than a warm one.
+
+Each figure is the median of REPEATS runs (wall, and each part of synth's --json: startup_s, read_s,
+abstraction_s, synthesis_s, write_s). The runs use numba caches in a temporary folder: ``after_warmup`` (after
+`symexp warmup --force`, as `make` leaves the installation: the kernels compiled ahead of time, numba's own
+cache empty; ``first_run_after_warmup`` is its first run) and ``numba_cache_only`` (``SYMEXP_NO_AOT=1``: the
+njit kernels from numba's cache, warmed by one cold run, ``cold_first_run_s``).
 Writes bench/results/synth.json.
 """
 
@@ -10,50 +18,97 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
+import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from timed import timed_run
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = [
-    {"name": "r1_eta0.1", "eta": "0.1,0.1,0.09973310011396169", "target_s": 0.8, "target_mb": 300},
-    {"name": "r1_eta0.05", "eta": "0.05,0.05,0.09973310011396169", "target_s": 5.0, "target_mb": 1024},
+    {"name": "r1_eta0.1", "eta": "0.1,0.1,0.09973310011396169", "target_s": 0.8, "target_compute_s": 0.4,
+     "target_mb": 300},
+    {"name": "r1_eta0.05", "eta": "0.05,0.05,0.09973310011396169", "target_s": 5.0, "target_compute_s": None,
+     "target_mb": 1024},
 ]
-REPEATS = 3
+PARTS = ("startup_s", "read_s", "abstraction_s", "synthesis_s", "write_s")
+REPEATS = 5
+HELP_TARGET_S = 0.3
 
 
-def run_once(case, out):
-    cmd = [sys.executable, "-m", "symexp_cli", "synth", str(ROOT / "maps/arena_blocks/arena_blocks.yaml"),
-           "--robot", str(ROOT / "bench/r1_reference.yaml"), "--target", "5.0,5.6,0.4,1.0",
-           "--eta", case["eta"], "-o", out, "--json"]
-    return timed_run(cmd)
+def symexp(*args) -> list[str]:
+    return [sys.executable, "-m", "symexp_cli", *args]
+
+
+def synth(case, out, cache, aot=True):
+    os.environ["NUMBA_CACHE_DIR"] = cache
+    os.environ["SYMEXP_NO_AOT"] = "" if aot else "1"
+    return timed_run(symexp("synth", str(ROOT / "maps/arena_blocks/arena_blocks.yaml"), "--robot",
+                            str(ROOT / "bench/r1_reference.yaml"), "--target", "5.0,5.6,0.4,1.0", "--eta", case["eta"],
+                            "-o", out, "--json"))
+
+
+def summary(runs) -> dict:
+    """Medians of the runs' wall time and parts; the largest peak RSS."""
+    out = {"process_wall_s": round(statistics.median(r[0] for r in runs), 3),
+           "peak_rss_mb": round(max(r[1] for r in runs), 1)}
+    for part in PARTS:
+        out[part] = round(statistics.median(r[2][part] for r in runs), 4)
+    out["abstraction_plus_synthesis_s"] = round(statistics.median(
+        r[2]["abstraction_s"] + r[2]["synthesis_s"] for r in runs), 4)
+    return out
+
+
+def wall(cmd) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    return time.perf_counter() - t0
 
 
 def main():
-    results = []
+    load_before = os.getloadavg()
+    results = {}
     with tempfile.TemporaryDirectory() as tmp:
+        warm, cold = os.path.join(tmp, "after_warmup"), os.path.join(tmp, "numba_cache_only")
+        os.environ["NUMBA_CACHE_DIR"] = warm
+        warmup_s = wall(symexp("warmup", "--force", "-q"))
         for case in CASES:
             out = os.path.join(tmp, case["name"] + ".npz")
-            run_once(case, out)  # warm numba's cache
-            runs = [run_once(case, out) for _ in range(REPEATS)]
-            wall = min(r[0] for r in runs)
-            rss = max(r[1] for r in runs)
+            first = synth(case, out, warm)  # the first run after `make`
+            runs = [synth(case, out, warm) for _ in range(REPEATS)]
             stats = runs[0][2]
-            results.append({
-                "case": case["name"], "process_wall_s": round(wall, 3), "peak_rss_mb": round(rss, 1),
-                "target_s": case["target_s"], "target_mb": case["target_mb"],
-                "meets_target": wall <= case["target_s"] and rss <= case["target_mb"],
-                "cells": stats["cells"], "winning_cells": stats["winning_cells"],
-                "inputs": stats["inputs"], "inputs_after_pruning": stats["inputs_after_pruning"],
+            entry = {"after_warmup": summary(runs), "first_run_after_warmup": summary([first])}
+            entry.update({
+                "target_s": case["target_s"], "target_compute_s": case["target_compute_s"],
+                "target_mb": case["target_mb"],
+                "cells": stats["cells"], "winning_cells": stats["winning_cells"], "inputs": stats["inputs"],
+                "inputs_after_pruning": stats["inputs_after_pruning"],
                 "inputs_after_pruning_per_heading": stats["inputs_after_pruning_per_heading"],
-                "abstraction_s": stats["abstraction_s"], "synthesis_s": stats["synthesis_s"],
             })
-            print(json.dumps(results[-1]), file=sys.stderr)
+            cold_first = synth(case, out, cold, aot=False)  # compiles the njit kernels into an empty cache
+            entry["numba_cache_only"] = summary([synth(case, out, cold, aot=False) for _ in range(REPEATS)])
+            entry["numba_cache_only"]["cold_first_run_s"] = round(cold_first[0], 3)
+            ok = entry["after_warmup"]
+            entry["meets_target"] = (ok["process_wall_s"] <= case["target_s"] and ok["peak_rss_mb"] <= case["target_mb"]
+                                     and (case["target_compute_s"] is None
+                                          or ok["abstraction_plus_synthesis_s"] <= case["target_compute_s"])
+                                     and entry["first_run_after_warmup"]["process_wall_s"] <= 1.1 * ok["process_wall_s"])
+            results[case["name"]] = entry
+            print(case["name"], json.dumps(entry), file=sys.stderr)
+        os.environ["NUMBA_CACHE_DIR"], os.environ["SYMEXP_NO_AOT"] = warm, ""
+        help_s = statistics.median(wall(symexp("--help")) for _ in range(REPEATS))
     out = ROOT / "bench" / "results" / "synth.json"
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"benchmark": "synth", "machine_cpus": os.cpu_count(), "results": results}, indent=2) + "\n")
+    out.write_text(json.dumps({
+        "benchmark": "synth", "machine_cpus": os.cpu_count(), "repeats": REPEATS, "statistic": "median",
+        # the 1-minute load average before and after: on a shared machine the medians are only as good as it
+        "load_average": [round(load_before[0], 2), round(os.getloadavg()[0], 2)],
+        "warmup_s": round(warmup_s, 2),
+        "help_s": round(help_s, 3), "help_target_s": HELP_TARGET_S, "help_meets_target": help_s < HELP_TARGET_S,
+        "results": results}, indent=2) + "\n")
     print(f"wrote {out}", file=sys.stderr)
 
 
