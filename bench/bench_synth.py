@@ -91,11 +91,10 @@ def main():
             cold_first = synth(case, out, cold, aot=False)  # compiles the njit kernels into an empty cache
             entry["numba_cache_only"] = summary([synth(case, out, cold, aot=False) for _ in range(REPEATS)])
             entry["numba_cache_only"]["cold_first_run_s"] = round(cold_first[0], 3)
-            ok = entry["after_warmup"]
+            ok, first = entry["after_warmup"], entry["first_run_after_warmup"]
+            compute_ok = case["target_compute_s"] is None or ok["abstraction_plus_synthesis_s"] <= case["target_compute_s"]
             entry["meets_target"] = (ok["process_wall_s"] <= case["target_s"] and ok["peak_rss_mb"] <= case["target_mb"]
-                                     and (case["target_compute_s"] is None
-                                          or ok["abstraction_plus_synthesis_s"] <= case["target_compute_s"])
-                                     and entry["first_run_after_warmup"]["process_wall_s"] <= 1.1 * ok["process_wall_s"])
+                                     and compute_ok and first["process_wall_s"] <= 1.1 * ok["process_wall_s"])
             results[case["name"]] = entry
             print(case["name"], json.dumps(entry), file=sys.stderr)
         os.environ["NUMBA_CACHE_DIR"], os.environ["SYMEXP_NO_AOT"] = warm, ""

@@ -76,4 +76,5 @@ def build(folder: Path) -> dict:
     for old in folder.glob("symexp_kernels_*"):
         if old.name != cc.output_file:
             old.unlink(missing_ok=True)
-    return {"module": str(folder / cc.output_file), "kernels": sorted(exports), "build_s": round(time.perf_counter() - t0, 2)}
+    return {"module": str(folder / cc.output_file), "kernels": sorted(exports),
+            "build_s": round(time.perf_counter() - t0, 2)}
