@@ -92,7 +92,8 @@ def main():
             entry["numba_cache_only"] = summary([synth(case, out, cold, aot=False) for _ in range(REPEATS)])
             entry["numba_cache_only"]["cold_first_run_s"] = round(cold_first[0], 3)
             ok, first = entry["after_warmup"], entry["first_run_after_warmup"]
-            compute_ok = case["target_compute_s"] is None or ok["abstraction_plus_synthesis_s"] <= case["target_compute_s"]
+            compute = case["target_compute_s"]
+            compute_ok = compute is None or ok["abstraction_plus_synthesis_s"] <= compute
             entry["meets_target"] = (ok["process_wall_s"] <= case["target_s"] and ok["peak_rss_mb"] <= case["target_mb"]
                                      and compute_ok and first["process_wall_s"] <= 1.1 * ok["process_wall_s"])
             results[case["name"]] = entry
