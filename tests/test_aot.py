@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
+import symexp_cli
 from symexp_cli import aot, aot_build
 from symexp_cli.cli import main
 from symexp_cli.maps.map_files import load_map
@@ -106,3 +108,10 @@ def test_warmup_without_a_compiler_fails_in_one_line(tmp_path, monkeypatch):
     result = CliRunner().invoke(main, ["warmup", "--json"])
     assert result.exit_code == 1 and result.stdout == ""
     assert result.stderr.count("\n") == 1 and "gcc" in result.stderr and "numba's cache" in result.stderr
+
+
+def test_warmup_without_setuptools_fails_in_one_line(monkeypatch):
+    monkeypatch.delattr(symexp_cli, "aot_build")
+    monkeypatch.setitem(sys.modules, "symexp_cli.aot_build", None)  # as where numba.pycc cannot import
+    result = CliRunner().invoke(main, ["warmup"])
+    assert result.exit_code == 1 and result.stderr.count("\n") == 1 and "no kernels compiled" in result.stderr

@@ -24,10 +24,19 @@ def warmup(force, as_json):
       $ symexp warmup --json
     """
     # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
-    from .. import aot, aot_build
+    from .. import aot
     from ..errors import SymexpFailure
     from ..symbolic import domains, synthesis  # noqa: F401  (they register the kernels: synthesis, geodesics)
 
+    def failed(exc):
+        why = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        return SymexpFailure(f"no kernels compiled ahead of time ({why}); runs use numba's cache")
+
+    try:
+        # lazy: numba.pycc, and setuptools under it, load only to build
+        from .. import aot_build
+    except ImportError as exc:  # numba.pycc needs setuptools at run time
+        raise failed(exc) from None
     folder = aot.build_dir()
     summary = {"folder": str(folder), "kernels": sorted(aot.REGISTRY), "built": False}
     if force or not aot_build.is_current(folder):
@@ -35,8 +44,7 @@ def warmup(force, as_json):
         try:
             summary.update(aot_build.build(folder), built=True)
         except Exception as exc:  # no C compiler (distutils' CompileError, LinkError), a read-only install
-            why = f"{type(exc).__name__}: {exc}".splitlines()[0]
-            raise SymexpFailure(f"no kernels compiled ahead of time ({why}); runs use numba's cache") from None
+            raise failed(exc) from None
     if as_json:
         emit_json(summary)
     else:
