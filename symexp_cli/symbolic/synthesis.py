@@ -10,9 +10,11 @@ The fixed point is a breadth-first search backwards from the target with one cou
 the number of its successors that are not yet winning. When a cell wins at value v, the counters of its
 predecessors are decremented; a counter reaching zero makes its cell win at v + 1 (BFS order makes that the
 minimum). Work is proportional to the number of transitions, and no transition is ever stored: predecessors
-are enumerated from the stencils. Counters are laid out ``(slot, i, j)`` so the innermost loop walks
-contiguous memory. The kernels are compiled ahead of time where ``symexp warmup`` built them (``aot``), and the
-time to get them ready is the controller's ``stats["startup_s"]``, apart from ``abstraction_s``.
+are enumerated from the stencils. Counters are laid out ``(i, j, slot)``: the slots of neighbouring heading
+cells are neighbours, so the counters one popped cell decrements (its predecessor cells under the slots of a few
+headings) lie in a few cache lines, which makes the fixed point about twice as fast as ``(slot, i, j)``. The
+kernels are compiled ahead of time where ``symexp warmup`` built them (``aot``), and the time to get them
+ready is the controller's ``stats["startup_s"]``, apart from ``abstraction_s``.
 """
 
 from __future__ import annotations
@@ -56,30 +58,23 @@ class ReachController:
 @aot.ahead_of_time("u2[:, :, ::1](b1[:, ::1], i8[:, ::1], b1[:, :, ::1], b1, i4[::1], i4[:, ::1], i4[:, ::1])")
 @nb.njit(cache=True)
 def _init_counters(obstacles, sat, target, periodic_k, slot_k, succ, check):
-    """Counter per (slot, i, j): successor count if the transition exists, else the sentinel."""
+    """Counter per (i, j, slot): successor count if the transition exists, else the sentinel."""
     nx, ny = obstacles.shape
     nslots = slot_k.shape[0]
     nk = target.shape[2]
-    counters = np.empty((nslots, nx, ny), dtype=np.uint16)
-    for s in range(nslots):
-        k = slot_k[s]
-        ax, bx, ay, by, ak, bk = succ[s, 0], succ[s, 1], succ[s, 2], succ[s, 3], succ[s, 4], succ[s, 5]
-        cx0, cx1, cy0, cy1 = check[s, 0], check[s, 1], check[s, 2], check[s, 3]
-        volume = (bx - ax + 1) * (by - ay + 1) * (bk - ak + 1)
-        heading_ok = periodic_k or (k + ak >= 0 and k + bk < nk)
-        for i in range(nx):
-            x0 = i + cx0
-            x1 = i + cx1
-            row_ok = heading_ok and x0 >= 0 and x1 < nx
-            for j in range(ny):
-                c = _SENTINEL
-                if row_ok and not obstacles[i, j] and not target[i, j, k]:
-                    y0 = j + cy0
-                    y1 = j + cy1
-                    if y0 >= 0 and y1 < ny:
-                        if box_sum(sat, x0, x1, y0, y1) == 0:
-                            c = volume
-                counters[s, i, j] = c
+    counters = np.full((nx, ny, nslots), _SENTINEL, dtype=np.uint16)
+    volume = (succ[:, 1] - succ[:, 0] + 1) * (succ[:, 3] - succ[:, 2] + 1) * (succ[:, 5] - succ[:, 4] + 1)
+    for i in range(nx):
+        for j in range(ny):
+            if obstacles[i, j]:
+                continue
+            for s in range(nslots):
+                k = slot_k[s]
+                if target[i, j, k] or not (periodic_k or (k + succ[s, 4] >= 0 and k + succ[s, 5] < nk)):
+                    continue
+                x0, x1, y0, y1 = i + check[s, 0], i + check[s, 1], j + check[s, 2], j + check[s, 3]
+                if x0 >= 0 and x1 < nx and y0 >= 0 and y1 < ny and box_sum(sat, x0, x1, y0, y1) == 0:
+                    counters[i, j, s] = volume[s]
     return counters
 
 
@@ -120,11 +115,11 @@ def _reach_fixed_point(counters, value, best, queue, head, tail, max_pops, shape
                 pj_hi = min(j - ay, ny - 1)
                 for pi in range(pi_lo, pi_hi + 1):
                     for pj in range(pj_lo, pj_hi + 1):
-                        cnt = counters[s, pi, pj]
+                        cnt = counters[pi, pj, s]
                         if cnt == _SENTINEL or cnt == 0:
                             continue
                         cnt -= 1
-                        counters[s, pi, pj] = cnt
+                        counters[pi, pj, s] = cnt
                         if cnt == 0:
                             pc = (pi * ny + pj) * nk + kp
                             if value[pc] < 0:
