@@ -1,6 +1,6 @@
 """Run the symexp CLI as ``python -m symexp_cli``."""
 
-from .cli import main
+from .cli import run
 
 if __name__ == "__main__":
-    main()
+    run()

@@ -7,6 +7,7 @@ Machine output goes to stdout, logs and progress to stderr. Exit codes: 0 succes
 
 from __future__ import annotations
 
+import gc
 import sys
 
 import click
@@ -102,3 +103,14 @@ for _command in (ingest, info, merge, targets, synth, verify, compose, simulate,
     # -v/-q after the subcommand too: they add to the same context verbosity as before it.
     _command.params.extend(verbosity_options())
     main.add_command(_command)
+
+
+def run() -> None:
+    """The ``symexp`` program (its console script and ``python -m symexp_cli``): ``main``, then an exit
+    without the interpreter's last garbage collections. The process's objects need none, and with numba
+    loaded they cost about 0.1 s of every run (``gc.freeze`` moves them out of the collector's sight; the
+    atexit handlers and the flush of stdout still run)."""
+    try:
+        main()
+    finally:
+        gc.freeze()
