@@ -48,7 +48,7 @@ def synth(case, out, cache, aot=True):
     os.environ["SYMEXP_NO_AOT"] = "" if aot else "1"
     return timed_run(symexp("synth", str(ROOT / "maps/arena_blocks/arena_blocks.yaml"), "--robot",
                             str(ROOT / "bench/r1_reference.yaml"), "--target", "5.0,5.6,0.4,1.0", "--eta", case["eta"],
-                            "-o", out, "--json"))
+                            "-o", out, "--overwrite", "--json"))  # the same output every run
 
 
 def summary(runs) -> dict:
