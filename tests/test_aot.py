@@ -4,7 +4,9 @@ bit for bit, and the njit kernels wherever the build does not apply."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -22,6 +24,11 @@ from symexp_cli.symbolic.synthesis import synthesize
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "tests" / "fixtures" / "reference_controller" / "r1_eta0.1.npz"  # SOURCE.txt: made before aot
 SYNTHESIS = [k for name, k in aot.REGISTRY.items() if name.startswith("symexp_cli.symbolic.")]
+
+
+@pytest.fixture(autouse=True)
+def build_in_use(monkeypatch):
+    monkeypatch.delenv("SYMEXP_NO_AOT", raising=False)
 
 
 @pytest.fixture(scope="module")
@@ -115,3 +122,18 @@ def test_warmup_without_setuptools_fails_in_one_line(monkeypatch):
     monkeypatch.setitem(sys.modules, "symexp_cli.aot_build", None)  # as where numba.pycc cannot import
     result = CliRunner().invoke(main, ["warmup"])
     assert result.exit_code == 1 and result.stderr.count("\n") == 1 and "no kernels compiled" in result.stderr
+
+
+def test_a_synth_process_loads_no_numba_dispatcher_and_no_scipy(built, tmp_path):
+    """What the start-up profile of issue 25 found: numba's registries (with numba.np.arraymath, which imports
+    scipy.linalg for a BLAS check) load with the first njit kernel, and scipy.ndimage takes as long as numba's
+    import. With the build current, a synth process needs neither (the benchmark times it)."""
+    code = ("import sys\nfrom symexp_cli.cli import main\ntry:\n    main()\nexcept SystemExit as e:\n"
+            "    assert not e.code\nprint(' '.join(m for m in sys.modules if m.startswith(('scipy.', 'numba.np.'))))")
+    args = ["synth", str(ROOT / "maps" / "arena_blocks" / "arena_blocks.yaml"), "--robot",
+            str(ROOT / "bench" / "r1_reference.yaml"), "--target", "5.0,5.6,0.4,1.0", "-o", str(tmp_path / "c.npz")]
+    proc = subprocess.run([sys.executable, "-c", code, *args, "-q"], capture_output=True, text=True, timeout=300,
+                          env={k: v for k, v in os.environ.items() if k != "SYMEXP_NO_AOT"})
+    assert proc.returncode == 0, proc.stderr
+    loaded = set(proc.stdout.split())
+    assert not loaded & {"scipy.linalg", "scipy.ndimage", "numba.np.arraymath"}, sorted(loaded)

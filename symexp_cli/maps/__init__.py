@@ -12,6 +12,7 @@ planner.
 * ``map_files``: the normalized ``map.npz``, and ``load_map`` for either form.
 * ``merge``: the paper's merged map (Remark 2.3), conservative coarsening, ``symexp info``'s summary.
 * ``raster``: summed-area tables with the scalar and batched box sums, distance to obstacles.
-* ``footprint``: cells where a robot's box footprint fits, and the free area a footprint can reach.
-* ``geodesic``: footprint-geodesic fields and paths, submaps by geodesic distance, narrowest passages.
+* ``footprint``: cells where a robot's box footprint fits (numpy only).
+* ``geodesic``: footprint-geodesic fields and paths, submaps by geodesic distance, narrowest passages, and the
+  free area a footprint can reach.
 * ``frontiers``: frontier cells and the ones a footprint can touch."""

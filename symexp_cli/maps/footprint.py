@@ -1,42 +1,18 @@
-"""Footprint geometry on a map: where a robot's box footprint ``[-r, r]^2`` fits, and what it can reach.
+"""Footprint geometry on a map: where a robot's box footprint ``[-r, r]^2`` fits.
 
 A *footprint cell* is a free map cell whose centre has the robot's box footprint on free map cells only (the
-map's border counts as an obstacle). Geodesic paths run through footprint cells (``geodesic``); the
-simulator's explorable area is the free area footprints can reach from the starts (``reachable_free``)."""
+map's border counts as an obstacle). Geodesic paths run through footprint cells, and the simulator's
+explorable area is the free area footprints can reach from the starts (``geodesic.reachable_free``). numpy
+only (no SciPy), so that `symexp synth`, which checks its start and target here, does not import it."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
-from scipy import ndimage
 
 from .occupancy import FREE, OccupancyMap
 from .raster import box_sums, summed_area_table
-
-
-def reachable_free(world: OccupancyMap, poses: np.ndarray, radius: float) -> np.ndarray:
-    """True free cells reachable by the footprint from the starts: the union of the box footprints (half-width
-    ``radius``) of every centre cell whose footprint lies on true free cells and that is 8-connected through
-    such cells to a start (``maps.footprint.footprint_cells``). A room behind a gap narrower than the footprint is
-    not reachable, even when a scan sees into it."""
-
-
-    occ = np.asarray(world.occ)
-    free = occ == FREE
-    centres = footprint_cells(occ, world.resolution, radius)
-    rows, cols = world.cell_of(poses[:, 0], poses[:, 1])
-    inside = world.in_bounds(rows, cols)
-    for r, c, ok in zip(rows, cols, inside):
-        if ok and free[r, c]:
-            centres[r, c] = True
-    labels, _ = ndimage.label(centres, structure=np.ones((3, 3), dtype=int))
-    keep = {int(labels[r, c]) for r, c, ok in zip(rows, cols, inside) if ok and labels[r, c] > 0}
-    if not keep:
-        return np.zeros_like(free)
-    h = footprint_halfwidth(radius, world.resolution)
-    touched = ndimage.maximum_filter(np.isin(labels, sorted(keep)), size=2 * h + 1, mode="constant", cval=0)
-    return touched & free
 
 
 def footprint_halfwidth(radius: float, resolution: float) -> int:

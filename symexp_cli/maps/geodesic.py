@@ -3,8 +3,9 @@
 ``geodesic_submaps`` splits cells among sources by geodesic distance (a multi-source Dijkstra, 8-connected,
 diagonal steps cost sqrt(2) and may not cut a corner between two non-free cells). ``geodesic_from`` is the
 footprint-geodesic field of a robot (through ``footprint.footprint_cells``), remembered per map version;
-``path_to`` walks down a field; ``narrowest_passage`` explains why a start has no free route. Map cells and
-conventions as in ``occupancy`` (row 0 = lowest y)."""
+``path_to`` walks down a field; ``narrowest_passage`` explains why a start has no free route;
+``reachable_free`` is the free area footprints can reach from the starts (the simulator's explorable area).
+Map cells and conventions as in ``occupancy`` (row 0 = lowest y)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ import numpy as np
 from scipy import ndimage
 
 from .. import aot
-from .footprint import footprint_cells
+from .footprint import footprint_cells, footprint_halfwidth
+from .occupancy import FREE, OccupancyMap
 
 
 @aot.ahead_of_time("Tuple((i4[:, ::1], f8[:, ::1]))(b1[:, ::1], i8[::1], i8[::1])")
@@ -154,3 +156,27 @@ def narrowest_passage(occ_map, start, target) -> float | None:
         else:
             lo = mid + 1
     return None if best is None else 2.0 * best
+
+
+def reachable_free(world: OccupancyMap, poses: np.ndarray, radius: float) -> np.ndarray:
+    """True free cells reachable by the footprint from the starts: the union of the box footprints (half-width
+    ``radius``) of every centre cell whose footprint lies on true free cells and that is 8-connected through
+    such cells to a start (``footprint.footprint_cells``). A room behind a gap narrower than the footprint is
+    not reachable, even when a scan sees into it."""
+
+
+    occ = np.asarray(world.occ)
+    free = occ == FREE
+    centres = footprint_cells(occ, world.resolution, radius)
+    rows, cols = world.cell_of(poses[:, 0], poses[:, 1])
+    inside = world.in_bounds(rows, cols)
+    for r, c, ok in zip(rows, cols, inside):
+        if ok and free[r, c]:
+            centres[r, c] = True
+    labels, _ = ndimage.label(centres, structure=np.ones((3, 3), dtype=int))
+    keep = {int(labels[r, c]) for r, c, ok in zip(rows, cols, inside) if ok and labels[r, c] > 0}
+    if not keep:
+        return np.zeros_like(free)
+    h = footprint_halfwidth(radius, world.resolution)
+    touched = ndimage.maximum_filter(np.isin(labels, sorted(keep)), size=2 * h + 1, mode="constant", cval=0)
+    return touched & free

@@ -10,7 +10,7 @@ planner that needs many steps per decision plans when it decides and replays its
 
 Metrics: ``exploration_time_s`` = steps x tau; ``explored_fraction`` = true free cells known free in the
 merged map / true free cells (``explored_fraction_reachable``: the same over the true free cells a footprint
-can reach from the starts, ``maps.footprint.reachable_free``); ``explored_area_m2`` = those known free cells x
+can reach from the starts, ``maps.geodesic.reachable_free``); ``explored_area_m2`` = those known free cells x
 resolution^2; ``coverage_over_time`` = ``[t, explored_fraction]`` every 5 s and at the end;
 ``robot_obstacle_collisions`` (sum over robots, also ``..._per_robot``) and ``robot_robot_collisions`` (sum
 over pairs, also ``..._per_pair``) count contact events; ``min_clearance_m`` = the smallest distance from a
@@ -39,7 +39,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..fileio import write_json
-from ..maps.footprint import reachable_free
+from ..maps.geodesic import reachable_free
 from ..maps.map_history import FILE_NAME as MAP_HISTORY
 from ..maps.map_history import MapHistory
 from ..maps.occupancy import FREE, UNKNOWN, OccupancyMap
