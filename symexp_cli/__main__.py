@@ -1,6 +1,6 @@
 """Run the symexp CLI as ``python -m symexp_cli``."""
 
-from .cli import run
+from .cli import program
 
 if __name__ == "__main__":
-    run()
+    program()

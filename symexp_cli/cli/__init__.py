@@ -105,7 +105,7 @@ for _command in (ingest, info, merge, targets, synth, verify, compose, simulate,
     main.add_command(_command)
 
 
-def run() -> None:
+def program() -> None:
     """The ``symexp`` program (its console script and ``python -m symexp_cli``): ``main``, then an exit
     without the interpreter's last garbage collections. The process's objects need none, and with numba
     loaded they cost about 0.1 s of every run (``gc.freeze`` moves them out of the collector's sight; the
