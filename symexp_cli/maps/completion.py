@@ -7,7 +7,7 @@ Exploration is **complete** when no *open* frontier cluster is left on the merge
 * it is at least ``min_frontier_m`` long: cell count times resolution, as explore_lite measures its
   ``min_frontier_size`` (whose default, 0.5 m, is ours);
 * some robot can reach it: one of its cells lies within one cell of the box footprint of a place the robot's
-  centre can get to (``footprint.reachable_centres``, with that robot's radius, from where it stands); and
+  centre can get to (``geodesic.reachable_centres``, with that robot's radius, from where it stands); and
 * a scan from such a place could still reveal more than ``min_gain_m2`` of unknown area
   (``gain.visible_unknown``, with that robot's sensor range; a few viewpoints along the cluster, the best
   counts): frontier along the inside of a wall or a grazed corner that no line of sight reaches is done.
@@ -33,9 +33,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from .footprint import footprint_halfwidth, reachable_centres
+from .footprint import footprint_halfwidth
 from .frontiers import frontier_clusters
 from .gain import visible_unknown
+from .geodesic import reachable_centres
 
 DEFAULT_MIN_FRONTIER_M = 0.5  # explore_lite's min_frontier_size (its default, metres of frontier)
 DEFAULT_MIN_GAIN_M2 = 0.1     # less unknown area than this visible from a cluster: nothing left to see there

@@ -3,8 +3,9 @@
 ``geodesic_submaps`` splits cells among sources by geodesic distance (a multi-source Dijkstra, 8-connected,
 diagonal steps cost sqrt(2) and may not cut a corner between two non-free cells). ``geodesic_from`` is the
 footprint-geodesic field of a robot (through ``footprint.footprint_cells``), remembered per map version;
-``path_to`` walks down a field; ``narrowest_passage`` explains why a start has no free route. Map cells and
-conventions as in ``occupancy`` (row 0 = lowest y)."""
+``path_to`` walks down a field; ``narrowest_passage`` explains why a start has no free route;
+``reachable_free`` is the free area footprints can reach from the starts (the simulator's explorable area).
+Map cells and conventions as in ``occupancy`` (row 0 = lowest y)."""
 
 from __future__ import annotations
 
@@ -15,9 +16,12 @@ import numba as nb
 import numpy as np
 from scipy import ndimage
 
-from .footprint import footprint_cells
+from .. import aot
+from .footprint import footprint_cells, footprint_halfwidth
+from .occupancy import FREE, OccupancyMap
 
 
+@aot.ahead_of_time("Tuple((i4[:, ::1], f8[:, ::1]))(b1[:, ::1], i8[::1], i8[::1])")
 @nb.njit(cache=True)
 def _multi_source_dijkstra(free, src_rows, src_cols):
     rows, cols = free.shape
@@ -152,3 +156,30 @@ def narrowest_passage(occ_map, start, target) -> float | None:
         else:
             lo = mid + 1
     return None if best is None else 2.0 * best
+
+
+def reachable_free(world: OccupancyMap, poses: np.ndarray, radius: float) -> np.ndarray:
+    """True free cells reachable by the footprint from the starts: the union of the box footprints (half-width
+    ``radius``) of every centre cell whose footprint lies on true free cells and that is 8-connected through
+    such cells to a start (``reachable_centres``). A room behind a gap narrower than the footprint is not
+    reachable, even when a scan sees into it."""
+    occ = np.asarray(world.occ)
+    rows, cols = world.cell_of(poses[:, 0], poses[:, 1])
+    centres = reachable_centres(occ, world.resolution, radius, np.stack([rows, cols], axis=1))
+    h = footprint_halfwidth(radius, world.resolution)
+    return ndimage.maximum_filter(centres, size=2 * h + 1, mode="constant", cval=0) & (occ == FREE)
+
+
+def reachable_centres(occ: np.ndarray, resolution: float, radius: float, sources_rc) -> np.ndarray:
+    """``bool (rows, cols)``: the footprint cells (``footprint.footprint_cells``) 8-connected through footprint
+    cells to one of ``sources_rc`` ``(N, 2)`` (row, col; a source on a free cell counts as a footprint cell, one
+    off the map or not free is ignored): where a robot's centre can get on the map ``occ``."""
+    occ = np.asarray(occ)
+    centres = footprint_cells(occ, resolution, radius)
+    src = [(int(r), int(c)) for r, c in np.asarray(sources_rc).reshape(-1, 2)
+           if 0 <= r < occ.shape[0] and 0 <= c < occ.shape[1] and occ[int(r), int(c)] == FREE]
+    for r, c in src:
+        centres[r, c] = True
+    labels, _ = ndimage.label(centres, structure=np.ones((3, 3), dtype=int))
+    keep = sorted({int(labels[r, c]) for r, c in src})
+    return np.isin(labels, keep) if keep else np.zeros(occ.shape, dtype=bool)

@@ -2,17 +2,19 @@
 
 ``episode.json`` (written last: the folder is complete once it exists): ``inputs`` (world path, digest,
 shape, resolution, origin; the team file's contents and every robot's model; starts; planner and its
-``params``; seed, max_time_s, stall_limit_s, sampling_time_s), ``versions`` (symexp, numpy, scipy, numba,
-python), ``metrics``, ``timing`` (wall clock: ``wall_s``, ``planning_wall_s``). ``trajectory.csv``:
-``t,robot,x,y,theta,v,omega,vx,vy`` at every sampling instant, with the (saturated) input applied from that
-instant on: ``vx, vy`` the commanded velocity in the map frame at that instant (a unicycle's
-``v (cos theta, sin theta)``); for an omni robot ``v`` is the speed ``hypot(vx, vy)``, ``omega`` is 0 and
-``theta`` its fixed start heading; the last row of each robot has zero input. ``map_history.npz``: the
-merged map at every sampling instant as a change log (``maps.map_history``). ``events.jsonl``: one JSON object per line with ``t``,
-``step``, ``type`` (``collision`` with ``kind`` robot_obstacle / robot_robot, ``round``, ``targets``,
-``saturated``, ``termination``, and whatever the planner reports). ``decisions/NNNN/`` (or ``rounds/NNN/``):
-the planner's. ``final_map.yaml/.pgm``: the merged map at the end (ROS map_saver format). ``episode.png``:
-the picture (``viz.episode_picture``).
+``params``; seed, max_time_s, stall_limit_s, disturbance and localization modes, sampling_time_s),
+``versions`` (symexp, numpy, scipy, numba, python), ``metrics``, ``timing`` (wall clock: ``wall_s``,
+``planning_wall_s``). ``trajectory.csv``: ``t,robot,x,y,theta,v,omega,vx,vy`` at every sampling instant, the
+true pose with the (saturated) input applied from that instant on: ``vx, vy`` the commanded velocity in the
+map frame at that instant (a unicycle's ``v (cos theta, sin theta)``); for an omni robot ``v`` is the speed
+``hypot(vx, vy)``, ``omega`` is 0 and ``theta`` its fixed start heading; the last row of each robot has zero
+input. ``estimates.csv`` (only when some robot's ``localization`` bound is non-zero): ``t,robot,x,y,theta``,
+the pose estimate the planner saw and the scans were registered at, at the same instants.
+``map_history.npz``: the merged map at every sampling instant as a change log (``maps.map_history``).
+``events.jsonl``: one JSON object per line with ``t``, ``step``, ``type`` (``collision`` with ``kind``
+robot_obstacle / robot_robot, ``round``, ``targets``, ``saturated``, ``termination``, and whatever the
+planner reports). ``decisions/NNNN/`` (or ``rounds/NNN/``): the planner's. ``final_map.yaml/.pgm``: the
+merged map at the end (ROS map_saver format). ``episode.png``: the picture (``viz.episode_picture``).
 
 An episode's arena is named in episode.json (``arena_name``): map_saver names every map ``map.yaml``, so the
 file name alone is never an identity."""
@@ -65,8 +67,8 @@ def prepare_episode_dir(path, overwrite: bool = False) -> Path:
     if path.is_dir() and any(path.iterdir()):
         if not overwrite:
             raise InputError("episode folder exists and is not empty (give a new folder or --overwrite)", path)
-        for name in ("episode.json", "trajectory.csv", "events.jsonl", "final_map.yaml", "final_map.pgm",
-                     "episode.png", "map_history.npz", "episode.gif", "episode.mp4"):
+        for name in ("episode.json", "trajectory.csv", "estimates.csv", "events.jsonl", "final_map.yaml",
+                     "final_map.pgm", "episode.png", "map_history.npz", "episode.gif", "episode.mp4"):
             (path / name).unlink(missing_ok=True)
         shutil.rmtree(path / "rounds", ignore_errors=True)
         shutil.rmtree(path / "decisions", ignore_errors=True)
@@ -93,6 +95,7 @@ class Recorder:
         self.ids = ids
         self.tau = tau
         self.rows: list[tuple] = []
+        self.estimate_rows: list[tuple] = []
         self.events: list[dict] = []
         self.rounds: dict = {}
         self.current_round = None
@@ -116,6 +119,10 @@ class Recorder:
                 vx, vy = float(u[0]), float(u[1])
             self.rows.append((t, rid, *poses[i], v, omega, vx, vy))
             self.trails[i].append(poses[i, :2].copy())
+
+    def estimate(self, t, estimates) -> None:
+        """The pose estimates ``(N, 3)`` at time ``t`` (``estimates.csv``)."""
+        self.estimate_rows.extend((t, rid, *est) for rid, est in zip(self.ids, estimates))
 
     def planner_info(self, step, t, info: dict, wall: float) -> None:
         rnd = info.get("round")
@@ -143,13 +150,21 @@ class Recorder:
             self.event(step, t, payload)
 
 
-def write_episode(episode_dir: Path, episode: dict, rec: Recorder, world, merged, sim) -> None:
+def csv_text(header, rows) -> str:
+    """Rows ``(t, robot, numbers...)`` as CSV text under ``header``, numbers with 6 decimals."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["t", "robot", "x", "y", "theta", "v", "omega", "vx", "vy"])
-    for t, rid, *values in rec.rows:
+    writer.writerow(header)
+    for t, rid, *values in rows:
         writer.writerow([f"{t:.6f}", rid, *(f"{v:.6f}" for v in values)])
-    write_text(episode_dir / "trajectory.csv", buf.getvalue())
+    return buf.getvalue()
+
+
+def write_episode(episode_dir: Path, episode: dict, rec: Recorder, world, merged, sim) -> None:
+    write_text(episode_dir / "trajectory.csv",
+               csv_text(["t", "robot", "x", "y", "theta", "v", "omega", "vx", "vy"], rec.rows))
+    if rec.estimate_rows:
+        write_text(episode_dir / "estimates.csv", csv_text(["t", "robot", "x", "y", "theta"], rec.estimate_rows))
     if rec.map_history is not None:
         rec.map_history.save(episode_dir / "map_history.npz")
     write_text(episode_dir / "events.jsonl", "".join(json.dumps(e, sort_keys=False) + "\n" for e in rec.events))
