@@ -65,3 +65,50 @@ def check_time_breakdown(episode_dir: Path, exact: bool = True) -> dict:
         else:
             assert classes["driving"] + classes["turning"] <= driving + turning + 1e-9, rid
     return m
+
+
+def parked_cells_of(joint_path: Path, rid: str):
+    """World boxes ``(n, 2 * ndim)`` (lo..., hi...) of the cells where robot ``rid``'s plan in the joint file
+    parks (its rows of value 0: every state it can end in), read from the file alone (``formats.plan_file``
+    layout; flat cell ``(i * ny + j) * nk + h``)."""
+    import numpy as np
+
+    with np.load(joint_path) as j:
+        q = [str(i) for i in j["ids"]].index(rid)
+        lower, eta, shape = j[f"r{q}_lower"], j[f"r{q}_eta"], tuple(int(s) for s in j[f"r{q}_shape"])
+        cells = np.unique(j[f"r{q}_cell"][j[f"r{q}_value"] == 0])
+    nk = shape[2] if len(shape) > 2 else 1
+    i, rest = np.divmod(cells, shape[1] * nk)
+    j_, h = np.divmod(rest, nk)
+    idx = np.stack([i, j_, h][: len(shape)], axis=1)
+    lo = lower + idx * eta
+    return np.concatenate([lo, lo + eta], axis=1)
+
+
+def check_wins_from(controller_path: Path, boxes) -> None:
+    """Every cell of the controller file's grid that meets one of the world ``boxes`` (lo..., hi..., half-open
+    cells) is in its winning domain (value >= 0)."""
+    import numpy as np
+
+    with np.load(controller_path) as c:
+        lower, eta, shape, value = c["lower"], c["eta"], tuple(c["shape"]), c["value"].reshape(tuple(c["shape"]))
+    for b in np.asarray(boxes, dtype=float):
+        n = len(b) // 2
+        first = np.floor((b[:n] - lower) / eta + 1e-9).astype(int)
+        last = np.ceil((b[n:] - lower) / eta - 1e-9).astype(int) - 1
+        assert (first[:2] >= 0).all() and (last[:2] < np.asarray(shape[:2])).all(), b
+        idx = np.ix_(*[np.arange(f, l + 1) % s for f, l, s in zip(first, last, shape)])  # headings wrap
+        assert (value[idx] >= 0).all(), b
+
+
+def check_handover(decisions: Path, folder: Path, record: dict) -> None:
+    """A hand-over decision composes (``exploration.handover``): its controller wins from every arrival cell
+    it records, and those cells are cells where the plan it follows parks, read from that plan's own decision
+    folder (its joint file), so the record cannot claim a set the previous plan does not end in."""
+    import numpy as np
+
+    rid = record["robots"][0]
+    parked = parked_cells_of(decisions / f"{record['handover_from']:04d}" / "joint.npz", rid)
+    arrival = np.asarray(record["arrival"], dtype=float)
+    assert len(arrival) and all(np.isclose(parked, box).all(axis=1).any() for box in arrival), folder.name
+    check_wins_from(folder / f"{rid}.npz", arrival)

@@ -1,7 +1,8 @@
 """Every decision an episode records replays and verifies (issue 22 item 2), with a noisy lidar and with robots
 that act on pose estimates: `symexp verify` accepts every decision folder's joint file against the team's
 specification, and `symexp compose` rebuilds, from the folder's own files, the plan of every robot the decision
-(re-)planned, row for row.
+(re-)planned, row for row. Both episodes drive through targets (hand-overs, issue 23 item 2): those decisions
+replay and verify like the others, and their controllers win from where the plan they follow parks.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
+from conftest import check_handover
 from symexp_cli.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,14 +41,19 @@ def cli(*args):
     return result.exit_code, result.output
 
 
-def replay_every_decision(episode: Path, team: Path, tmp_path: Path) -> int:
+def replay_every_decision(episode: Path, team: Path, tmp_path: Path) -> tuple[int, int]:
+    """Replays and verifies every decision folder; returns (decisions, hand-overs among them)."""
     folders = sorted((episode / "decisions").iterdir())
     assert folders, "the episode made no decision"
+    handovers = 0
     robots = {e["id"]: team.parent / e["robot"] for e in yaml.safe_load(team.read_text())["robots"]}
     for folder in folders:
         code, out = cli("verify", folder / "joint.npz", "--map", folder / "map.npz", "--team", team)
         assert code == 0, (folder.name, out)
         record = json.loads((folder / "decision.json").read_text())
+        if record["kind"] == "handover":
+            handovers += 1
+            check_handover(episode / "decisions", folder, record)
         ctrls = [f"{rid}={folder / f'{rid}.npz'}" for rid in record["robots"]]
         for rid in record["robots"]:  # every controller of the folder is certified for its robot
             code, out = cli("verify", folder / f"{rid}.npz", "--map", folder / "map.npz", "--robot", robots[rid])
@@ -62,7 +69,7 @@ def replay_every_decision(episode: Path, team: Path, tmp_path: Path) -> int:
                 for key in ("k", "cell", "value", "action", "hull"):
                     np.testing.assert_array_equal(new[f"r{qn}_{key}"], old[f"r{q}_{key}"],
                                                   err_msg=f"{folder.name} {rid} {key}")
-    return len(folders)
+    return len(folders), handovers
 
 
 @pytest.mark.parametrize("max_time", [25, pytest.param(120, marks=pytest.mark.long)])
@@ -79,4 +86,5 @@ def test_every_recorded_decision_replays_and_verifies(tmp_path, case, max_time):
     assert code == 0, out
     metrics = json.loads((tmp_path / "ep" / "episode.json").read_text())["metrics"]
     assert metrics["robot_obstacle_collisions"] == 0 and metrics["robot_robot_collisions"] == 0
-    assert replay_every_decision(tmp_path / "ep", team, tmp_path) >= 3
+    decisions, handovers = replay_every_decision(tmp_path / "ep", team, tmp_path)
+    assert decisions >= 3 and handovers >= 1

@@ -12,7 +12,7 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-from conftest import check_time_breakdown
+from conftest import check_handover, check_time_breakdown
 from symexp_cli.cli import main
 from symexp_cli.experiments.planners import get_planner
 from symexp_cli.maps.map_files import load_map
@@ -91,7 +91,7 @@ def test_a_decision_replays_stage_by_stage_through_the_cli(tmp_path, world, team
         box = ",".join(repr(v) for v in records[folder]["chosen"][rid]["target"])
         cli("verify", folder / f"{rid}.npz", "--map", folder / "map.npz", "--team", PAPER3, "--id", rid,
             f"--target={box}")
-        _check_wins_from(folder / f"{rid}.npz", records[folder]["arrival"])
+        check_handover(episode_dir / "decisions", folder, records[folder])
     record = folder = None
     for folder in folders:  # a decision after the first round, made against driving robots
         record = records[folder]
@@ -118,20 +118,6 @@ def test_a_decision_replays_stage_by_stage_through_the_cli(tmp_path, world, team
         q = [str(i) for i in old["ids"]].index(rid)
         for key in ("k", "cell", "value", "action", "hull"):
             np.testing.assert_array_equal(new[f"r{q}_{key}"], old[f"r{q}_{key}"], err_msg=key)
-
-
-def _check_wins_from(controller_path, boxes):
-    """Every cell of the controller file's grid that meets one of the world ``boxes`` (lo..., hi..., half-open
-    cells) is in its winning domain (value >= 0)."""
-    with np.load(controller_path) as c:
-        lower, eta, shape, value = c["lower"], c["eta"], tuple(c["shape"]), c["value"].reshape(tuple(c["shape"]))
-    for b in np.asarray(boxes, dtype=float):
-        n = len(b) // 2
-        first = np.floor((b[:n] - lower) / eta + 1e-9).astype(int)
-        last = np.ceil((b[n:] - lower) / eta - 1e-9).astype(int) - 1
-        assert (first[:2] >= 0).all() and (last[:2] < np.asarray(shape[:2])).all(), b
-        idx = np.ix_(*[np.arange(f, l + 1) % s for f, l, s in zip(first, last, shape)])  # headings wrap
-        assert (value[idx] >= 0).all(), b
 
 
 def test_the_paper_coordination_is_still_available(tmp_path, world, team):

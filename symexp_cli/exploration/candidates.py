@@ -56,9 +56,11 @@ def rank_targets(entry, known, state, targets, params, rule, claimed_centres=(),
     (a visit keeps out of them), ``teammates`` the ``Teammate`` robots the assignment weighs against (module
     docstring), ``goal`` the far target the robot is heading for (or None), ``pace`` its seconds per metre
     (default: its top speed's). ``rule``: the team's stopping rule
-    (``maps.completion.StoppingRule``): a target whose scan would reveal no more than ``min_gain_m2`` of what
-    no other robot claims is not worth driving to, and a visit only goes to a frontier cluster at least
-    ``min_frontier_m`` long, so the planner never chases what the rule says is done.
+    (``maps.completion.StoppingRule``): a visit only goes to a frontier cluster at least ``min_frontier_m``
+    long, which the rule says is done otherwise. Targets are not filtered by the rule's ``min_gain_m2``: the
+    rule measures a cluster's gain from viewpoints on it, a target's scan from farther back sees less (under
+    pose error often a few cells), and a robot that gave up on such targets idled while the rule still said
+    open; the rule ends the episode when it is done.
     ``params``: ``candidates``, ``max_target_m``, ``gain_range_m``, ``decision_cost_s``. Each candidate is a
     dict with ``label``, ``rank``, ``box`` (xmin, xmax, ymin, ymax), ``T``, ``S``, ``F``, ``geodesic_m``,
     ``gain``; transit and visit candidates have no ``S``."""
@@ -78,7 +80,6 @@ def rank_targets(entry, known, state, targets, params, rule, claimed_centres=(),
         claimed = visible_mask(occ, res, known.origin, np.array(claimed_centres).reshape(-1, 2), reach)
         pace = 1.0 / top_speed(entry.robot) if pace is None else pace
         items = assign(known, items, claimed, reach, pace, teammates, params["decision_cost_s"], goal)
-        items = [it for it in items if it["gain"] * known.resolution ** 2 > rule.min_gain_m2]
     out = []
     for it in items[: params["candidates"]]:
         if it["geodesic_m"] <= params["max_target_m"]:
@@ -97,7 +98,7 @@ def rank_targets(entry, known, state, targets, params, rule, claimed_centres=(),
             x0, x1, y0, y1 = visit["box"]
             centre = np.array([[0.5 * (x0 + x1), 0.5 * (y0 + y1)]])
             seen = visible_unknown(np.asarray(known.occ), known.resolution, known.origin, centre, reach)[0]
-            if seen * known.resolution ** 2 > rule.min_gain_m2:
+            if seen > 0:
                 out.append(visit)
             else:
                 blind.append(visit["F"])
