@@ -56,11 +56,12 @@ def rank_targets(entry, known, state, targets, params, rule, claimed_centres=(),
     (a visit keeps out of them), ``teammates`` the ``Teammate`` robots the assignment weighs against (module
     docstring), ``goal`` the far target the robot is heading for (or None), ``pace`` its seconds per metre
     (default: its top speed's). ``rule``: the team's stopping rule
-    (``maps.completion.StoppingRule``): a visit only goes to a frontier cluster at least ``min_frontier_m``
-    long, which the rule says is done otherwise. Targets are not filtered by the rule's ``min_gain_m2``: the
-    rule measures a cluster's gain from viewpoints on it, a target's scan from farther back sees less (under
-    pose error often a few cells), and a robot that gave up on such targets idled while the rule still said
-    open; the rule ends the episode when it is done.
+    (``maps.completion.StoppingRule``): a target whose scan would reveal no more than ``min_gain_m2`` of what
+    no other robot claims is tried only when nothing else is (no such target and no visit), and a visit only
+    goes to a frontier cluster at least ``min_frontier_m`` long, so the planner does not chase what the rule
+    says is done; the rule measures a cluster's gain from viewpoints on it, a target's scan from farther back
+    sees less (under pose error often a few cells), so a robot that skipped small targets altogether could
+    idle while the rule still said open.
     ``params``: ``candidates``, ``max_target_m``, ``gain_range_m``, ``decision_cost_s``. Each candidate is a
     dict with ``label``, ``rank``, ``box`` (xmin, xmax, ymin, ymax), ``T``, ``S``, ``F``, ``geodesic_m``,
     ``gain``; transit and visit candidates have no ``S``."""
@@ -80,14 +81,8 @@ def rank_targets(entry, known, state, targets, params, rule, claimed_centres=(),
         claimed = visible_mask(occ, res, known.origin, np.array(claimed_centres).reshape(-1, 2), reach)
         pace = 1.0 / top_speed(entry.robot) if pace is None else pace
         items = assign(known, items, claimed, reach, pace, teammates, params["decision_cost_s"], goal)
-    out = []
-    for it in items[: params["candidates"]]:
-        if it["geodesic_m"] <= params["max_target_m"]:
-            out.append(it)
-        elif not any(o.get("towards") is not None for o in out):
-            # a long hop at the coarse quantization, else a short one that may refine (narrow passages)
-            out.append({**transit_target(entry, known, dist, it, 0.8 * params["max_target_m"]), "refine": False})
-            out.append(transit_target(entry, known, dist, it, 0.4 * params["max_target_m"]))
+    out = _with_transits(entry, known, dist, [it for it in items if it["gain"] * known.resolution ** 2
+                                              > rule.min_gain_m2], params)
     if not out:
         # stand where the robot's whole cell is clear, not just its centre: a controller can hold there
         slack = min(float(np.max(entry.robot.eta[:2])), 0.05)  # half a coarse cell: refinement does the rest
@@ -98,11 +93,25 @@ def rank_targets(entry, known, state, targets, params, rule, claimed_centres=(),
             x0, x1, y0, y1 = visit["box"]
             centre = np.array([[0.5 * (x0 + x1), 0.5 * (y0 + y1)]])
             seen = visible_unknown(np.asarray(known.occ), known.resolution, known.origin, centre, reach)[0]
-            if seen > 0:
+            if seen * known.resolution ** 2 > rule.min_gain_m2:
                 out.append(visit)
             else:
                 blind.append(visit["F"])
-    return out, blind
+    return out or _with_transits(entry, known, dist, items, params), blind
+
+
+def _with_transits(entry, known, dist, items, params) -> list[dict]:
+    """The first ``candidates`` of ``items``, a target farther than ``max_target_m`` replaced by transit
+    targets on its path (only for the first such target)."""
+    out = []
+    for it in items[: params["candidates"]]:
+        if it["geodesic_m"] <= params["max_target_m"]:
+            out.append(it)
+        elif not any(o.get("towards") is not None for o in out):
+            # a long hop at the coarse quantization, else a short one that may refine (narrow passages)
+            out.append({**transit_target(entry, known, dist, it, 0.8 * params["max_target_m"]), "refine": False})
+            out.append(transit_target(entry, known, dist, it, 0.4 * params["max_target_m"]))
+    return out
 
 
 def _reachable(known, dist, state, targets) -> list[dict]:
