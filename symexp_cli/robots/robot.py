@@ -34,6 +34,8 @@ class SensorConfig:
     the error is drawn in simulation: ``uniform`` in ``[-noise, noise]``, or ``gaussian`` with standard
     deviation ``noise_std`` truncated (redrawn) at the bound. In the robot file ``sensor.noise`` is either a
     number (the bound, uniform) or ``{model: uniform, bound: B}`` / ``{model: gaussian, std: S, bound: B}``.
+    ``people_noise`` (m, default 0): the bound, per component, on the error of the position the people
+    tracker reports for a person the scan hits (uniform within it in simulation; ``sim.world``).
     """
 
     range: float = 8.0
@@ -41,6 +43,7 @@ class SensorConfig:
     noise: float = 0.0
     noise_model: str = "uniform"
     noise_std: float = 0.0
+    people_noise: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -221,8 +224,8 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
     sensor_spec = data.get("sensor") or {}
     if not isinstance(sensor_spec, dict):
         raise InputError("expected a mapping {range, beams, noise}", path, "sensor")
-    check_keys(sensor_spec, ("range", "beams", "noise"), path, "sensor")
-    sensor_spec = {"range": 8.0, "beams": 360, "noise": 0.0, **sensor_spec}
+    check_keys(sensor_spec, ("range", "beams", "noise", "people_noise"), path, "sensor")
+    sensor_spec = {"range": 8.0, "beams": 360, "noise": 0.0, "people_noise": 0.0, **sensor_spec}
     noise = sensor_spec["noise"]
     if isinstance(noise, dict):
         noise_model = noise.get("model", "uniform")
@@ -251,6 +254,8 @@ def robot_config_from_dict(data: dict, path=None) -> RobotConfig:
         range=number_at(sensor_spec, "range", path, positive=True, prefix="sensor.", maximum=MAX_LENGTH_M),
         beams=int(beams),
         noise=bound, noise_model=noise_model, noise_std=std,
+        people_noise=number_at(sensor_spec, "people_noise", path, nonnegative=True, prefix="sensor.",
+                               maximum=MAX_LENGTH_M),
     )
     if sensor.noise >= sensor.range:
         raise InputError("the noise bound must be smaller than the range", path, "sensor.noise")

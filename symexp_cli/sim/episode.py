@@ -49,7 +49,8 @@ from ..maps.occupancy import FREE, UNKNOWN, OccupancyMap
 from ..provenance import versions
 from .episode_files import EPISODE_FORMAT, Recorder, arena_name, json_float, jsonable, write_episode
 from .interface import WorldInfo
-from .metrics import ExploreBenchTracker
+from .metrics import ExploreBenchTracker, PersonContacts
+from .people import Crowd, check_people, person_source
 from .starts import validate_starts
 from .world import Simulator, StepOutcome
 
@@ -115,7 +116,8 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
                 starts_path=None, stall_limit: float = DEFAULT_STALL_LIMIT_S, planner_name: str | None = None,
                 progress: Callable[[dict], None] | None = None, disturbance: str = "uniform",
                 max_wall: float | None = None, stop: StopRequest | None = None,
-                name: str | None = None, localization: str = "uniform") -> dict:
+                name: str | None = None, localization: str = "uniform", people=None,
+                people_path=None) -> dict:
     """Run one closed-loop exploration episode and write its folder; returns the ``episode.json`` content.
 
     ``world``: the true map (unknown cells count as obstacles); ``team``: a ``robots.team.Team``; ``planner``: a
@@ -137,6 +139,10 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
     ``"partial": true`` and the metrics up to that moment. A planner with a ``deadline`` attribute gets the
     ``time.monotonic()`` by which it should return (None: no limit), set before each call and moved to now
     when ``stop`` is set.
+    ``people``: a list of ``sim.people.Person`` (``sim.people.load_people``; checked against the true map,
+    ``InputError`` naming ``people_path``) who walk the true map (``sim.people.Crowd``); their trajectories
+    go to ``people.csv``, the robots' detections of them to ``detections.csv``, and a planner with a
+    ``detections`` attribute gets each instant's (``interface.Planner``).
     """
     wall0, started = time.perf_counter(), time.time()
     wall_deadline = None if max_wall is None else time.monotonic() + max_wall
@@ -148,12 +154,19 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         raise InputError(f"max_wall must be a positive number of seconds, got {max_wall!r}")
     poses0 = {i: np.asarray(p, dtype=float).copy() for i, p in (starts or team.start_poses()).items()}
     validate_starts(world, team, poses0, starts_path if starts_path is not None else team.path)
+    people = list(people or ())
+    check_people(world, people, people_path)
     episode_dir.mkdir(parents=True, exist_ok=True)
 
-    seeds = np.random.SeedSequence(int(seed)).spawn(4)
-    dynamics_rng, sensing_rng, planner_rng, localization_rng = (np.random.default_rng(s) for s in seeds)
+    # the 5th child (the people's) leaves the first four streams as they were before it existed
+    seeds = np.random.SeedSequence(int(seed)).spawn(5)
+    dynamics_rng, sensing_rng, planner_rng, localization_rng = (np.random.default_rng(s) for s in seeds[:4])
+    motion_seed, detection_seed = seeds[4].spawn(2)
+    avoid = [[*poses0[e.id][:2], e.radius] for e in team.robots]
+    crowd = Crowd(people, world, np.random.default_rng(motion_seed), avoid) if people else None
     sim = Simulator(world, team, poses0, dynamics_rng, sensing_rng, disturbance=disturbance,
-                    localization_rng=localization_rng, localization=localization)
+                    localization_rng=localization_rng, localization=localization, people=crowd,
+                    detection_rng=np.random.default_rng(detection_seed))
     loop = _ClosedLoop(sim, planner, max_time, stall_limit, wall_deadline, stop, progress)
     sim.sense()
     world_info = WorldInfo(shape=tuple(world.shape), resolution=world.resolution, origin=tuple(world.origin),
@@ -185,6 +198,8 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
             "disturbance": disturbance,
             "localization": localization,
             "sampling_time_s": sim.tau,
+            "people": None if not people else {"path": None if people_path is None else str(people_path),
+                                               "contents": [person_source(p) for p in people]},
         },
         "versions": versions(),
         "metrics": loop.metrics(),
@@ -193,6 +208,8 @@ def run_episode(world: OccupancyMap, team, planner, episode_dir, *, seed: int = 
         "files": {"trajectory": "trajectory.csv", "events": "events.jsonl", "final_map": "final_map.yaml",
                   "picture": "episode.png", "map_history": MAP_HISTORY,
                   "estimates": "estimates.csv" if sim.localizer.any_error else None,
+                  "people": "people.csv" if crowd is not None else None,
+                  "detections": "detections.csv" if crowd is not None else None,
                   "decisions": "decisions/" if (episode_dir / "decisions").is_dir() else None,
                   "rounds": "rounds/" if (episode_dir / "rounds").is_dir() else None},
     }
@@ -221,6 +238,7 @@ class _ClosedLoop:
         self.reachable = reachable_free(world, sim.poses, float(sim.radii.min()))
         self.n_reachable = int(self.reachable.sum())
         self.bench = ExploreBenchTracker(self.reachable)
+        self.person_contacts = PersonContacts(sim.ids)
         self.rec = Recorder(sim.ids, tau)
         self.rec.map_history = MapHistory.for_map(world, tau)
         clear0, self.min_sep, self.min_sep_inf = sim.snapshot_monitor()
@@ -245,6 +263,8 @@ class _ClosedLoop:
             t = self.step * sim.tau
             if sim.localizer.any_error:
                 self.rec.estimate(t, sim.estimates)
+            if sim.people is not None:
+                self.rec.people_at(t, sim.people.ids, sim.people.positions, sim.detections)
             known = int(np.count_nonzero(np.asarray(self.merged.occ) != UNKNOWN))
             self.explored = int(np.count_nonzero(self.true_free & (np.asarray(self.merged.occ) == FREE)))
             self.fraction = self.explored / self.n_true_free if self.n_true_free else 1.0
@@ -290,6 +310,8 @@ class _ClosedLoop:
         planner = self.planner
         if hasattr(planner, "deadline"):
             planner.deadline = time.monotonic() if self.stop else self.wall_deadline
+        if hasattr(planner, "detections"):
+            planner.detections = tuple(self.sim.detections)
         t_plan = time.perf_counter()
         inputs, done, info = planner.act(self.step, self.merged, [p.copy() for p in self.sim.estimates])
         dt_plan = time.perf_counter() - t_plan
@@ -338,6 +360,12 @@ class _ClosedLoop:
             rec.event(step + 1, t + tau, {"type": "collision", "kind": "robot_robot",
                                           "robots": [sim.ids[a], sim.ids[b]],
                                           "x": round(float(mid[0]), 6), "y": round(float(mid[1]), 6)})
+        self.person_contacts.update(outcome)
+        for i, j, caused in outcome.person_events:
+            rec.event(step + 1, t + tau, {"type": "collision", "kind": "robot_person", "robot": sim.ids[i],
+                                          "person": sim.people.ids[j], "robot_moving": bool(caused),
+                                          "x": round(float(sim.poses[i, 0]), 6), "y": round(float(sim.poses[i, 1]), 6)})
+            rec.collisions.append((sim.poses[i, :2].copy(), "person"))
         rec.collisions.extend((sim.poses[i, :2].copy(), "obstacle") for i in outcome.obstacle_events)
         rec.collisions.extend((0.5 * (sim.poses[a, :2] + sim.poses[b, :2]), "robot") for a, b in outcome.pair_events)
 
@@ -372,4 +400,5 @@ class _ClosedLoop:
                                        for i, err in zip(sim.ids, sim.localizer.max_error)},
         }
         metrics.update(self.bench.result(sim.own_maps, sim.ids, metrics["path_length_m"]))
+        metrics.update(self.person_contacts.result())
         return metrics

@@ -9,10 +9,13 @@ true pose with the (saturated) input applied from that instant on: ``vx, vy`` th
 map frame at that instant (a unicycle's ``v (cos theta, sin theta)``); for an omni robot ``v`` is the speed
 ``hypot(vx, vy)``, ``omega`` is 0 and ``theta`` its fixed start heading; the last row of each robot has zero
 input. ``estimates.csv`` (only when some robot's ``localization`` bound is non-zero): ``t,robot,x,y,theta``,
-the pose estimate the planner saw and the scans were registered at, at the same instants.
+the pose estimate the planner saw and the scans were registered at, at the same instants. With people
+(``simulate --people``): ``people.csv``, ``t,person,x,y`` (the true centres at every sampling instant), and
+``detections.csv``, ``t,robot,person,x,y,error`` (what each robot's people tracker reported at that instant,
+``sim.interface.Detection``).
 ``map_history.npz``: the merged map at every sampling instant as a change log (``maps.map_history``).
 ``events.jsonl``: one JSON object per line with ``t``, ``step``, ``type`` (``collision`` with ``kind``
-robot_obstacle / robot_robot, ``round``, ``targets``, ``saturated``, ``termination``, and whatever the
+robot_obstacle / robot_robot / robot_person, the last with ``person`` and ``robot_moving``), ``round``, ``targets``, ``saturated``, ``termination``, and whatever the
 planner reports). ``decisions/NNNN/`` (or ``rounds/NNN/``): the planner's. ``final_map.yaml/.pgm``: the
 merged map at the end (ROS map_saver format). ``episode.png``: the picture (``viz.episode_picture``).
 
@@ -67,7 +70,8 @@ def prepare_episode_dir(path, overwrite: bool = False) -> Path:
     if path.is_dir() and any(path.iterdir()):
         if not overwrite:
             raise InputError("episode folder exists and is not empty (give a new folder or --overwrite)", path)
-        for name in ("episode.json", "trajectory.csv", "estimates.csv", "events.jsonl", "final_map.yaml",
+        for name in ("episode.json", "trajectory.csv", "estimates.csv", "people.csv", "detections.csv",
+                     "events.jsonl", "final_map.yaml",
                      "final_map.pgm", "episode.png", "map_history.npz", "episode.gif", "episode.mp4"):
             (path / name).unlink(missing_ok=True)
         shutil.rmtree(path / "rounds", ignore_errors=True)
@@ -103,6 +107,10 @@ class Recorder:
         self.targets: dict = {}
         self.collisions: list = []
         self.trails = [[] for _ in ids]
+        self.people_rows: list[tuple] = []
+        self.detection_rows: list[tuple] = []
+        self.people_trails: dict = {}   # person id -> [(x, y)] one per sampling instant
+        self.people_radii: dict = {}
         self.map_history = None  # a maps.map_history.MapHistory, recorded by the episode loop
 
     def event(self, step, t, payload: dict) -> None:
@@ -123,6 +131,16 @@ class Recorder:
     def estimate(self, t, estimates) -> None:
         """The pose estimates ``(N, 3)`` at time ``t`` (``estimates.csv``)."""
         self.estimate_rows.extend((t, rid, *est) for rid, est in zip(self.ids, estimates))
+
+    def people_at(self, t, ids, positions, detections) -> None:
+        """The people's positions ``(P, 2)`` and the robots' ``interface.Detection`` at time ``t``
+        (``people.csv``, ``detections.csv``)."""
+        for pid, xy in zip(ids, positions):
+            self.people_rows.append((t, pid, float(xy[0]), float(xy[1])))
+            self.people_trails.setdefault(pid, []).append(np.asarray(xy, dtype=float).copy())
+        for d in detections:
+            self.people_radii[d.person] = d.radius
+            self.detection_rows.append((t, d.robot, d.person, d.x, d.y, d.error))
 
     def planner_info(self, step, t, info: dict, wall: float) -> None:
         rnd = info.get("round")
@@ -160,11 +178,24 @@ def csv_text(header, rows) -> str:
     return buf.getvalue()
 
 
+def detections_text(rows) -> str:
+    """``detections.csv``: ``t,robot,person,x,y,error`` rows (``interface.Detection``), 6 decimals."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["t", "robot", "person", "x", "y", "error"])
+    for t, rid, pid, *values in rows:
+        writer.writerow([f"{t:.6f}", rid, pid, *(f"{v:.6f}" for v in values)])
+    return buf.getvalue()
+
+
 def write_episode(episode_dir: Path, episode: dict, rec: Recorder, world, merged, sim) -> None:
     write_text(episode_dir / "trajectory.csv",
                csv_text(["t", "robot", "x", "y", "theta", "v", "omega", "vx", "vy"], rec.rows))
     if rec.estimate_rows:
         write_text(episode_dir / "estimates.csv", csv_text(["t", "robot", "x", "y", "theta"], rec.estimate_rows))
+    if rec.people_rows:
+        write_text(episode_dir / "people.csv", csv_text(["t", "person", "x", "y"], rec.people_rows))
+        write_text(episode_dir / "detections.csv", detections_text(rec.detection_rows))
     if rec.map_history is not None:
         rec.map_history.save(episode_dir / "map_history.npz")
     write_text(episode_dir / "events.jsonl", "".join(json.dumps(e, sort_keys=False) + "\n" for e in rec.events))

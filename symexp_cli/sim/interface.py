@@ -6,11 +6,12 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 
-# ----------------------------------------------------------------------------------------- the planner
+# ------------------------------------------------------------------------------------------- the world
 @dataclass(frozen=True)
 class WorldInfo:
     """What a planner may know about the world before exploring it: the map frame, not its contents."""
@@ -23,6 +24,48 @@ class WorldInfo:
     ids: tuple[str, ...]
 
 
+# ---------------------------------------------------------------------------------------- detections
+@dataclass(frozen=True)
+class Detection:
+    """A person one robot's scan saw at one sampling instant, as a people tracker reports it.
+
+    ``person``: the person's id (the tracker's data association is perfect: a track keeps the id);
+    ``x``, ``y``: the reported position (m, map frame, made from the robot's pose *estimate*); ``t``: the
+    time of the scan (s); ``error``: a bound (m, per component: infinity norm) on ``|reported - true|``
+    (``detection_error_bound``); ``robot``: the id of the detecting robot; ``radius``: the person's disc
+    radius (m) as the tracker reports its size."""
+
+    person: str
+    x: float
+    y: float
+    t: float
+    error: float
+    robot: str
+    radius: float
+
+
+def detection_error_bound(people_noise: float, localization, measured_distance: float) -> float:
+    """The bound (m, infinity norm) on ``|reported - true|`` of a detection made at ``measured_distance``
+    (m: from the robot's pose estimate to the reported position) by a robot whose estimate is within
+    ``localization`` ``[ex, ey, etheta]`` of its true pose and whose tracker errs by at most
+    ``people_noise`` per component.
+
+    The robot sees the person at ``v`` from its true position ``p`` and reports ``p^ + R(d) v + n``, so
+    ``|reported - true| <= |p^ - p| + |R(d) v - v| + |n| <= (ex, ey) + |d| |v| + people_noise`` per
+    component (``|(R(d) - I) v| = 2 |sin(d / 2)| |v|``), and ``|v| <= measured_distance + sqrt(2)
+    people_noise`` (``|R(d) v + n| >= |v| - |n|``).
+
+    >>> detection_error_bound(0.05, [0.0, 0.0, 0.0], 3.0)
+    0.05
+    >>> round(detection_error_bound(0.0, [0.02, 0.01, 0.01], 2.0), 6)
+    0.04
+    """
+    ex, ey, et = (float(v) for v in localization)
+    rho = float(measured_distance) + math.sqrt(2.0) * float(people_noise)
+    return float(people_noise) + max(ex, ey) + et * rho
+
+
+# ----------------------------------------------------------------------------------------- the planner
 @runtime_checkable
 class Planner(Protocol):
     """What ``run_episode`` drives: the symbolic planners and the baselines implement it.
@@ -57,7 +100,10 @@ class Planner(Protocol):
 
     Optional attributes: ``name`` (what episode.json calls the planner), ``params`` (recorded in
     episode.json), ``deadline`` (set by the simulator to the ``time.monotonic()`` by which ``act`` should
-    return, None for no limit).
+    return, None for no limit), ``detections`` (a planner that has this attribute gets, before every
+    ``act``, the tuple of ``Detection`` made by the robots' scans at time k: every person some beam of some
+    robot's scan hit, once per detecting robot; empty when nobody is seen or the episode has no people;
+    planners without it see nothing of the people).
     """
 
     def reset(self, team, world: WorldInfo, rng, episode_dir) -> None: ...

@@ -15,10 +15,14 @@ keys added to ``episode.json``'s ``metrics`` (and so to ``summary.csv`` and the 
   by a robot when its own map knows it (free or occupied); 0 for a single robot or nothing sensed.
   ``sensed_cells_per_robot`` gives each robot's own count.
 
+``PersonContacts`` counts the contacts between robots and people (issue 24).
+
 numpy only; nothing here changes how an episode runs.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -63,4 +67,36 @@ class ExploreBenchTracker:
             "path_length_total_m": round(float(sum(float(v) for v in path_length_m.values())), 6),
             "overlap_rate": round(overlap, 6),
             "sensed_cells_per_robot": {rid: int(s.sum()) for rid, s in zip(ids, sensed)},
+        }
+
+
+class PersonContacts:
+    """Robot-person contact events of an episode (``sim.world``: a contact begins when a robot's footprint
+    meets a person's disc, once per event), fed every step's ``StepOutcome``; ``result`` gives the metrics:
+
+    * ``robot_person_contacts``: every contact event (also ``..._per_robot``);
+    * ``robot_caused_person_contacts``: those where the robot was driving (a nonzero input, not yet
+      stopped) when the contact began; the rest are people walking into a robot at rest;
+    * ``min_person_clearance_m``: the smallest distance between a footprint's edge and a person's disc
+      along the executed motion (0 at contact; None without people).
+    """
+
+    def __init__(self, ids):
+        self.ids = list(ids)
+        self.contacts = np.zeros(len(self.ids), dtype=int)
+        self.caused = np.zeros(len(self.ids), dtype=int)
+        self.min_clearance = math.inf
+
+    def update(self, outcome) -> None:
+        for i, _, caused in outcome.person_events:
+            self.contacts[i] += 1
+            self.caused[i] += bool(caused)
+        self.min_clearance = min(self.min_clearance, outcome.min_person_clearance)
+
+    def result(self) -> dict:
+        return {
+            "robot_person_contacts": int(self.contacts.sum()),
+            "robot_caused_person_contacts": int(self.caused.sum()),
+            "robot_person_contacts_per_robot": {rid: int(c) for rid, c in zip(self.ids, self.contacts)},
+            "min_person_clearance_m": round(self.min_clearance, 6) if math.isfinite(self.min_clearance) else None,
         }

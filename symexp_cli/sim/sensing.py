@@ -30,6 +30,7 @@ today's bit for bit.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -385,13 +386,62 @@ def update_map(occ: np.ndarray, resolution: float, origin, pose, ranges: np.ndar
                + _free_certain_cells(occ, gx, gy, theta, ranges, n, ex, ey, et))
 
 
+class ScanResult(NamedTuple):
+    """What one ``scan`` did: ``changed`` cells of the robot's map, and per beam the index of the person
+    it ended at (``person`` ``(beams,)`` int, -1 where none)."""
+
+    changed: int
+    person: np.ndarray
+
+
+def person_ranges(pose, beams: int, centres, radii) -> tuple[np.ndarray, np.ndarray]:
+    """Where each beam of a scan from ``pose`` ``(x, y, theta)`` first meets a person's disc (centres
+    ``(P, 2)``, radii ``(P,)``, m): ``(distance (beams,) m, inf where none; person index (beams,), -1 where
+    none)``. A sensor inside a disc meets it at 0. Ray-disc intersection: the smallest ``t >= 0`` with
+    ``|p + t u - c| = r``.
+
+    >>> d, k = person_ranges((0.0, 0.0, 0.0), 4, [[2.0, 0.0]], [0.5])
+    >>> float(d[0]), int(k[0]), int(k[1])
+    (1.5, 0, -1)
+    """
+    angles = beam_angles(float(pose[2]) if len(pose) > 2 else 0.0, beams)
+    u = np.stack([np.cos(angles), np.sin(angles)], axis=1)                      # (B, 2)
+    f = np.asarray(centres, dtype=float).reshape(-1, 2) - np.asarray(pose[:2], dtype=float)  # (P, 2)
+    r = np.asarray(radii, dtype=float).reshape(-1)
+    if len(f) == 0:
+        return np.full(beams, np.inf), np.full(beams, -1, dtype=np.int64)
+    b = u @ f.T                                                                 # (B, P)
+    c = (f ** 2).sum(axis=1) - r ** 2                                           # (P,)
+    disc = b ** 2 - c[None, :]
+    with np.errstate(invalid="ignore"):
+        t = np.where((disc >= 0.0) & (b >= 0.0), b - np.sqrt(np.maximum(disc, 0.0)), np.inf)
+    t = np.where(c[None, :] <= 0.0, 0.0, t)                                     # inside the disc
+    which = np.argmin(t, axis=1)
+    dist = t[np.arange(beams), which]
+    return dist, np.where(np.isfinite(dist), which, -1).astype(np.int64)
+
+
 def scan(true_occ, obstacle, own_occ, resolution, origin, pose, sensor, rng=None, estimate=None,
-         localization=None) -> int:
+         localization=None, people=None) -> ScanResult:
     """One lidar scan from the true ``pose`` on the true map, applied to ``own_occ`` in place, registered at
     ``estimate`` (default: the true pose) within ``localization`` of it (see ``cast_rays``, ``measure``,
     ``update_map``). ``sensor`` has ``range``, ``beams``, ``noise`` (``robots.robot.SensorConfig``).
-    Returns the number of cells of ``own_occ`` that changed."""
+
+    ``people``: ``(centres (P, 2), radii (P,))`` of the people's discs at the scan's instant, or None. A beam
+    that meets a person before the map's hit (within range) ends there (``person_ranges``): the people
+    tracker marks its return as a person's, so it marks nothing occupied and, like a max-range reading,
+    frees only the cells it certainly entered before its range (range minus the noise bound; every cell
+    a true ray enters before a person it meets before its map hit is free on the true map). In the
+    pose-error rule it counts as reaching only that far. So no person is ever written into the map."""
     true_ranges = cast_rays(true_occ, resolution, origin, pose, sensor.beams, sensor.range, obstacle=obstacle)
+    person = np.full(sensor.beams, -1, dtype=np.int64)
+    if people is not None and len(people[1]):
+        dist, which = person_ranges(pose, sensor.beams, people[0], people[1])
+        ends = (dist < true_ranges) & (dist < sensor.range)
+        true_ranges = np.where(ends, dist, true_ranges)
+        person = np.where(ends, which, -1)
     ranges, hits = measure(true_ranges, sensor.noise, sensor.range, rng, sensor.noise_model, sensor.noise_std)
-    return update_map(own_occ, resolution, origin, pose if estimate is None else estimate, ranges, hits,
-                      sensor.noise, localization)
+    hits &= person < 0
+    changed = update_map(own_occ, resolution, origin, pose if estimate is None else estimate, ranges, hits,
+                         sensor.noise, localization)
+    return ScanResult(int(changed), person)

@@ -31,6 +31,7 @@ from ..errors import InputError
 from ..maps.merge import merge_certified
 from ..maps.occupancy import UNKNOWN, OccupancyMap
 from ..maps.raster import distance_to_obstacles
+from .interface import Detection, detection_error_bound
 from .localization import LOCALIZATION_MODES, Localizer
 from .monitor import SafetyMonitor
 from .sensing import scan, solid_cells
@@ -52,6 +53,8 @@ class StepOutcome:
     blocked_pairs: list = field(default_factory=list)   # [(i, j)] stopped by each other
     obstacle_events: list = field(default_factory=list)  # [i]: new robot-obstacle contact events
     pair_events: list = field(default_factory=list)      # [(i, j)]: new robot-robot contact events
+    person_events: list = field(default_factory=list)    # [(i, j, caused)]: new robot-person contact events
+    min_person_clearance: float = math.inf              # footprint edge to a person's disc edge, m (0 at contact)
     min_clearance: np.ndarray | None = None             # (N,) footprint clearance along the motion, m
     min_separation: float = math.inf                    # Euclidean centre distance, m
     min_separation_inf: float = math.inf                # infinity-norm centre distance, m
@@ -69,7 +72,7 @@ class Simulator:
 
     def __init__(self, world: OccupancyMap, team, starts: dict | None, dynamics_rng, sensing_rng,
                  substeps: int = 10, contact_release: float = CONTACT_RELEASE_M, disturbance: str = "uniform",
-                 localization_rng=None, localization: str = "uniform"):
+                 localization_rng=None, localization: str = "uniform", people=None, detection_rng=None):
         taus = {e.id: e.robot.sampling_time for e in team.robots}
         if len(set(taus.values())) != 1:
             raise InputError(f"all robots must share one sampling time, got {taus}", team.path, "robots")
@@ -106,6 +109,11 @@ class Simulator:
         self.in_contact_pair = np.zeros((n, n), dtype=bool)
         self.lower = [np.array([ax.min() for ax in r.input_axes]) for r in self.robots]
         self.upper = [np.array([ax.max() for ax in r.input_axes]) for r in self.robots]
+        self.people = people if people is not None and len(people.people) else None
+        self.detection_rng = detection_rng
+        self.in_contact_person = np.zeros((n, 0 if self.people is None else len(self.people.people)), dtype=bool)
+        self.detections: list[Detection] = []
+        self.t = 0.0
 
     # --------------------------------------------------------------------------- sensing and maps
     def sense(self) -> int:
@@ -114,11 +122,38 @@ class Simulator:
         resting = None if self.step_u is None else [not np.any(u != 0.0) for u in self.step_u]
         self.estimates = self.localizer.estimate(self.poses, resting)
         changed = 0
+        crowd = self.people
+        discs = None if crowd is None else (crowd.positions.copy(), crowd.radii)
+        self.detections = []
         for i, robot in enumerate(self.robots):
-            changed += scan(self.world.occ, self.obstacle, self.own_maps[i], self.world.resolution,
-                            self.world.origin, self.poses[i], robot.sensor, self.sensing_rng,
-                            estimate=self.estimates[i], localization=robot.localization)
+            result = scan(self.world.occ, self.obstacle, self.own_maps[i], self.world.resolution,
+                          self.world.origin, self.poses[i], robot.sensor, self.sensing_rng,
+                          estimate=self.estimates[i], localization=robot.localization, people=discs)
+            changed += result.changed
+            if crowd is not None:
+                self.detections.extend(self._detect(i, np.unique(result.person[result.person >= 0])))
         return changed
+
+    def _detect(self, i: int, seen) -> list[Detection]:
+        """Robot i's detections of the people ``seen`` (indices) at this instant, as its tracker reports
+        them: the person's offset from the true pose, placed from the *estimate* (rotated by the heading
+        error), plus a uniform error within ``sensor.people_noise`` per component (``detection_rng``);
+        ``error`` is ``interface.detection_error_bound``."""
+        robot, crowd = self.robots[i], self.people
+        noise = float(robot.sensor.people_noise)
+        true, est = self.poses[i], self.estimates[i]
+        d = est[2] - true[2]
+        rot = np.array([[math.cos(d), -math.sin(d)], [math.sin(d), math.cos(d)]])
+        out = []
+        for j in seen:
+            v = crowd.positions[j] - true[:2]
+            reported = est[:2] + rot @ v
+            if noise > 0.0:
+                reported = reported + self.detection_rng.uniform(-noise, noise, size=2)
+            bound = detection_error_bound(noise, robot.localization, float(np.hypot(*(reported - est[:2]))))
+            out.append(Detection(crowd.ids[j], float(reported[0]), float(reported[1]), round(self.t, 9), bound,
+                                 self.ids[i], float(crowd.radii[j])))
+        return out
 
     def merged_map(self) -> OccupancyMap:
         """The team's merge of the robots' own maps: free wins (``maps.merge.merge_certified``)."""
@@ -196,6 +231,9 @@ class Simulator:
         along the true motion (arcs, not chords)."""
         p0 = self.poses[:, :2].copy()
         proposed = self.propose(inputs)
+        crowd = self.people
+        if crowd is not None:
+            crowd.advance(self.tau)
         n = len(self.ids)
         # path length per robot, from a fine polyline of the motion (sets the substep count)
         fine = np.linspace(0.0, 1.0, 33)
@@ -203,7 +241,8 @@ class Simulator:
         reach = np.array([float(np.sqrt((np.diff(t, axis=0) ** 2).sum(axis=1)).sum()) for t in tracks])
         moving = np.array([float(np.abs(t - t[0]).max()) > 0.0 for t in tracks], dtype=bool)
         longest = float(reach.max()) if n else 0.0
-        k = max(self.substeps, int(math.ceil(longest / (0.5 * self.world.resolution))))
+        walk = 0.0 if crowd is None else crowd.step_length()  # robots and people: relative motion per substep
+        k = max(self.substeps, int(math.ceil((longest + walk) / (0.5 * self.world.resolution))))
         fractions = np.arange(1, k + 1) / k
 
         # Robot-obstacle: the first contact along each robot's own path.
@@ -219,6 +258,13 @@ class Simulator:
                 contact[i] = self._bisect(
                     lambda g, i=i: self.distance(self._position(i, [g]))[0] >= self.radii[i], lo, fractions[s])
         stop = np.minimum(contact, 1.0)
+
+        # Robot-person: a moving robot stops where its footprint would first meet a person's disc.
+        people_at = None if crowd is None else crowd.at(fractions)        # (k, P, 2)
+        person_stop, blocker = np.full(n, np.inf), np.full(n, -1)
+        for i in np.flatnonzero(moving) if crowd is not None else ():
+            person_stop[i], blocker[i] = self._person_contact(i, fractions, stop[i], people_at)
+        stop = np.minimum(stop, person_stop)
 
         def at(i, g):
             return self._position(i, [min(g, stop[i])])[0]
@@ -266,6 +312,9 @@ class Simulator:
                 diff = pos[:, a] - pos[:, b]
                 out.min_separation = min(out.min_separation, float(np.sqrt((diff ** 2).sum(axis=1)).min()))
                 out.min_separation_inf = min(out.min_separation_inf, float(np.abs(diff).max(axis=1).min()))
+        if crowd is not None:
+            self._person_events(out, pos, people_at, fractions, stop, np.where(stop >= person_stop, blocker, -1))
+        self.t += self.tau
 
         # Contact events: a new one only after the robot (pair) was free again.
         end_clear = self.distance(new[:, :2]) - self.radii
@@ -285,6 +334,54 @@ class Simulator:
                 elif np.linalg.norm(new[a, :2] - new[b, :2]) - self.radii[a] - self.radii[b] > self.contact_release:
                     self.in_contact_pair[a, b] = False
         return out
+
+    def _person_contact(self, i: int, fractions, stop_i: float, people_at) -> tuple[float, int]:
+        """The fraction of the period at which moving robot i's footprint, driven until ``stop_i``, first
+        meets a person's disc (bisection between substeps), and that person's index; ``(inf, -1)`` when it
+        meets none."""
+        crowd = self.people
+        reach = self.radii[i] + crowd.radii
+        pos = self._position(i, np.minimum(fractions, stop_i))
+        gap = np.sqrt(((pos[:, None, :] - people_at) ** 2).sum(axis=2)) - reach[None, :]
+        bad = np.nonzero((gap < 0.0).any(axis=1))[0]
+        if not len(bad):
+            return math.inf, -1
+        s = bad[0]
+
+        def apart(g):
+            p = self._position(i, [min(g, stop_i)])[0]
+            return bool(np.all(np.hypot(*(crowd.at([g])[0] - p).T) >= reach))
+
+        return self._bisect(apart, fractions[s - 1] if s > 0 else 0.0, fractions[s]), int(np.argmin(gap[s]))
+
+    def _person_events(self, out: StepOutcome, pos, people_at, fractions, stop, blocked_by) -> None:
+        """Robot-person contacts of the executed motion ``pos`` ``(k, N, 2)`` against the people
+        ``people_at`` ``(k, P, 2)``: a contact (robot i stopped by person ``blocked_by[i]``, or a footprint
+        overlapping a disc at a substep) starts an event unless the pair is still in contact from before; it
+        is robot-caused when the robot was driving at that moment (a nonzero input, not yet stopped: a robot
+        stopped by a person was). A pair is released when footprint and disc are ``contact_release`` apart
+        again at the end of the period."""
+        crowd = self.people
+        reach = self.radii[:, None] + crowd.radii[None, :]                              # (N, P)
+        gap = np.sqrt(((pos[:, :, None, :] - people_at[:, None, :, :]) ** 2).sum(axis=3)) - reach[None]  # (k, N, P)
+        out.min_person_clearance = max(0.0, float(gap.min()))
+        end_gap = np.sqrt(((self.poses[:, None, :2] - crowd.positions[None]) ** 2).sum(axis=2)) - reach
+        for i in range(len(self.ids)):
+            driving = bool(np.any(self.step_u[i] != 0.0))
+            for j in range(len(crowd.people)):
+                touching = np.nonzero(gap[:, i, j] < 0.0)[0]
+                if j == blocked_by[i]:
+                    caused = driving
+                elif len(touching):
+                    began = fractions[touching[0] - 1] if touching[0] > 0 else 0.0
+                    caused = driving and stop[i] > began
+                else:
+                    if end_gap[i, j] > self.contact_release:
+                        self.in_contact_person[i, j] = False
+                    continue
+                if not self.in_contact_person[i, j]:
+                    out.person_events.append((i, j, caused))
+                self.in_contact_person[i, j] = True
 
     @staticmethod
     def _bisect(ok, lo: float, hi: float) -> float:

@@ -14,7 +14,7 @@ from .pictures import crop_extent
 # ------------------------------------------------------------------------------------------------ picture
 ROBOT_COLOURS_BGR = [(40, 40, 220), (200, 120, 20), (30, 160, 30), (160, 40, 160), (0, 140, 230),
                      (140, 140, 0), (90, 60, 20), (60, 0, 120)]
-COLLISION_KINDS = {"obstacle": "robot_obstacle", "robot": "robot_robot"}
+COLLISION_KINDS = {"obstacle": "robot_obstacle", "robot": "robot_robot", "person": "robot_person"}
 # terminations that cut an episode off before it was done exploring (its times are lower bounds)
 CUT_OFF = ("max_time", "wall_budget", "interrupted", "stalled")
 

@@ -52,6 +52,7 @@ TRUTH_CLASSES = {"explored": ((0.80, 0.90, 1.0), "explored free area"),
 # event marks: kind -> (marker, colour, size, legend label)
 MARK_STYLES = {"robot_obstacle": ("X", "#d62728", 9, "collision with an obstacle"),
                "robot_robot": ("X", "#ff00ff", 9, "collision between robots"),
+               "robot_person": ("X", "#ff7f0e", 9, "contact with a person"),
                "no_plan": ("s", "#000000", 7, "no plan (robot waited)")}
 
 
