@@ -7,7 +7,12 @@
   and 10, also the tutorials' values). Unknown cells are not traversable (a goal may border them);
 * **A*** on that costmap (``plan_path``, 8-connected, no corner cutting, navfn's cell cost
   ``neutral + 0.8 cost`` with neutral 50, i.e. step length times ``1 + 0.016 cost``; octile heuristic);
-  Dijkstra from a robot (``cost_to_all``) gives the path cost to every cell."""
+  Dijkstra from a robot (``cost_to_all``) gives the path cost to every cell;
+* **people** (``PeopleLayer``, issue 24): as nav2's obstacle layer fed by a people tracker, every detected
+  person is an obstacle disc of its reported radius at its last reported position (``mark_people``), inflated
+  like any obstacle, and cleared when its last detection is older than ``timeout_s`` (1 s) or the person is
+  detected elsewhere. Reactive, with no guarantee: a person who walks faster than the robot can stop, or
+  out of a blind spot, still meets it."""
 
 from __future__ import annotations
 
@@ -119,6 +124,52 @@ class Costmap:
             return False
         own = self.clearance[r0, c0]
         return bool(np.all(ok | ((self.occ[rows, cols] == FREE) & (self.clearance[rows, cols] >= own - 1e-9))))
+
+
+# --------------------------------------------------------------------------------------------------- people
+class PeopleLayer:
+    """The people the baselines' costmap holds (module docstring): the last detection of each person
+    (``sim.interface.Detection``, duck-typed: ``person``, ``x``, ``y``, ``t``, ``radius``), kept while it is
+    at most ``timeout_s`` old."""
+
+    def __init__(self, timeout_s: float = 1.0):
+        self.timeout_s = float(timeout_s)
+        self.last: dict = {}   # person id -> (x, y, t, radius)
+
+    def update(self, detections) -> None:
+        """Take a new batch of detections: a person detected again moves to where it was seen (several
+        robots seeing one person at one instant: the first report wins)."""
+        fresh: dict = {}
+        for d in detections:
+            fresh.setdefault(d.person, (float(d.x), float(d.y), float(d.t), float(d.radius)))
+        self.last.update(fresh)
+
+    def discs(self, t: float) -> np.ndarray:
+        """``(K, 3)`` discs ``(x, y, radius)`` of the people detected at most ``timeout_s`` before ``t``."""
+        keep = [(x, y, r) for x, y, td, r in self.last.values() if t - td <= self.timeout_s + 1e-9]
+        return np.array(keep, dtype=float).reshape(-1, 3)
+
+
+def mark_people(occ, resolution: float, origin, discs) -> np.ndarray:
+    """``occ`` (int8 ``(rows, cols)``, row 0 = lowest y) with every cell whose centre lies in a person's
+    disc ``(x, y, radius)`` marked occupied; the same array when there are no discs (never modified)."""
+    discs = np.asarray(discs, dtype=float).reshape(-1, 3)
+    if not len(discs):
+        return occ
+    out = np.array(occ, copy=True)
+    rows, cols = out.shape
+    for x, y, r in discs:
+        c0 = max(0, int(math.floor((x - r - origin[0]) / resolution)))
+        c1 = min(cols, int(math.ceil((x + r - origin[0]) / resolution)) + 1)
+        r0 = max(0, int(math.floor((y - r - origin[1]) / resolution)))
+        r1 = min(rows, int(math.ceil((y + r - origin[1]) / resolution)) + 1)
+        if c0 >= c1 or r0 >= r1:
+            continue
+        cx = origin[0] + (np.arange(c0, c1) + 0.5) * resolution
+        cy = origin[1] + (np.arange(r0, r1) + 0.5) * resolution
+        inside = (cx[None, :] - x) ** 2 + (cy[:, None] - y) ** 2 <= r * r
+        out[r0:r1, c0:c1][inside] = OCCUPIED
+    return out
 
 
 # -------------------------------------------------------------------------------------------- path search

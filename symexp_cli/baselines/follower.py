@@ -8,7 +8,10 @@ an omni robot gets the velocity towards the lookahead point, scaled into its inp
 than the lookahead point or the goal within one sampling period. Paths are replanned every 2 s and whenever a
 remaining path cell becomes untraversable (``costmap``); a goal without progress for 30 s is abandoned
 (explore_lite's ``progress_timeout``). An idle robot holds its position (it undoes the drift of the last
-period, as odometry and localization would).
+period, as odometry and localization would). Detected people (the simulator's ``detections``) enter the
+costmap the robots drive on as obstacles while their detection is at most ``people_timeout_s`` old
+(``costmap.PeopleLayer``), as in nav2's obstacle layer; goals are chosen on the map's costmap (a person is no
+reason to give up a frontier), and a path a person blocks is waited for.
 
 Goals that were reached or abandoned are blacklisted (0.3 m; 0.5 m for RRT centroids): whatever frontier is
 left there borders space no scan from there reaches, such as the inside of an obstacle, and would otherwise
@@ -21,7 +24,7 @@ import time
 
 import numpy as np
 
-from .costmap import Costmap, plan_path
+from .costmap import Costmap, PeopleLayer, mark_people, plan_path
 
 
 # ------------------------------------------------------------------------------------------- pure pursuit
@@ -96,7 +99,9 @@ class GoalFollower:
         "footprint_padding_m": 0.03,
         "rotate_threshold_rad": math.pi / 4,
         "blacklist_radius_m": 0.3,
+        "people_timeout_s": 1.0,
     }
+    detections: tuple = ()   # set by the simulator before every act (sim.interface.Planner)
 
     def __init__(self, **params):
         unknown = set(params) - set(self.DEFAULTS)
@@ -126,6 +131,7 @@ class GoalFollower:
         self.hold = [None] * n
         self.blacklist: list[np.ndarray] = []
         self.round = 0
+        self.people = PeopleLayer(self.params["people_timeout_s"])
         self._events: list[dict] = []
         self._replan_steps = max(1, int(round(self.params["replan_every_s"] / self.tau)))
         self._timeout_steps = max(1, int(round(self.params["progress_timeout_s"] / self.tau)))
@@ -133,13 +139,16 @@ class GoalFollower:
     def act(self, step, merged_map, poses):
         t0 = time.perf_counter()
         self._events = []
+        self.people.update(self.detections)
         costmaps = self._costmaps(merged_map)
+        discs = self.people.discs(step * self.tau)
+        driving = self._costmaps(merged_map, discs) if len(discs) else costmaps
         self._check_goals(step, merged_map, poses, costmaps)
         if self._assign(step, merged_map, poses, costmaps):
             self.round += 1
         inputs = []
         for i in range(len(self.ids)):
-            inputs.append(self._follow(i, step, poses[i], costmaps[i]))
+            inputs.append(self._follow(i, step, poses[i], driving[i], people=len(discs) > 0))
         done = self._done(step)
         info = {"planning_s": time.perf_counter() - t0, "events": self._events,
                 "targets": {self.ids[i]: self._box(g) for i, g in enumerate(self.goal) if g is not None}}
@@ -148,12 +157,14 @@ class GoalFollower:
         return inputs, done, info
 
     # ----------------------------------------------------------------------------------- helpers
-    def _costmaps(self, merged):
+    def _costmaps(self, merged, people=()):
+        """One ``Costmap`` per robot radius, of the merged map with the ``people`` discs ``(K, 3)`` marked."""
+        occ = mark_people(merged.occ, merged.resolution, merged.origin, people)
         by_radius = {}
         out = []
         for r in self.radii:
             if r not in by_radius:
-                by_radius[r] = Costmap(merged.occ, merged.resolution, merged.origin, r,
+                by_radius[r] = Costmap(occ, merged.resolution, merged.origin, r,
                                        self.params["inflation_radius_m"], self.params["cost_scaling_factor"],
                                        self.params["footprint_padding_m"])
             out.append(by_radius[r])
@@ -201,7 +212,9 @@ class GoalFollower:
             if not self._goal_still_valid(i, merged, costmaps[i]):
                 self._drop_goal(i, "obsolete")
 
-    def _follow(self, i, step, pose, cm):
+    def _follow(self, i, step, pose, cm, people=False):
+        """Robot i's input towards its goal on ``cm``; with ``people`` in ``cm`` a path they block is waited
+        for (nav2's planner retries), not dropped: the progress timeout still abandons the goal."""
         if self.goal[i] is None:
             return self._hold(i, pose)
         self.hold[i] = None
@@ -216,7 +229,9 @@ class GoalFollower:
         if path is None or blocked or step - self.planned_at[i] >= self._replan_steps:
             new = plan_path(cm, pose[:2], self.goal_cell[i])
             if new is None:
-                self._drop_goal(i, "unreachable", blacklist=True)
+                if not people:
+                    self._drop_goal(i, "unreachable", blacklist=True)
+                self.path[i] = None
                 return self._hold(i, pose)
             self.path[i] = path = new
             self.path_index[i] = 0

@@ -45,6 +45,9 @@ NO_PLAN_WHY = {"no_safe_target": "no safe frontier target in its submap",
               help="How pose estimates err within the robots' localization bounds: a random walk over the error "
                    "box, at the bound with persisting signs (worst case), or a drift to a corner with "
                    "re-localization jumps. The planner sees only the estimates.")
+@click.option("--people", "people_path", metavar="PEOPLE.yaml", type=click.Path(dir_okay=False),
+              help="People who walk the true map (README, \"People\"): looped waypoint paths or wanderers in a "
+                   "region; their contacts with robots are counted, the robots detect them.")
 @overwrite_option
 @click.option("--coordination", type=click.Choice(["reservations", "paper"]), default="reservations",
               show_default=True,
@@ -52,10 +55,11 @@ NO_PLAN_WHY = {"no_safe_target": "no safe frontier target in its submap",
                    "against the others' time-indexed tubes) or paper (rounds with the paper's composition).")
 @json_option
 def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wall, starts_path, arena, disturbance,
-             localization, output, overwrite, coordination, as_json):
+             localization, people_path, output, overwrite, coordination, as_json):
     """Explore WORLD (a ROS map or map.npz taken as ground truth; unknown cells are obstacles) with a team and
     write an episode folder: episode.json (inputs, versions, metrics), trajectory.csv, events.jsonl,
-    decisions/NNNN/, final_map.yaml/.pgm, episode.png. Same seed, same episode.
+    decisions/NNNN/, final_map.yaml/.pgm, episode.png (with --people also people.csv and detections.csv).
+    Same seed, same episode.
 
     SIGINT (Ctrl-C) or SIGTERM ends the episode at the next step as 'interrupted' (exit 130 or 143), and
     --max-wall as 'wall_budget' (exit 0); either way the folder is complete, with "partial": true in
@@ -64,6 +68,8 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     \b
       $ symexp simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/paper3.yaml \\
             --planner frontier --seed 3 --max-time 60 -o out/frontier_s3 --json
+      $ symexp simulate maps/arena_rooms/arena_rooms.yaml --team configs/teams/demo3.yaml \\
+            --planner frontier --people configs/people/arena_rooms.yaml --max-time 20 -o out/people
       $ for p in frontier rrt; do symexp simulate maps/arena_blocks/arena_blocks.yaml \\
             --team configs/teams/duo.yaml --starts auto --planner $p --max-time 30 -o out/ep_$p; done
     """
@@ -74,6 +80,7 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     from ..robots.team import load_poses, load_team
     from ..sim.episode import run_episode, step_count, stop_on_signals
     from ..sim.episode_files import prepare_episode_dir
+    from ..sim.people import check_people, load_people
     from ..sim.starts import AUTO, auto_starts, validate_starts
 
     check_number(max_time, "--max-time", positive=True)
@@ -93,6 +100,8 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     else:
         starts = load_poses(starts_path, team) if starts_path else team.start_poses()
     validate_starts(world, team, starts, starts_path or team_path)
+    people = load_people(people_path) if people_path else []
+    check_people(world, people, people_path)
     tau = team.robots[0].robot.sampling_time
     steps = step_count(max_time, tau)
     if abs(steps * tau - max_time) > 1e-9:
@@ -137,7 +146,8 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
         episode = run_episode(world, team, planner_obj, episode_dir, seed=seed, max_time=max_time, starts=starts,
                               world_path=world_path, starts_path=starts_path, stall_limit=stall_limit,
                               planner_name=planner, progress=report, disturbance=disturbance, max_wall=max_wall,
-                              stop=stop, name=arena, localization=localization)
+                              stop=stop, name=arena, localization=localization, people=people,
+                              people_path=people_path)
     except BaseException as exc:  # nothing partial: remove the folder this run created (a full disk, a bug)
         if created:
             shutil.rmtree(output, ignore_errors=True)
@@ -149,11 +159,14 @@ def simulate(world_path, team_path, planner, seed, max_time, stall_limit, max_wa
     m = episode["metrics"]
     log(f"{planner}: {m['termination']} after {m['exploration_time_s']:g} s, explored "
         f"{100 * m['explored_fraction']:.1f} %, collisions {m['robot_obstacle_collisions']} robot-obstacle / "
-        f"{m['robot_robot_collisions']} robot-robot; wrote {output} ({episode['timing']['wall_s']:.1f} s wall)")
+        f"{m['robot_robot_collisions']} robot-robot"
+        + (f", person contacts {m['robot_person_contacts']} ({m['robot_caused_person_contacts']} robot-caused)"
+           if people else "") + f"; wrote {output} ({episode['timing']['wall_s']:.1f} s wall)")
     if as_json:
         keys = ("termination", "exploration_time_s", "explored_fraction", "explored_area_m2",
                 "robot_obstacle_collisions", "robot_robot_collisions", "min_clearance_m", "min_separation_m",
-                "min_separation_inf_m", "rounds", "T90_s", "T99_s", "path_length_total_m", "overlap_rate")
+                "min_separation_inf_m", "rounds", "T90_s", "T99_s", "path_length_total_m", "overlap_rate",
+                "robot_person_contacts", "robot_caused_person_contacts", "min_person_clearance_m")
         emit_json({"episode": str(output), "name": episode["inputs"]["name"], "planner": planner, "seed": seed,
                    "partial": episode["partial"], "starts": episode["inputs"]["starts"],
                    **{k: m.get(k) for k in keys}})
