@@ -158,28 +158,74 @@ def test_a_person_walking_into_a_resting_robot_is_counted_but_not_robot_caused(t
     assert events == [(0, 0, False), (0, 0, False)]   # two separate events, neither robot-caused
 
 
-def test_a_frontier_episode_counts_the_contacts_a_fast_person_makes(tmp_path):
-    # the metric is real: a person at 1.6 m/s (faster than the baseline's costmap can react to) walks across
-    # the doorway the robots drive through
-    people = tmp_path / "people.yaml"
+@pytest.fixture(scope="module")
+def fast_episode(tmp_path_factory):
+    """A frontier episode in which a person at 1.6 m/s (faster than the baseline's costmap can react to)
+    walks up and down the south-east room the robots drive into."""
+    d = tmp_path_factory.mktemp("fast")
+    people = d / "people.yaml"
     people.write_text("people:\n  - {id: FAST, speed: 1.6, path: [[3.0, 0.4], [3.0, 1.65]]}\n")
     res = CliRunner().invoke(main, ["simulate", str(ROOMS), "--team", str(ROOT / "configs/teams/demo3.yaml"),
                                     "--planner", "frontier", "--people", str(people), "--max-time", "20",
-                                    "-o", str(tmp_path / "ep"), "--json"])
+                                    "-o", str(d / "ep"), "--json"])
     assert res.exit_code == 0, res.output
-    out = json.loads(res.stdout)
+    return d / "ep", json.loads(res.stdout)
+
+
+def read_csv(path):
+    return np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding=None)
+
+
+def test_a_frontier_episode_counts_the_contacts_a_fast_person_makes(fast_episode):
+    ep, out = fast_episode
     assert out["robot_caused_person_contacts"] > 0 and out["robot_person_contacts"] >= out["robot_caused_person_contacts"]
-    events = [json.loads(line) for line in (tmp_path / "ep" / "events.jsonl").read_text().splitlines()]
+    events = [json.loads(line) for line in (ep / "events.jsonl").read_text().splitlines()]
     contacts = [e for e in events if e.get("kind") == "robot_person"]
     assert len(contacts) == out["robot_person_contacts"] and all(e["person"] == "FAST" for e in contacts)
     assert sum(e["robot_moving"] for e in contacts) == out["robot_caused_person_contacts"]
-    # independent check of one contact from the recorded trajectories: a footprint met the disc there
-    traj = np.genfromtxt(tmp_path / "ep" / "trajectory.csv", delimiter=",", names=True, dtype=None, encoding=None)
-    walk = np.genfromtxt(tmp_path / "ep" / "people.csv", delimiter=",", names=True, dtype=None, encoding=None)
-    e = contacts[0]
-    mine = traj[(traj["robot"] == e["robot"]) & np.isclose(traj["t"], e["t"])]
-    them = walk[np.isclose(walk["t"], e["t"])]
-    assert math.hypot(mine["x"][0] - them["x"][0], mine["y"][0] - them["y"][0]) < 0.113 + 0.25 + 1.6 + 1e-6
+    # each contact from the recorded files: robot and person were within reach of each other in that period
+    traj, walk = read_csv(ep / "trajectory.csv"), read_csv(ep / "people.csv")
+    for e in contacts:
+        for t in (e["t"] - 1.0, e["t"]):
+            them = walk[np.isclose(walk["t"], t)]
+            assert len(them) == 1 and 0.4 - 1e-6 <= them["y"][0] <= 1.65 + 1e-6 and them["x"][0] == 3.0
+        mine = traj[(traj["robot"] == e["robot"]) & np.isclose(traj["t"], e["t"])]
+        assert math.hypot(mine["x"][0] - 3.0, mine["y"][0] - them["y"][0]) < 0.113 + 0.25 + 1.6 + 1e-6
+
+
+def test_pictures_animation_and_bag_show_the_people(fast_episode, tmp_path):
+    pytest.importorskip("rosbags")
+    from rosbags.highlevel import AnyReader
+
+    from symexp_cli.viz.animation import Animator
+
+    ep, _ = fast_episode
+    walk = read_csv(ep / "people.csv")
+    anim = Animator(ep)
+    try:
+        assert "people: path and disc" in [label for _, label in anim.legend_entries]
+        assert "contact with a person" in [label for _, label in anim.legend_entries]
+        discs = [p for p in anim.frame(5.0).axes[0].patches if p.get_facecolor()[:3] == (140 / 255, 86 / 255, 75 / 255)]
+        at5 = walk[np.isclose(walk["t"], 5.0)]
+        assert len(discs) == 1 and discs[0].center == pytest.approx((at5["x"][0], at5["y"][0]))
+        assert discs[0].radius == pytest.approx(0.25)
+    finally:
+        anim.close()
+    bag = tmp_path / "ep.mcap"
+    assert CliRunner().invoke(main, ["export", str(ep), "-o", str(bag)]).exit_code == 0
+    seen = 0
+    with AnyReader([bag]) as reader:
+        conns = [c for c in reader.connections if c.topic == "/people"]
+        t0 = None
+        for c, t, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, c.msgtype)
+            t0 = t if t0 is None else t0
+            row = walk[np.isclose(walk["t"], (t - t0) / 1e9)]
+            cyl = msg.markers[1]
+            assert cyl.ns == "FAST" and (cyl.pose.position.x, cyl.pose.position.y, cyl.scale.x) == pytest.approx(
+                (row["x"][0], row["y"][0], 0.5))
+            seen += 1
+    assert seen == len(walk)
 
 
 # ------------------------------------------------------------------------------------------ perception

@@ -30,7 +30,10 @@ topic                     type                            contents
 ``/<id>/cmd_vel``         geometry_msgs/Twist             the command applied from that sample on
 ``/<id>/achieved_vel``    geometry_msgs/TwistStamped      the velocity achieved over that period
 ``/<id>/scan``            sensor_msgs/LaserScan           the robot's lidar re-cast on the true map at every
-                                                          sample (``sim.sensing.cast_rays``, noise-free)
+                                                          sample (``sim.sensing.cast_rays``, noise-free),
+                                                          its beams ending at the people (``person_ranges``)
+``/people``               visualization_msgs/MarkerArray  with ``people.csv``: every person at every sample,
+                                                          a cylinder of its radius, 1.7 m high (``ns`` its id)
 ========================  ==============================  =================================================
 
 Every MarkerArray starts with a DELETEALL marker, so a player shows only the latest set. Colours are the
@@ -67,16 +70,16 @@ from ..maps.frontiers import frontier_cells
 from ..maps.map_files import load_map
 from ..maps.map_history import MapHistory, history_of
 from ..maps.occupancy import OccupancyMap
-from ..sim.sensing import cast_rays, solid_cells
+from ..sim.sensing import cast_rays, person_ranges, solid_cells
+from ..viz.animation import read_people
 from ..viz.pictures import FRONTIER_COLOUR, WINDOW_COLOURS, robot_colour
+from .markers import CUBE_LIST, DELETEALL, LINE_LIST, MARKER, MARKERS, box_segments, marker, people_markers, point
 from .messages import BagWriter, header, message, occupancy_grid, pose, quaternion
 
 GRID, TF, ODOM, TWIST = "nav_msgs/msg/OccupancyGrid", "tf2_msgs/msg/TFMessage", "nav_msgs/msg/Odometry", \
     "geometry_msgs/msg/Twist"
 TWIST_STAMPED, CLOCK = "geometry_msgs/msg/TwistStamped", "rosgraph_msgs/msg/Clock"
-MARKER, MARKERS, SCAN = "visualization_msgs/msg/Marker", "visualization_msgs/msg/MarkerArray", \
-    "sensor_msgs/msg/LaserScan"
-LINE_STRIP, LINE_LIST, CUBE_LIST, DELETEALL = 4, 5, 6, 3
+SCAN = "sensor_msgs/msg/LaserScan"
 MAP_PERIOD_S = 5.0  # gmapping's map_update_interval: a merged map at most this often while it changes
 
 
@@ -104,6 +107,8 @@ class Episode:
     final_map: OccupancyMap | None
     history: MapHistory | None
     started_unix_s: float
+    people: dict = field(default_factory=dict)   # id -> (t (K,), xy (K, 2)), from people.csv
+    people_radii: dict = field(default_factory=dict)
 
 
 def odom_frame(rid: str) -> str:
@@ -146,8 +151,10 @@ def read_episode(episode_dir) -> Episode:
     arrays = {i: np.array(samples[i], dtype=float) for i in ids}
     final = folder / "final_map.yaml"
     final_map = load_map(final) if final.is_file() else None
+    radii = {str(p.get("id")): float(p.get("radius", 0.25))
+             for p in ((inputs.get("people") or {}).get("contents") or []) if isinstance(p, dict)}
     return Episode(folder, inputs, ids, tau, arrays, _decisions(folder), final_map, history_of(folder),
-                   _started(doc, folder / "episode.json"))
+                   _started(doc, folder / "episode.json"), read_people(folder), radii)
 
 
 def _started(doc: dict, path: Path) -> float:
@@ -278,32 +285,6 @@ def _model(ep: Episode, rid: str) -> str:
 
 
 # --------------------------------------------------------------------------------------------- markers
-def _rgba(ts, colour: str, alpha: float = 1.0):
-    r, g, b = (int(colour[k:k + 2], 16) / 255.0 for k in (1, 3, 5))
-    return message(ts, "std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=alpha)
-
-
-def _point(ts, x, y):
-    return message(ts, "geometry_msgs/msg/Point", x=float(x), y=float(y))
-
-
-def _marker(ts, hdr, ns: str, k: int, kind: int, colour: str, width: float, points, alpha: float = 1.0):
-    """A marker in ``hdr``'s frame: ``width`` is a line's width, or a cube's side."""
-    scale = message(ts, "geometry_msgs/msg/Vector3", x=width, y=width, z=width)
-    return message(ts, MARKER, header=hdr, ns=ns, id=k, type=kind, action=0, pose=pose(ts, 0.0, 0.0, 0.0),
-                   scale=scale, color=_rgba(ts, colour, alpha), points=points)
-
-
-def _box_segments(ts, boxes) -> list:
-    """LINE_LIST points of the outlines of ``boxes`` ``(n, 4)`` (xmin, xmax, ymin, ymax)."""
-    pts = []
-    for x0, x1, y0, y1 in boxes:
-        corners = ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
-        for a in range(4):
-            pts += [_point(ts, *corners[a]), _point(ts, *corners[(a + 1) % 4])]
-    return pts
-
-
 def _window_boxes(chosen: dict):
     """``(rid, window, [xmin, xmax, ymin, ymax])`` of every chosen T, S, F box (a round's bare target as T)."""
     for rid, c in chosen.items():
@@ -412,8 +393,8 @@ def _put_map(put, ts, hdr, epoch_ns, t, m: OccupancyMap) -> None:
     rows, cols = np.nonzero(frontier_cells(np.asarray(m.occ)))
     xs, ys = m.cell_center(rows, cols)
     h = hdr(t)
-    cubes = _marker(ts, h, "frontiers", 0, CUBE_LIST, FRONTIER_COLOUR, float(m.resolution),
-                    [_point(ts, x, y) for x, y in zip(np.atleast_1d(xs), np.atleast_1d(ys))])
+    cubes = marker(ts, h, "frontiers", 0, CUBE_LIST, FRONTIER_COLOUR, float(m.resolution),
+                    [point(ts, x, y) for x, y in zip(np.atleast_1d(xs), np.atleast_1d(ys))])
     put("/frontiers", MARKERS, t, message(ts, MARKERS, markers=[message(ts, MARKER, header=h, action=DELETEALL),
                                                                 cubes]))
 
@@ -432,15 +413,15 @@ def _decision_events(events, put, ts, hdr, ep: Episode, epoch_ns) -> None:
         h = hdr(t)
         markers = [message(ts, MARKER, header=h, action=DELETEALL)]
         for k, (rid, kind, box) in enumerate(_window_boxes(current)):
-            markers.append(_marker(ts, h, f"{rid}/{kind}", k, LINE_LIST, WINDOW_COLOURS[kind], 0.02,
-                                   _box_segments(ts, [box])))
+            markers.append(marker(ts, h, f"{rid}/{kind}", k, LINE_LIST, WINDOW_COLOURS[kind], 0.02,
+                                   box_segments(ts, [box])))
         events.append((t, 3, lambda t=t, mk=markers: put("/targets", MARKERS, t, message(ts, MARKERS, markers=mk))))
         if dec.plans is not None:
             tubes = [message(ts, MARKER, header=h, action=DELETEALL)]
             for rid, boxes in tube_boxes(dec.plans).items():
                 i = ep.ids.index(rid) if rid in ep.ids else len(tubes)
-                tubes.append(_marker(ts, h, f"{rid}/tube", i, LINE_LIST, robot_colour(i), 0.01,
-                                     _box_segments(ts, boxes), alpha=0.6))
+                tubes.append(marker(ts, h, f"{rid}/tube", i, LINE_LIST, robot_colour(i), 0.01,
+                                     box_segments(ts, boxes), alpha=0.6))
             events.append((t, 4, lambda t=t, mk=tubes: put("/tubes", MARKERS, t, message(ts, MARKERS, markers=mk))))
 
 
@@ -456,8 +437,22 @@ def _twist(ts, v):
                    angular=message(ts, "geometry_msgs/msg/Vector3", z=float(v[2])))
 
 
+def _people_at(ep: Episode, t) -> tuple[list, np.ndarray, np.ndarray]:
+    """The people's ids, centres ``(P, 2)`` and radii ``(P,)`` recorded at time ``t``."""
+    ids, xy = [], []
+    for pid, (times, pos) in ep.people.items():
+        rows = np.nonzero(np.isclose(times, t, rtol=0.0, atol=1e-6))[0]
+        if len(rows):
+            ids.append(pid)
+            xy.append(pos[rows[0]])
+    return ids, np.array(xy, dtype=float).reshape(-1, 2), np.array([ep.people_radii.get(p, 0.25) for p in ids])
+
+
 def _sample(put, ts, hdr, ep: Episode, t, twists, world, obstacle) -> None:
     put("/clock", CLOCK, t, message(ts, CLOCK, clock=hdr(t).stamp))
+    people, centres, radii = _people_at(ep, t)
+    if ep.people:
+        put("/people", MARKERS, t, people_markers(ts, hdr(t), people, centres, radii))
     transforms = []
     robots = ep.inputs["team"].get("robots") or {}
     for rid in ep.ids:
@@ -481,6 +476,9 @@ def _sample(put, ts, hdr, ep: Episode, t, twists, world, obstacle) -> None:
         if world is not None and sensor:
             beams, rng = int(sensor.get("beams", 360)), float(sensor.get("range", 8.0))
             ranges = cast_rays(world.occ, world.resolution, world.origin, (x, y, th), beams, rng, obstacle=obstacle)
+            if len(people):
+                at_person = person_ranges((x, y, th), beams, centres, radii)[0]
+                ranges = np.where(at_person < np.minimum(ranges, rng), at_person, ranges)
             inc = 2.0 * math.pi / beams
             put(f"/{rid}/scan", SCAN, t, message(
                 ts, SCAN, header=hdr(t, body_frame(rid)), angle_min=0.0, angle_max=inc * (beams - 1),

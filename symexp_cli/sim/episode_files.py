@@ -110,7 +110,6 @@ class Recorder:
         self.people_rows: list[tuple] = []
         self.detection_rows: list[tuple] = []
         self.people_trails: dict = {}   # person id -> [(x, y)] one per sampling instant
-        self.people_radii: dict = {}
         self.map_history = None  # a maps.map_history.MapHistory, recorded by the episode loop
 
     def event(self, step, t, payload: dict) -> None:
@@ -139,7 +138,6 @@ class Recorder:
             self.people_rows.append((t, pid, float(xy[0]), float(xy[1])))
             self.people_trails.setdefault(pid, []).append(np.asarray(xy, dtype=float).copy())
         for d in detections:
-            self.people_radii[d.person] = d.radius
             self.detection_rows.append((t, d.robot, d.person, d.x, d.y, d.error))
 
     def planner_info(self, step, t, info: dict, wall: float) -> None:
@@ -202,8 +200,11 @@ def write_episode(episode_dir: Path, episode: dict, rec: Recorder, world, merged
     save_ros_map(merged, episode_dir / "final_map.yaml")
 
     trails = [np.array(tr) for tr in rec.trails]
+    people = None if sim.people is None else (
+        {pid: np.array(tr) for pid, tr in rec.people_trails.items()}, dict(zip(sim.people.ids, sim.people.radii)))
     image = render_episode(world, merged, trails, sim.radii, rec.targets, rec.collisions, sim.ids,
-                           title=episode_title(episode), marks=no_plan_marks(rec.events, trails, sim.ids))
+                           title=episode_title(episode), marks=no_plan_marks(rec.events, trails, sim.ids),
+                           people=people)
     ok, png = cv2.imencode(".png", image)
     if not ok:
         raise RuntimeError("cv2 could not encode episode.png")

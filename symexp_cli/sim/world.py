@@ -18,7 +18,17 @@ events are counted separately (Fig. 2). Every robot knows its pose only up to it
 localizer (``localization``) gives it an estimate at every sampling instant, and its scans (``sensing``), taken
 from the true pose, are registered into its own map M_i at the estimate. Dynamics, contacts and the monitor use
 the true poses; the planner sees the estimates and the merge of the robots' maps
-(``maps.merge.merge_certified``: a free mark is a certificate and wins)."""
+(``maps.merge.merge_certified``: a free mark is a certificate and wins).
+
+People (``people``, a ``sim.people.Crowd``; issue 24) walk the true map and are not stopped by robots. Along
+the same substeps (counted with the longest walk of the period added, so robot and person move at most half a
+cell relative to each other between substeps) a moving robot whose footprint would meet a person's disc stops
+where the contact begins (bisection), as for robot-robot contacts; a resting robot cannot move away and the
+person walks through it. Robot-person contact events are counted per (robot, person) pair, released as the
+others; an event is *robot-caused* when the robot was driving when it began (a nonzero input, not yet
+stopped). The lidar's beams end at people (``sensing.scan``), and every beam that does makes a detection
+(``interface.Detection``): the person's offset from the true pose placed from the estimate, plus the
+tracker's error within ``sensor.people_noise`` (``detection_rng``)."""
 
 from __future__ import annotations
 

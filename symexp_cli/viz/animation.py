@@ -4,7 +4,8 @@ Every frame shows, at one simulated time: the team's merged map then (``map_hist
 their footprints (disc of their radius, heading tick) and trajectories so far, each in its colour, the
 targets chosen at the last decision with their T (solid), S (dashed) and F (dotted) windows in their robot's
 colour (a baseline's goals, from the ``targets`` events, as its T), the events so far where they happened
-(collisions, ``no_plan``), and the coverage so far (explored fraction over simulated time, from
+(collisions, person contacts, ``no_plan``), the people at that time with their paths so far (``people.csv``,
+when the episode has people), and the coverage so far (explored fraction over simulated time, from
 ``episode.json``'s ``coverage_over_time``). The title names the arena, the planner and the time; axes in
 metres, scale bar and a legend whose entries and order are the same in every frame (``viz.pictures``).
 
@@ -114,6 +115,21 @@ def read_trajectory(folder) -> dict:
     return {rid: (np.array([v[0] for v in vals]), np.array([v[1:] for v in vals])) for rid, vals in rows.items()}
 
 
+def read_people(folder) -> dict:
+    """``{id: (t (K,), positions (K, 2))}`` from ``people.csv`` (empty when the episode has no people)."""
+    path = Path(folder) / "people.csv"
+    if not path.is_file():
+        return {}
+    rows: dict = {}
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            for r in csv.DictReader(fh):
+                rows.setdefault(r["person"], []).append((float(r["t"]), float(r["x"]), float(r["y"])))
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(f"cannot read the people: {exc}", path) from None
+    return {pid: (np.array([v[0] for v in vals]), np.array([v[1:] for v in vals])) for pid, vals in rows.items()}
+
+
 def frame_times(traj: dict, max_frames: int) -> np.ndarray:
     times = np.unique(np.concatenate([t for t, _ in traj.values()])) if traj else np.zeros(1)
     if len(times) > max_frames:
@@ -149,6 +165,9 @@ class Animator:
         self.radii = {rid: float((spec or {}).get("radius", 0.1)) if isinstance(spec, dict) else 0.1
                       for rid, spec in robots.items()}
         self.traj = read_trajectory(folder)
+        self.people = read_people(folder)
+        self.people_radii = {str(p.get("id")): float(p.get("radius", 0.25))
+                             for p in ((inputs.get("people") or {}).get("contents") or []) if isinstance(p, dict)}
         self.ids = [rid for rid in robots if rid in self.traj] + [rid for rid in self.traj if rid not in robots]
         self.keys = keyframes(folder)
         self.history = history_of(folder)
@@ -231,7 +250,8 @@ class Animator:
         tracks = [pictures.Track(rid, pictures.robot_colour(i), self.radii.get(rid, 0.1), np.zeros((0, 2)))
                   for i, rid in enumerate(self.ids)]
         kinds = {m.kind for m in self._marks_at(float("inf"))}
-        return (pictures.track_legend(tracks) + pictures.window_legend() + pictures.mark_legend(kinds)
+        people = [pictures.person_legend()] if self.people else []
+        return (pictures.track_legend(tracks) + people + pictures.window_legend() + pictures.mark_legend(kinds)
                 + [pictures.frontier_legend()] + pictures.map_legend())
 
     def frame(self, t: float):
@@ -254,7 +274,8 @@ class Animator:
             if windows["T"] is None and c.get("target") is not None:
                 windows["T"] = c["target"]
             pictures.draw_windows(ax, windows, tr.colour, self.bounds)
-        pictures.draw_tracks(ax, tracks)
+        pictures.draw_tracks(ax, pictures.person_tracks(
+            {pid: xy[times <= t + 1e-9] for pid, (times, xy) in self.people.items()}, self.people_radii) + tracks)
         pictures.draw_marks(ax, self._marks_at(float(t)))
         known_free = float(np.count_nonzero(np.asarray(m.occ) == FREE)) * self.res * self.res
         ax.set_title(f"{self.label}; t = {float(t):g} s of {self.t_end:g} s, {known_free:.1f} m$^2$ known free",

@@ -14,6 +14,7 @@ from .pictures import crop_extent
 # ------------------------------------------------------------------------------------------------ picture
 ROBOT_COLOURS_BGR = [(40, 40, 220), (200, 120, 20), (30, 160, 30), (160, 40, 160), (0, 140, 230),
                      (140, 140, 0), (90, 60, 20), (60, 0, 120)]
+PERSON_COLOUR_BGR = (75, 86, 140)
 COLLISION_KINDS = {"obstacle": "robot_obstacle", "robot": "robot_robot", "person": "robot_person"}
 # terminations that cut an episode off before it was done exploring (its times are lower bounds)
 CUT_OFF = ("max_time", "wall_budget", "interrupted", "stalled")
@@ -44,15 +45,15 @@ def no_plan_marks(events, trails, ids) -> list:
 
 
 def episode_figure(world: OccupancyMap, merged: OccupancyMap, tracks, targets: dict, marks, title: str,
-                   max_side: int = 900):
-    """``(fig, ax)`` of the episode picture (``render_episode``)."""
+                   max_side: int = 900, people=()):
+    """``(fig, ax)`` of the episode picture (``render_episode``); ``people``: ``pictures.person_tracks``."""
     res, origin = world.resolution, world.origin
     bounds = pictures.map_bounds(world.shape, res, origin)
     extent = pictures.crop_extent(merged.occ, res, origin)
     fig, ax = pictures.figure(extent, max_side_in=max_side / 110)
     pictures.draw_map(ax, pictures.map_rgb(merged.occ, world.occ), res, origin, extent)
     frontiers = pictures.draw_frontiers(ax, frontier_cells(np.asarray(merged.occ)), res, origin)
-    pictures.draw_tracks(ax, tracks)
+    pictures.draw_tracks(ax, list(people) + list(tracks))
     boxes = False
     for tr in tracks:
         box = (targets or {}).get(tr.label)
@@ -67,6 +68,8 @@ def episode_figure(world: OccupancyMap, merged: OccupancyMap, tracks, targets: d
     entries = pictures.track_legend(tracks, "trajectory, footprint at the end")
     if boxes:
         entries.append((Line2D([], [], color="black", ls="--", lw=1.5), "last target (robot's colour)"))
+    if people:
+        entries.append(pictures.person_legend())
     entries += pictures.mark_legend(kinds)
     if frontiers:
         entries.append(pictures.frontier_legend())
@@ -76,29 +79,34 @@ def episode_figure(world: OccupancyMap, merged: OccupancyMap, tracks, targets: d
 
 
 def render_episode(world: OccupancyMap, merged: OccupancyMap, trails, radii, targets: dict, collisions, ids,
-                   max_side: int = 900, title: str = "", marks=()) -> np.ndarray:
+                   max_side: int = 900, title: str = "", marks=(), people=None) -> np.ndarray:
     """The episode picture, BGR ``uint8``: the true map (what the team has not seen in greys), the explored
     free area light blue, the known obstacles black, the merged map's frontier cells, each robot's trajectory
     in its colour from its start (hollow circle) to its footprint at the end, its last target box, events
-    where they happened (``collisions`` ``[(xy, "obstacle"|"robot")]`` and ``marks``, e.g. ``no_plan_marks``);
+    where they happened (``collisions`` ``[(xy, "obstacle"|"robot"|"person")]`` and ``marks``, e.g.
+    ``no_plan_marks``); ``people`` ``(trails {id: (K, 2)}, radii {id: m})``: each person's path and its disc at
+    the end;
     the ``title``, axes in metres, a scale bar and a complete legend, cropped to the known area plus a margin
     (``viz.pictures``). Without matplotlib: the plain OpenCV picture (``render_episode_cv2``)."""
 
+    people_trails, people_radii = people or ({}, {})
     if not pictures.have_matplotlib():
-        return render_episode_cv2(world, merged, trails, radii, targets, collisions, ids, max_side)
+        return render_episode_cv2(world, merged, trails, radii, targets, collisions, ids, max_side, people)
     tracks = [pictures.Track(rid, pictures.robot_colour(i), float(radii[i]), np.asarray(trails[i]))
               for i, rid in enumerate(ids)]
     marks = [pictures.Mark(COLLISION_KINDS[kind], float(xy[0]), float(xy[1])) for xy, kind in collisions] + list(marks)
-    fig, _ = episode_figure(world, merged, tracks, targets, marks, title, max_side)
+    fig, _ = episode_figure(world, merged, tracks, targets, marks, title, max_side,
+                            pictures.person_tracks(people_trails, people_radii))
     return pictures.to_bgr(fig)
 
 
 def render_episode_cv2(world: OccupancyMap, merged: OccupancyMap, trails, radii, targets: dict, collisions, ids,
-                       max_side: int = 900) -> np.ndarray:
+                       max_side: int = 900, people=None) -> np.ndarray:
     """The episode picture without matplotlib, BGR ``uint8`` (top row = highest y), cropped to the known area
     plus a margin: the true map in greys (occupied dark, free light, unknown mid), explored free area tinted
     blue, each robot's trajectory in its colour with a disc at its final pose, the last targets as boxes,
-    collisions as red (obstacle) or magenta (robot) crosses. No axes (the matplotlib picture has them)."""
+    collisions as red (obstacle), magenta (robot) or orange (person) crosses, people's paths and final discs
+    in brown. No axes (the matplotlib picture has them)."""
 
     rows, cols = world.shape
     scale = max(1, min(12, max_side // max(rows, cols)))
@@ -120,6 +128,14 @@ def render_episode_cv2(world: OccupancyMap, merged: OccupancyMap, trails, radii,
         y = (rows - (xy[..., 1] - oy) / res) * scale
         return np.stack([x, y], axis=-1)
 
+    people_trails, people_radii = people or ({}, {})
+    for pid, trail in people_trails.items():
+        pts = np.round(px(np.asarray(trail, dtype=float).reshape(-1, 2))).astype(np.int32)
+        if len(pts) > 1:
+            cv2.polylines(img, [pts.reshape(-1, 1, 2)], False, PERSON_COLOUR_BGR, 1, cv2.LINE_AA)
+        if len(pts):
+            radius = max(2, int(round(float(people_radii.get(pid, 0.25)) / res * scale)))
+            cv2.circle(img, tuple(int(v) for v in pts[-1]), radius, PERSON_COLOUR_BGR, max(1, scale // 4), cv2.LINE_AA)
     for i, trail in enumerate(trails):
         colour = ROBOT_COLOURS_BGR[i % len(ROBOT_COLOURS_BGR)]
         if len(trail) == 0:
@@ -139,7 +155,7 @@ def render_episode_cv2(world: OccupancyMap, merged: OccupancyMap, trails, radii,
         cv2.putText(img, ids[i], label_at, cv2.FONT_HERSHEY_SIMPLEX, 0.4, colour, 1, cv2.LINE_AA)
     for xy, kind in collisions:
         c = tuple(int(v) for v in np.round(px(np.asarray(xy))))
-        colour = (0, 0, 255) if kind == "obstacle" else (255, 0, 255)
+        colour = {"obstacle": (0, 0, 255), "person": (14, 127, 255)}.get(kind, (255, 0, 255))
         cv2.drawMarker(img, c, colour, cv2.MARKER_TILTED_CROSS, max(6, scale * 2), 2)
 
     x0, x1, y0, y1 = crop_extent(merged.occ, res, world.origin)

@@ -77,6 +77,24 @@ class Mark:
     y: float
 
 
+PERSON_COLOUR = "#8c564b"
+
+
+def person_tracks(trails: dict, radii: dict) -> list:
+    """One ``Track`` per person: ``trails`` ``{id: (K, 2)}`` positions so far, ``radii`` ``{id: m}``; drawn
+    in ``PERSON_COLOUR`` with its disc at the last position and no start circle."""
+    return [Track(pid, PERSON_COLOUR, float(radii.get(pid, 0.25)), np.asarray(xy, dtype=float).reshape(-1, 2),
+                  start=False) for pid, xy in trails.items()]
+
+
+def person_legend() -> tuple:
+    # lazy: matplotlib is optional (the plot extra)
+    from matplotlib.lines import Line2D
+
+    return (Line2D([], [], color=PERSON_COLOUR, lw=1.5, marker="o", ms=7, mfc=PERSON_COLOUR, mec="black"),
+            "people: path and disc")
+
+
 def robot_colour(i: int) -> str:
     """Robot ``i``'s colour (team order), the same in every picture, the animation and the bag's markers."""
     return ROBOT_COLOURS[i % len(ROBOT_COLOURS)]
