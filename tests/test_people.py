@@ -193,6 +193,17 @@ def test_a_frontier_episode_counts_the_contacts_a_fast_person_makes(fast_episode
         assert math.hypot(mine["x"][0] - 3.0, mine["y"][0] - them["y"][0]) < 0.113 + 0.25 + 1.6 + 1e-6
 
 
+def test_the_report_counts_the_person_contacts(fast_episode, tmp_path):
+    ep, out = fast_episode
+    res = CliRunner().invoke(main, ["report", str(ep), "-o", str(tmp_path / "report")])
+    assert res.exit_code == 0, res.output
+    summary = read_csv(tmp_path / "report" / "summary.csv")
+    assert int(summary["robot_person_contacts"]) == out["robot_person_contacts"]
+    assert int(summary["robot_caused_person_contacts"]) == out["robot_caused_person_contacts"]
+    table = (tmp_path / "report" / "report.md").read_text()
+    assert "robot-person contacts" in table and "robot-caused person contacts" in table
+
+
 def test_pictures_animation_and_bag_show_the_people(fast_episode, tmp_path):
     pytest.importorskip("rosbags")
     from rosbags.highlevel import AnyReader

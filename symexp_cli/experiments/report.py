@@ -363,7 +363,10 @@ def _gallery_blocks(records, thumbs: dict) -> list:
                        f"{'PARTIAL, ' if r.partial else ''}{mt.get('termination')}{cut} at "
                        f"{_fmt(mt.get('exploration_time_s'))} s, explored {_fmt(explored)} %, "
                        f"collisions {mt.get('robot_robot_collisions')} robot-robot / "
-                       f"{mt.get('robot_obstacle_collisions')} robot-obstacle")
+                       f"{mt.get('robot_obstacle_collisions')} robot-obstacle"
+                       + (f", person contacts {mt.get('robot_person_contacts')} "
+                          f"({mt.get('robot_caused_person_contacts')} robot-caused)"
+                          if mt.get("min_person_clearance_m") is not None else ""))
             items.append((rel, full, r.name, caption, png, anim_rel))
         if items:
             blocks.append(("h3", f"Episodes on {m}"))

@@ -34,8 +34,8 @@ from ..sim.episode_files import arena_name
 HEADLINE_TABLES = {
     "Exploration": ("exploration_time_s", "T90_s", "T99_s", "explored_fraction", "path_length_total_m",
                     "overlap_rate"),
-    "Safety": ("robot_robot_collisions", "robot_obstacle_collisions", "min_clearance_m", "min_separation_m",
-               "rounds"),
+    "Safety": ("robot_robot_collisions", "robot_obstacle_collisions", "robot_person_contacts",
+               "robot_caused_person_contacts", "min_clearance_m", "min_separation_m", "rounds"),
 }
 HEADLINE_METRICS = tuple(m for ms in HEADLINE_TABLES.values() for m in ms)
 # How a metric is shown: (label with its unit, factor from the stored value); fractions are shown in %.
@@ -48,6 +48,9 @@ METRIC_LABELS = {
     "rounds": ("rounds or decisions", 1), "T90_s": ("T90 [s]", 1), "T99_s": ("T99 [s]", 1),
     "path_length_total_m": ("path length, all robots [m]", 1), "overlap_rate": ("sensing overlap [%]", 100),
     "reachable_frontier_m2": ("reachable frontier left [m²]", 1),
+    "robot_person_contacts": ("robot-person contacts", 1),
+    "robot_caused_person_contacts": ("robot-caused person contacts", 1),
+    "min_person_clearance_m": ("min clearance to people [m]", 1),
     "synthesis_s_total": ("synthesis wall time [s]", 1), "synthesis_s_max": ("longest synthesis [s]", 1),
     "planning_s_total": ("planning wall time [s]", 1), "wall_s": ("episode wall time [s]", 1),
     "planning_wall_s": ("planner wall time [s]", 1), "partial": ("partial", 1),
