@@ -164,7 +164,7 @@ def fast_episode(tmp_path_factory):
     walks up and down the south-east room the robots drive into."""
     d = tmp_path_factory.mktemp("fast")
     people = d / "people.yaml"
-    people.write_text("people:\n  - {id: FAST, speed: 1.6, path: [[3.0, 0.4], [3.0, 1.65]]}\n")
+    people.write_text("people:\n  - {id: FAST, radius: 0.3, speed: 1.6, path: [[3.0, 0.45], [3.0, 1.6]]}\n")
     res = CliRunner().invoke(main, ["simulate", str(ROOMS), "--team", str(ROOT / "configs/teams/demo3.yaml"),
                                     "--planner", "frontier", "--people", str(people), "--max-time", "20",
                                     "-o", str(d / "ep"), "--json"])
@@ -188,9 +188,9 @@ def test_a_frontier_episode_counts_the_contacts_a_fast_person_makes(fast_episode
     for e in contacts:
         for t in (e["t"] - 1.0, e["t"]):
             them = walk[np.isclose(walk["t"], t)]
-            assert len(them) == 1 and 0.4 - 1e-6 <= them["y"][0] <= 1.65 + 1e-6 and them["x"][0] == 3.0
+            assert len(them) == 1 and 0.45 - 1e-6 <= them["y"][0] <= 1.6 + 1e-6 and them["x"][0] == 3.0
         mine = traj[(traj["robot"] == e["robot"]) & np.isclose(traj["t"], e["t"])]
-        assert math.hypot(mine["x"][0] - 3.0, mine["y"][0] - them["y"][0]) < 0.113 + 0.25 + 1.6 + 1e-6
+        assert math.hypot(mine["x"][0] - 3.0, mine["y"][0] - them["y"][0]) < 0.113 + 0.3 + 1.6 + 1e-6
 
 
 def test_the_report_counts_the_person_contacts(fast_episode, tmp_path):
@@ -219,7 +219,7 @@ def test_pictures_animation_and_bag_show_the_people(fast_episode, tmp_path):
         discs = [p for p in anim.frame(5.0).axes[0].patches if p.get_facecolor()[:3] == (140 / 255, 86 / 255, 75 / 255)]
         at5 = walk[np.isclose(walk["t"], 5.0)]
         assert len(discs) == 1 and discs[0].center == pytest.approx((at5["x"][0], at5["y"][0]))
-        assert discs[0].radius == pytest.approx(0.25)
+        assert discs[0].radius == pytest.approx(0.3)
     finally:
         anim.close()
     bag = tmp_path / "ep.mcap"
@@ -234,7 +234,7 @@ def test_pictures_animation_and_bag_show_the_people(fast_episode, tmp_path):
             row = walk[np.isclose(walk["t"], (t - t0) / 1e9)]
             cyl = msg.markers[1]
             assert cyl.ns == "FAST" and (cyl.pose.position.x, cyl.pose.position.y, cyl.scale.x) == pytest.approx(
-                (row["x"][0], row["y"][0], 0.5))
+                (row["x"][0], row["y"][0], 0.6))
             seen += 1
     assert seen == len(walk)
 
@@ -303,6 +303,39 @@ def test_detections_lie_within_their_error_bound_under_localization_error(tmp_pa
             sim.step([np.array([0.1, 0.1]), np.array([-0.1, -0.1])])
     assert checked > 40
     assert detection_error_bound(0.0, [0.0, 0.0, 0.0], 5.0) == 0.0
+
+
+class Watcher:
+    """A planner that stands still and keeps the detections the simulator gives it."""
+
+    name = "watcher"
+    detections: tuple = ()
+
+    def reset(self, team, world, rng, episode_dir):
+        self.seen = []
+
+    def act(self, step, merged_map, poses):
+        self.seen.extend(self.detections)
+        return [np.zeros(2) for _ in poses], False, {}
+
+
+def test_planners_with_a_detections_attribute_get_each_instants_detections(tmp_path):
+    world = box_world()
+    team = team_file(tmp_path, [[1.0, 1.0], [5.0, 3.0]], sensor={"range": 8.0, "beams": 360, "noise": 0.0,
+                                                                  "people_noise": 0.02})
+    planner = Watcher()
+    people = [Person("W", 0.25, 0.7, 0.0, region=(0.5, 5.5, 0.5, 3.5))]
+    run_episode(world, team, planner, tmp_path / "ep", max_time=4.0, people=people)
+    rows = read_csv(tmp_path / "ep" / "detections.csv")
+    assert len(rows) == 2 * 5                       # both robots see it at every instant, t = 0 .. 4 s
+    assert len(planner.seen) == 2 * 4               # the planner acts at t = 0 .. 3 s (the episode ends at 4 s)
+    for d, r in zip(planner.seen, rows):
+        assert (d.person, d.robot, d.t) == (r["person"], r["robot"], r["t"])
+        assert (d.x, d.y, d.error, d.radius) == pytest.approx((r["x"], r["y"], r["error"], 0.25), abs=1e-6)
+    walk = read_csv(tmp_path / "ep" / "people.csv")
+    for d in planner.seen:
+        w = walk[np.isclose(walk["t"], d.t)]
+        assert max(abs(d.x - w["x"][0]), abs(d.y - w["y"][0])) <= d.error + 1e-6 and d.error == pytest.approx(0.02)
 
 
 # --------------------------------------------------------------------------------------------- baselines

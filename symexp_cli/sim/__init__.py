@@ -3,6 +3,7 @@ sections III and IV).
 
 * ``interface``: what a planner sees and must provide (``WorldInfo``, the ``Planner`` protocol).
 * ``world``: the robots on the true map with their true dynamics, disturbances and contacts.
+* ``people``: the people file and the people's motion on the true map (issue 24).
 * ``localization``: each robot's pose estimate within its localization bound (what the planner sees).
 * ``sensing``: 2D lidar by ray casting and each robot's own map M_i, registered at the estimate.
 * ``monitor``: the independent safety monitor (exact distances to the true obstacles).

@@ -20,6 +20,10 @@ a free mark wins over an occupied one and is never changed, in a robot's own map
 (``maps.merge.merge_certified``). With exact ranges and an exact pose no cell is ever both, and the update is
 today's bit for bit.
 
+People (issue 24): a beam that meets a person's disc before the map's hit ends there and, as the people
+tracker marks its return, counts like a max-range reading of that range (``scan``, ``person_ranges``): it
+frees only what it certainly crossed and marks nothing, so no person is ever written into a map.
+
 >>> import numpy as np
 >>> true = np.zeros((20, 20), np.int8); true[:, 15] = 1          # a wall at x in [1.5, 1.6)
 >>> r = cast_rays(true, 0.1, (0.0, 0.0), (0.55, 1.05, 0.0), beams=4, max_range=8.0)
