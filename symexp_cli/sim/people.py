@@ -85,12 +85,7 @@ def people_from_dict(data, path=None) -> list[Person]:
             region = tuple(check_box(item["region"], f"{where}.region", path))
             out.append(Person(pid, radius, speed, pause, region=region))
             continue
-        points = item["path"]
-        if not isinstance(points, list) or not points:
-            raise InputError("expected a list of [x, y] waypoints", path, f"{where}.path")
-        waypoints = np.array([check_vector(p, 2, f"{where}.path[{j}]", path) if isinstance(p, list) else
-                              _not_a_point(p, f"{where}.path[{j}]", path) for j, p in enumerate(points)],
-                             dtype=float)
+        waypoints = _waypoints(item["path"], f"{where}.path", path)
         for j in range(len(waypoints) if len(waypoints) > 1 else 0):
             if np.array_equal(waypoints[j], waypoints[(j + 1) % len(waypoints)]):
                 raise InputError(f"waypoints {j} and {(j + 1) % len(waypoints)} are the same point (the path "
@@ -99,8 +94,14 @@ def people_from_dict(data, path=None) -> list[Person]:
     return out
 
 
-def _not_a_point(value, key, path):
-    raise InputError(f"expected [x, y], got {value!r}", path, key)
+def _waypoints(points, key, path) -> np.ndarray:
+    """A path's waypoints ``(K, 2)``: a non-empty list of ``[x, y]``."""
+    if not isinstance(points, list) or not points:
+        raise InputError("expected a list of [x, y] waypoints", path, key)
+    for j, p in enumerate(points):
+        if not isinstance(p, list):
+            raise InputError(f"expected [x, y], got {p!r}", path, f"{key}[{j}]")
+    return np.array([check_vector(p, 2, f"{key}[{j}]", path) for j, p in enumerate(points)], dtype=float)
 
 
 def load_people(path) -> list[Person]:
