@@ -161,13 +161,18 @@ def test_twenty_frontier_episodes_with_noisy_lidar_never_touch_an_obstacle(rooms
         assert _final_free_is_true_free(rooms, out), seed
 
 
-@pytest.mark.parametrize("noise, disturbance, seed", [(0.02, "uniform", 0), (0.0, "extreme", 1)])
-def test_symbolic_episodes_with_arcs_and_noise_are_safe(rooms, tmp_path, noise, disturbance, seed):
+@pytest.mark.parametrize("noise, disturbance, seed, max_time", [
+    (0.02, "uniform", 0, 30.0), (0.0, "extreme", 1, 30.0),
+    pytest.param(0.02, "uniform", 0, 900.0, marks=pytest.mark.long),
+    pytest.param(0.0, "extreme", 1, 900.0, marks=pytest.mark.long)])
+def test_symbolic_episodes_with_arcs_and_noise_are_safe(rooms, tmp_path, noise, disturbance, seed, max_time):
     """The symbolic planner on the exact-arc R1 and noisy lidar or extreme disturbances (a short sample of
-    the statistics): no contact of either kind and every pair at least d_ij apart (infinity norm)."""
+    the statistics; the whole episodes under ``make check-long``): no contact of either kind and every pair at
+    least d_ij apart (infinity norm)."""
     team = noisy_team(tmp_path, noise)
     out = tmp_path / "symbolic"
-    episode = run_episode(rooms, team, get_planner("symbolic"), out, seed=seed, max_time=900.0, disturbance=disturbance)
+    episode = run_episode(rooms, team, get_planner("symbolic"), out, seed=seed, max_time=max_time,
+                          disturbance=disturbance)
     m = episode["metrics"]
     assert m["robot_obstacle_collisions"] == 0 and m["robot_robot_collisions"] == 0
     assert m["min_clearance_m"] >= 0.0
