@@ -11,6 +11,11 @@ abstraction_s, synthesis_s, write_s). The runs use numba caches in a temporary f
 `symexp warmup --force`, as `make` leaves the installation: the kernels compiled ahead of time, numba's own
 cache empty; ``first_run_after_warmup`` is its first run) and ``numba_cache_only`` (``SYMEXP_NO_AOT=1``: the
 njit kernels from numba's cache, warmed by one cold run, ``cold_first_run_s``).
+
+``localization`` (issue 22: synthesis with the error bound costs at most 1.5x the time of zero error): the eta
+0.1 problem for a robot with localization [0.05, 0.05, 0.05] and its rate bound (bench/
+r1_reference_localization.yaml), and with a 0.02 rad heading bound, each against the zero-error run: the
+ratio of abstraction plus synthesis, and the winning cells of both (the error shrinks the winning domain).
 Writes bench/results/synth.json.
 """
 
@@ -43,11 +48,16 @@ def symexp(*args) -> list[str]:
     return [sys.executable, "-m", "symexp_cli", *args]
 
 
-def synth(case, out, cache, aot=True):
+LOCALIZED = ROOT / "bench/r1_reference_localization.yaml"
+LOCALIZATION_CASES = {"issue_bound": [0.05, 0.05, 0.05], "heading_0.02": [0.05, 0.05, 0.02]}
+LOCALIZATION_TARGET_RATIO = 1.5
+
+
+def synth(case, out, cache, aot=True, robot=ROOT / "bench/r1_reference.yaml"):
     os.environ["NUMBA_CACHE_DIR"] = cache
     os.environ["SYMEXP_NO_AOT"] = "" if aot else "1"
     return timed_run(symexp("synth", str(ROOT / "maps/arena_blocks/arena_blocks.yaml"), "--robot",
-                            str(ROOT / "bench/r1_reference.yaml"), "--target", "5.0,5.6,0.4,1.0", "--eta", case["eta"],
+                            str(robot), "--target", "5.0,5.6,0.4,1.0", "--eta", case["eta"],
                             "-o", out, "--overwrite", "--json"))  # the same output every run
 
 
@@ -66,6 +76,25 @@ def wall(cmd) -> float:
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True)
     return time.perf_counter() - t0
+
+
+def localization_costs(tmp, cache, zero) -> dict:
+    """The eta 0.1 problem with each localization bound of LOCALIZATION_CASES against ``zero`` (its entry)."""
+    text = LOCALIZED.read_text()
+    out = {}
+    for name, bound in LOCALIZATION_CASES.items():
+        robot = Path(tmp) / f"r1_{name}.yaml"
+        robot.write_text(text.replace("localization: [0.05, 0.05, 0.05]", f"localization: {bound}"))
+        runs = [synth(CASES[0], os.path.join(tmp, "loc.npz"), cache, robot=robot) for _ in range(REPEATS)]
+        entry = summary(runs)
+        entry.update({"localization": bound, "localization_rate": [0.01, 0.01, 0.005],
+                      "winning_cells": runs[0][2]["winning_cells"], "winning_cells_zero_error": zero["winning_cells"]})
+        entry["time_ratio"] = round(entry["abstraction_plus_synthesis_s"]
+                                    / zero["after_warmup"]["abstraction_plus_synthesis_s"], 3)
+        entry["meets_target"] = entry["time_ratio"] <= LOCALIZATION_TARGET_RATIO
+        out[name] = entry
+        print("localization", name, json.dumps(entry), file=sys.stderr)
+    return out
 
 
 def main():
@@ -98,6 +127,7 @@ def main():
                                      and compute_ok and first["process_wall_s"] <= 1.1 * ok["process_wall_s"])
             results[case["name"]] = entry
             print(case["name"], json.dumps(entry), file=sys.stderr)
+        localization = localization_costs(tmp, warm, results["r1_eta0.1"])
         os.environ["NUMBA_CACHE_DIR"], os.environ["SYMEXP_NO_AOT"] = warm, ""
         help_s = statistics.median(wall(symexp("--help")) for _ in range(REPEATS))
     out = ROOT / "bench" / "results" / "synth.json"
@@ -108,7 +138,7 @@ def main():
         "load_average": [round(load_before[0], 2), round(os.getloadavg()[0], 2)],
         "warmup_s": round(warmup_s, 2),
         "help_s": round(help_s, 3), "help_target_s": HELP_TARGET_S, "help_meets_target": help_s < HELP_TARGET_S,
-        "results": results}, indent=2) + "\n")
+        "results": results, "localization": localization}, indent=2) + "\n")
     print(f"wrote {out}", file=sys.stderr)
 
 
