@@ -28,7 +28,6 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPS = {"aws_bookstore": ROOT / "maps/aws_bookstore/map.yaml", "corridor": None}

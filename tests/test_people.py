@@ -19,6 +19,7 @@ from symexp_cli.errors import InputError
 from symexp_cli.experiments.planners import get_planner
 from symexp_cli.maps.map_files import load_map
 from symexp_cli.maps.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyMap
+from symexp_cli.robots.robot import SensorConfig
 from symexp_cli.robots.team import load_team
 from symexp_cli.sim.episode import run_episode
 from symexp_cli.sim.interface import Detection, detection_error_bound
@@ -244,7 +245,7 @@ def test_beams_end_at_a_person_who_is_never_written_into_the_map():
     world = box_world()
     truth = world.occ
     obstacle = solid_cells(truth)
-    sensor = type("S", (), {"range": 8.0, "beams": 720, "noise": 0.03, "noise_model": "uniform", "noise_std": 0.0})
+    sensor = SensorConfig(range=8.0, beams=720, noise=0.03)
     person = (np.array([[3.0, 2.0]]), np.array([0.3]))
     rng = np.random.default_rng(5)
     for bound in ([0.0, 0.0, 0.0], [0.03, 0.03, 0.01]):
