@@ -28,7 +28,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPS = {"arena_rooms": "maps/arena_rooms/arena_rooms.yaml", "arena_corridor": "maps/arena_corridor/arena_corridor.yaml",
-        "arena_blocks": "maps/arena_blocks/arena_blocks.yaml", "aws_bookstore": "maps/aws_bookstore/aws_bookstore.yaml"}
+        "arena_blocks": "maps/arena_blocks/arena_blocks.yaml", "aws_bookstore": "maps/aws_bookstore/map.yaml"}
 ERROR = [0.05, 0.05, 0.05]
 RATE = [0.01, 0.01, 0.005]
 MAX_TIME = {"aws_bookstore": 1800.0}
