@@ -52,6 +52,7 @@ TRUTH_CLASSES = {"explored": ((0.80, 0.90, 1.0), "explored free area"),
 # event marks: kind -> (marker, colour, size, legend label)
 MARK_STYLES = {"robot_obstacle": ("X", "#d62728", 9, "collision with an obstacle"),
                "robot_robot": ("X", "#ff00ff", 9, "collision between robots"),
+               "robot_person": ("X", "#ff7f0e", 9, "contact with a person"),
                "no_plan": ("s", "#000000", 7, "no plan (robot waited)")}
 
 
@@ -74,6 +75,24 @@ class Mark:
     kind: str
     x: float
     y: float
+
+
+PERSON_COLOUR = "#8c564b"
+
+
+def person_tracks(trails: dict, radii: dict) -> list:
+    """One ``Track`` per person: ``trails`` ``{id: (K, 2)}`` positions so far, ``radii`` ``{id: m}``; drawn
+    in ``PERSON_COLOUR`` with its disc at the last position and no start circle."""
+    return [Track(pid, PERSON_COLOUR, float(radii.get(pid, 0.25)), np.asarray(xy, dtype=float).reshape(-1, 2),
+                  start=False) for pid, xy in trails.items()]
+
+
+def person_legend() -> tuple:
+    # lazy: matplotlib is optional (the plot extra)
+    from matplotlib.lines import Line2D
+
+    return (Line2D([], [], color=PERSON_COLOUR, lw=1.5, marker="o", ms=7, mfc=PERSON_COLOUR, mec="black"),
+            "people: path and disc")
 
 
 def robot_colour(i: int) -> str:
