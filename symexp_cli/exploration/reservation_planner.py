@@ -53,8 +53,9 @@ from .candidates import Teammate, rank_targets, top_speed
 from .handover import arrival_boxes, covers, winning
 from .local_controller import reach_controller
 from .making_way import make_way, plan_with_yield
+from .people_guard import PeopleWatch, cascade
 
-REASONS = ("no_safe_target", "no_winning_controller", "no_joint_strategy")
+REASONS = ("no_safe_target", "no_winning_controller", "no_joint_strategy", "person_near")
 _FROM_TARGET = object()  # a hand-over's first-step bound: the one its current target calls for
 
 
@@ -78,6 +79,8 @@ class ReservationPlanner:
                        "planning_resolution_m": float(planning_resolution_m), "handover": bool(handover),
                        "handover_s": float(handover_s)}
         self.deadline = None  # an episode's wall budget (time.monotonic()), set by the simulator
+        self.detections = ()  # this instant's people detections, set by the simulator (sim.interface)
+        self.stopped = ()     # robots a contact with a person stopped in the last period, set by the simulator
         self.trace = None     # a callable for debugging messages
 
     # -------------------------------------------------------------------------------------------- set-up
@@ -105,6 +108,7 @@ class ReservationPlanner:
         self.belief: dict = {}
         self.resting: dict = {}
         self.fresh_bases: dict = {}  # controllers made in this decision for robots re-planned after the deciding one
+        self.people = None if team.people is None else PeopleWatch(team.people)  # exploration.people_guard
 
     # ------------------------------------------------------------------------------------------------ act
     def act(self, step, merged_map, poses):
@@ -120,6 +124,11 @@ class ReservationPlanner:
             for e in team.robots:
                 self.plans[e.id] = parked_plan(e.id, e.robot, states[e.id], merged_map.digest)
                 self.t0[e.id] = step
+        if self.people is not None:
+            self.people.update(self.detections)
+        contact = [rid for rid in self.stopped if rid in self.plans]
+        if contact:  # off its tube where the person stopped it: park it there, and whoever relied on its tube
+            self._stop(contact, step, states, merged_map, info, "stopped_by_contact")
         positions = [s[:2] for s in states.values()]
         if self.completion.due(step) and self.completion(merged_map, positions, given_up=self.exhausted).complete:
             info["events"].append({"type": "exploration_complete"})
@@ -164,8 +173,64 @@ class ReservationPlanner:
                 info["activity"][e.id] = "no_plan"  # parked in its target or where it stands: nothing to do
             elif not np.any(u):
                 info["activity"][e.id] = "waiting"
+        if self.people is not None:
+            for rid in self._guard(step, states, merged_map, out, info):
+                out[team.ids.index(rid)] = np.zeros(team.entry(rid).robot.model.m)
+                info["activity"][rid] = "waiting"
+        for e, u in zip(team.robots, out):
             self.resting[e.id] = not np.any(u != 0.0)
         return out, False, info
+
+    # ------------------------------------------------------------------------------------------- people
+    def _guard(self, step, states, merged_map, inputs, info) -> set:
+        """The robots that must not move this step (``people_guard``): those whose step hull could meet a
+        person's tube at the step's end, and those the cascade stops with them; they are parked."""
+        team = self.team
+        moving = [e for e, u in zip(team.robots, inputs) if np.any(u)]
+        if not moving:
+            return set()
+        hulls = []
+        for e in moving:
+            plan = self.plans[e.id]
+            hulls.append(plan.hull[plan.row(step - self.t0[e.id], plan.flat_cell(states[e.id]))])
+        ok = self.people.clear(hulls, [e.radius for e in moving], (step + 1) * self.tau)
+        vetoed = [e.id for e, fine in zip(moving, ok) if not fine]
+        return self._stop(vetoed, step, states, merged_map, info, "people_guard") if vetoed else set()
+
+    def _stop(self, first, step, states, merged_map, info, why) -> set:
+        """Park the robots ``first`` where they stand, and every robot whose remaining plan relied on their
+        tubes (``people_guard.cascade``); each decides again after ``retry_s``. Returns the parked ids."""
+        resting = {r: parked_plan(r, self.team.entry(r).robot, states[r], merged_map.digest) for r in self.plans}
+        future = {}
+        for o, plan in self.plans.items():
+            later = plan.k >= min(step - self.t0[o], plan.horizon)
+            if o not in first and np.any(plan.action[later] >= 0):
+                future[o] = plan.hull[later]
+        stopped = cascade(first, {r: p.hull[0] for r, p in resting.items()}, future, self.team.d_ij)
+        for r in sorted(stopped):
+            self.plans[r], self.t0[r] = resting[r], step
+            self.chosen[r] = None
+            self.prepared.pop(r, None)
+            self.last_try[r] = (step, None)
+            info["events"].append({"type": why if r in first else "cascade_stop", "robot": r})
+        self.version += 1
+        return stopped
+
+    def _reserved(self, rid, step, others) -> list:
+        """What ``rid`` plans against: the others' plans (re-based to now) and, for the assumption's first
+        steps, the people's tubes."""
+        out = [(p, self.team.d_ij(rid, o)) for o, p in others.items()]
+        if self.people is not None:
+            out += self.people.reserved(step * self.tau, self.tau, self.team.entry(rid).radius)
+        return out
+
+    def _person_near(self, rid, step, states) -> bool:
+        """Whether ``rid`` resting where it stands is within reach of a person's tube at the next instant: it
+        would have no first move (``people_guard``), so it stays parked and tries again later."""
+        if self.people is None:
+            return False
+        box = parked_plan(rid, self.team.entry(rid).robot, states[rid]).hull
+        return not bool(self.people.clear(box, [self.team.entry(rid).radius], (step + 1) * self.tau)[0])
 
     def _done(self, info, termination):
         info["termination"] = termination
@@ -220,8 +285,7 @@ class ReservationPlanner:
         t0 = time.perf_counter()
         speed = prep["first_speed"] if first_speed is _FROM_TARGET else first_speed
         others = self._others(rid, step, states)
-        plan, _ = plan_robot(rid, prep["ctrl"], states[rid], prep["known"],
-                             [(p, self.team.d_ij(rid, o)) for o, p in others.items()], speed,
+        plan, _ = plan_robot(rid, prep["ctrl"], states[rid], prep["known"], self._reserved(rid, step, others), speed,
                              deadline=time.monotonic() + self.params["decision_wall_s"])
         if plan is None or plan.horizon == 0:
             return False
@@ -275,8 +339,7 @@ class ReservationPlanner:
             t0 = time.perf_counter()
             others = self._others(rid, step, states)
             known = self.maps[rid]
-            plan, _ = plan_robot(rid, self.bases[rid], states[rid], known,
-                                 [(p, self.team.d_ij(rid, o)) for o, p in others.items()], None,
+            plan, _ = plan_robot(rid, self.bases[rid], states[rid], known, self._reserved(rid, step, others), None,
                                  deadline=time.monotonic() + self.params["decision_wall_s"])
             self.planned_at[rid] = step
             if plan is None or plan.value[0] >= value:
@@ -343,6 +406,9 @@ class ReservationPlanner:
 
     def _decide(self, rid, step, merged_map, states, info) -> None:
         t0 = time.perf_counter()
+        if self._person_near(rid, step, states):
+            self._failed(rid, "person_near", [], info)
+            return
         self.fresh_bases.clear()
         deadline = time.monotonic() + self.params["decision_wall_s"]
         if self.deadline is not None:
@@ -362,7 +428,6 @@ class ReservationPlanner:
                 break
         reason = "no_safe_target" if not candidates else "no_winning_controller"
         others = self._others(rid, step, states)
-        d = {o: self.team.d_ij(rid, o) for o in others}
         attempts = []
         previous = self.chosen.get(rid)
         first_speed = self.team.first_step_speed if previous and previous.get("S") is not None else None
@@ -377,8 +442,8 @@ class ReservationPlanner:
             if base is None:
                 continue
             reason = "no_joint_strategy"
-            plan, pinfo = plan_robot(rid, base, states[rid], known, [(p, d[o]) for o, p in others.items()],
-                                     first_speed, deadline=deadline)
+            plan, pinfo = plan_robot(rid, base, states[rid], known, self._reserved(rid, step, others), first_speed,
+                                     deadline=deadline)
             replanned = {}
             if plan is None:
                 # a re-planned robot's controller is made on this decision's map, so the decision replays
@@ -399,6 +464,10 @@ class ReservationPlanner:
             self._commit(rid, plan, base, cand, step, known, states, document, others, replanned, info,
                          time.perf_counter() - t0, eta_note, absent)
             return
+        self._failed(rid, reason, attempts, info)
+
+    def _failed(self, rid, reason, attempts, info) -> None:
+        """``rid``'s decision gave it no plan: it stays parked and tries again after ``retry_s``."""
         self.failure[rid] = reason
         self.failures[rid] = self.failures.get(rid, 0) + 1
         self.chosen[rid] = None
@@ -484,6 +553,8 @@ class ReservationPlanner:
                   "targets_per_robot": self.params["targets_per_robot"], "informative": self.params["informative"],
                   "window_margin": base.stats.get("window_margin"), "absent": list(absent), **cand.get("record", {})}
         write_json(folder / "decision.json", record)
+        if self.people is not None:
+            write_json(folder / "people.json", self.people.record(step, self.tau))
         info["synthesis_s"] += planning_s
         info["events"].append({"type": "decision", "decision": self.decisions, "kind": record["kind"], "robot": rid,
                                "target": cand["label"],

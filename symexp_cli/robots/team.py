@@ -19,6 +19,14 @@ poses, and the parameters the multi-robot stages share:
                                # for these inputs only, so targets fit narrow places (null: no bound)
     min_frontier_m: 0.5        # m: the stopping rule (maps.completion): frontier clusters shorter than this,
     min_gain_m2: 0.1           # m^2: or from which a scan could reveal no more than this, are done (0, 0: strict)
+    people: {max_speed: 1.0, radius: 0.25, assume: seen}   # the symbolic planner's assumption about people
+
+``people`` (issue 24; optional): the symbolic planner's assumption about the people in the building, that no
+person walks faster than ``max_speed`` (m/s) or is wider than a disc of ``radius`` (m, default 0.25);
+``assume``: ``seen`` (guard against the people the team has detected, default) or ``unobserved`` (also against
+a person in any free cell no robot observes now); ``plan_steps`` (default 3): how many steps of a new plan
+must keep clear of the people's tubes (``exploration.people_guard``). Without the block the planner ignores
+people.
 
 Defaults: ``d_margin`` 0.1 m, ``gamma`` 0.5, ``tau_win`` ``max(0.15, largest radius)`` (the paper requires
 ``tau_win >= r_i``; 0.15 m makes ``T`` 0.3 m wide, which holds at least two whole 0.1 m synthesis cells per
@@ -52,6 +60,9 @@ DEFAULT_TAU_WIN = 0.15
 DEFAULT_PHI_WIN = 0.3
 DEFAULT_TARGETS_PER_ROBOT = 5
 DEFAULT_FIRST_STEP_SPEED = 0.04
+PEOPLE_ASSUMPTIONS = ("seen", "unobserved")
+DEFAULT_PERSON_RADIUS = 0.25
+DEFAULT_PLAN_STEPS = 3
 _ID = re.compile(r"^[A-Za-z0-9_]+$")
 
 
@@ -67,6 +78,40 @@ class RobotEntry:
     @property
     def radius(self) -> float:
         return float(self.robot.radius)
+
+
+@dataclass(frozen=True)
+class PeopleAssumption:
+    """The team file's ``people`` block: no person is faster than ``max_speed`` (m/s) or wider than a disc of
+    ``radius`` (m); ``assume`` ``seen`` or ``unobserved``; ``plan_steps`` the steps of a new plan that keep
+    clear of the people's tubes (module docstring)."""
+
+    max_speed: float
+    radius: float = DEFAULT_PERSON_RADIUS
+    assume: str = "seen"
+    plan_steps: int = DEFAULT_PLAN_STEPS
+
+    def to_json(self) -> dict:
+        return {"max_speed": self.max_speed, "radius": self.radius, "assume": self.assume,
+                "plan_steps": self.plan_steps}
+
+
+def people_assumption(data, path=None) -> PeopleAssumption | None:
+    """The validated ``people`` block (None when absent); errors name the file and the key."""
+    if data is None:
+        return None
+    check_mapping(data, "people", path, "a mapping {max_speed, radius, assume, plan_steps}")
+    check_keys(data, ("max_speed", "radius", "assume", "plan_steps"), path, "people")
+    assume = data.get("assume", "seen")
+    if assume not in PEOPLE_ASSUMPTIONS:
+        raise InputError(f"expected one of {', '.join(PEOPLE_ASSUMPTIONS)}, got {assume!r}", path, "people.assume")
+    return PeopleAssumption(
+        max_speed=number_at(data, "max_speed", path, prefix="people.", nonnegative=True, maximum=10.0),
+        radius=number_at(data, "radius", path, default=DEFAULT_PERSON_RADIUS, prefix="people.", positive=True,
+                         maximum=5.0),
+        assume=assume,
+        plan_steps=number_at(data, "plan_steps", path, default=DEFAULT_PLAN_STEPS, prefix="people.",
+                             nonnegative=True, integer=True, maximum=1000))
 
 
 @dataclass(frozen=True)
@@ -87,6 +132,7 @@ class Team:
     first_step_speed: float | None = DEFAULT_FIRST_STEP_SPEED
     min_frontier_m: float = DEFAULT_MIN_FRONTIER_M
     min_gain_m2: float = DEFAULT_MIN_GAIN_M2
+    people: PeopleAssumption | None = None
     path: str | None = None
     source: dict = field(default_factory=dict, compare=False)
 
@@ -126,7 +172,7 @@ def team_from_dict(data: dict, path=None) -> Team:
     if not isinstance(robots_spec, list) or not robots_spec:
         raise InputError("expected a non-empty list of {id, robot, start}", path, "robots")
     check_keys(data, ("robots", "distance", "gamma", "tau_win", "phi_win", "targets_per_robot", "first_step_speed",
-                      "min_frontier_m", "min_gain_m2"), path)
+                      "min_frontier_m", "min_gain_m2", "people"), path)
     entries: list[RobotEntry] = []
     for q, spec in enumerate(robots_spec):
         key = f"robots[{q}]"
@@ -198,7 +244,7 @@ def team_from_dict(data: dict, path=None) -> Team:
     return Team(robots=entries, d=d, gamma=gamma, tau_win=tau_win, phi_win=phi_win,
                 targets_per_robot=targets_per_robot, first_step_speed=first_step_speed,
                 min_frontier_m=min_frontier_m, min_gain_m2=min_gain_m2,
-                path=None if path is None else str(path), source=data)
+                people=people_assumption(data.get("people"), path), path=None if path is None else str(path), source=data)
 
 
 def check_separation(team: Team, poses: dict, source=None) -> None:

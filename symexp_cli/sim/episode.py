@@ -243,6 +243,7 @@ class _ClosedLoop:
         self.n_reachable = int(self.reachable.sum())
         self.bench = ExploreBenchTracker(self.reachable)
         self.person_contacts = PersonContacts(sim.ids)
+        self.stopped: tuple = ()  # robots a person stopped in the last period (interface.Planner.stopped)
         self.rec = Recorder(sim.ids, tau)
         self.breakdown = TimeBreakdown(sim.ids, [r.model for r in sim.robots], tau)
         self.rec.map_history = MapHistory.for_map(world, tau)
@@ -317,6 +318,8 @@ class _ClosedLoop:
             planner.deadline = time.monotonic() if self.stop else self.wall_deadline
         if hasattr(planner, "detections"):
             planner.detections = tuple(self.sim.detections)
+        if hasattr(planner, "stopped"):
+            planner.stopped = self.stopped
         t_plan = time.perf_counter()
         inputs, done, info = planner.act(self.step, self.merged, [p.copy() for p in self.sim.estimates])
         dt_plan = time.perf_counter() - t_plan
@@ -367,6 +370,7 @@ class _ClosedLoop:
                                           "robots": [sim.ids[a], sim.ids[b]],
                                           "x": round(float(mid[0]), 6), "y": round(float(mid[1]), 6)})
         self.person_contacts.update(outcome)
+        self.stopped = tuple(sim.ids[i] for i in outcome.blocked_person)
         for i, j, caused in outcome.person_events:
             rec.event(step + 1, t + tau, {"type": "collision", "kind": "robot_person", "robot": sim.ids[i],
                                           "person": sim.people.ids[j], "robot_moving": bool(caused),

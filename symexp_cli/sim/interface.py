@@ -105,7 +105,10 @@ class Planner(Protocol):
     return, None for no limit), ``detections`` (a planner that has this attribute gets, before every
     ``act``, the tuple of ``Detection`` made by the robots' scans at time k: every person some beam of some
     robot's scan hit, once per detecting robot; empty when nobody is seen or the episode has no people;
-    planners without it see nothing of the people).
+    planners without it see nothing of the people), ``stopped`` (a planner that has this attribute gets,
+    before every ``act``, the tuple of the ids of the robots that a contact with a person stopped during the
+    last period, as a bumper would tell: such a robot stands where the contact began, which need not be where
+    its input would have taken it; empty otherwise).
     """
 
     def reset(self, team, world: WorldInfo, rng, episode_dir) -> None: ...

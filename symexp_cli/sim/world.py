@@ -65,6 +65,7 @@ class StepOutcome:
     pair_events: list = field(default_factory=list)      # [(i, j)]: new robot-robot contact events
     person_events: list = field(default_factory=list)    # [(i, j, caused)]: new robot-person contact events
     min_person_clearance: float = math.inf              # footprint edge to a person's disc edge, m (0 at contact)
+    blocked_person: list = field(default_factory=list)  # [i]: stopped by a person where the contact began
     min_clearance: np.ndarray | None = None             # (N,) footprint clearance along the motion, m
     min_separation: float = math.inf                    # Euclidean centre distance, m
     min_separation_inf: float = math.inf                # infinity-norm centre distance, m
@@ -323,7 +324,9 @@ class Simulator:
                 out.min_separation = min(out.min_separation, float(np.sqrt((diff ** 2).sum(axis=1)).min()))
                 out.min_separation_inf = min(out.min_separation_inf, float(np.abs(diff).max(axis=1).min()))
         if crowd is not None:
-            self._person_events(out, pos, people_at, fractions, stop, np.where(stop >= person_stop, blocker, -1))
+            blocked_by = np.where(stop >= person_stop, blocker, -1)
+            out.blocked_person = [int(i) for i in np.flatnonzero(blocked_by >= 0)]
+            self._person_events(out, pos, people_at, fractions, stop, blocked_by)
         self.t += self.tau
 
         # Contact events: a new one only after the robot (pair) was free again.
