@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
 from ..errors import InputError, SymexpFailure
@@ -22,8 +24,12 @@ from .common import emit_json, json_option, log
 @click.option("--intersample/--no-intersample", "require_intersample", default=True, show_default=True,
               help="With a specification: require inter-sample safety (--no-intersample accepts the "
                    "paper's sampling-instant semantics).")
+@click.option("--people", "people_path", type=click.Path(dir_okay=False),
+              help="Reservation joint files: also re-check that the plans keep clear of the people tubes this "
+                   "people.json records (default: the people.json beside the joint file, if there is one).")
 @json_option
-def verify(controller_path, map_path, robot_path, target, team_path, robot_id, require_intersample, as_json):
+def verify(controller_path, map_path, robot_path, target, team_path, robot_id, require_intersample, people_path,
+           as_json):
     """Re-check every guarantee of a controller file, independently of synthesis.
 
     Exit 0 if every cell of the winning domain is obstacle-free, its stored input is admissible, and every
@@ -40,6 +46,7 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
           --robot configs/robots/r1_unicycle.yaml --target 5.0,5.6,0.4,1.0 && echo certified
       $ symexp verify R2.npz --map map.npz --team configs/teams/paper3.yaml --id R2
       $ symexp verify joint.npz --map map.npz --team configs/teams/paper3.yaml
+      $ symexp verify decisions/0007/joint.npz --map decisions/0007/map.npz --people decisions/0007/people.json
     """
     # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..config import parse_numbers
@@ -64,10 +71,18 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
                                    "--target)")
         joint, check = read_joint(data, controller_path)
         occ_map, team = load_map(map_path), load_team(team_path) if team_path else None
+        record = _people_record(controller_path, people_path, joint)
         with naming(controller_path):
             verdict = check(joint, occ_map, team)
+        if verdict.ok and record is not None:
+            # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+            from ..verify.people import verify_people
+
+            verdict = verify_people(joint, record)
         _report_verdict(controller_path, verdict, as_json, {"source": str(team_path)} if team_path else None)
         return
+    if people_path:
+        raise click.UsageError("--people applies to reservation joint files (symexp-joint/2) only")
     ctrl, _ = read_controller(controller_path, data)
     spec = None
     if robot_path and team_path:
@@ -94,6 +109,24 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
     occ_map = load_map(map_path)
     verdict = verify_controller(ctrl, occ_map, spec=spec)
     _report_verdict(controller_path, verdict, as_json, verdict.specification)
+
+
+def _people_record(controller_path, people_path, joint):
+    """The checked people record for a reservation joint file: ``--people``, else a ``people.json`` beside
+    the joint file; None when there is none. ``--people`` with another kind of file is a usage error."""
+    # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
+    from ..fileio import read_json
+    from ..formats.plan_file import JointPlans
+    from ..verify.people import check_record
+
+    if not isinstance(joint, JointPlans):
+        if people_path:
+            raise click.UsageError("--people applies to reservation joint files (symexp-joint/2) only")
+        return None
+    path = Path(people_path) if people_path else Path(controller_path).with_name("people.json")
+    if not people_path and not path.is_file():
+        return None
+    return check_record(read_json(path), path)
 
 
 def _report_verdict(controller_path, verdict, as_json: bool, specification: dict | None = None) -> None:

@@ -139,10 +139,11 @@ def people_reservations(arrays: dict, t: float, tau: float, max_speed: float, st
             for c, e, ts, rp in zip(arrays["centre"], arrays["error"], arrays["t"], arrays["radius"])]
 
 
-def people_record(arrays: dict, assumption, step: int, tau: float) -> dict:
-    """``people.json`` of a decision folder: what its plans were planned against (README, "People")."""
+def people_record(arrays: dict, assumption, step: int, tau: float, robots) -> dict:
+    """``people.json`` of a decision folder: the tracks the plans of ``robots`` were planned against for their
+    first ``plan_steps`` steps, and the assumption (README, "People"; ``symexp verify`` re-checks it)."""
     return {"format": "symexp-people/1", "step": int(step), "t": round(step * tau, 9), "tau": float(tau),
-            **assumption.to_json(),
+            "robots": list(robots), **assumption.to_json(),
             "tracks": [{"id": i, "x": float(c[0]), "y": float(c[1]), "error": float(e), "t": float(ts),
                         "radius": float(r)}
                        for i, c, e, ts, r in zip(arrays["ids"], arrays["centre"], arrays["error"], arrays["t"],
@@ -178,5 +179,5 @@ class PeopleWatch:
         return people_reservations(self.arrays(), t, tau, self.assumption.max_speed, self.assumption.plan_steps,
                                    robot_radius)
 
-    def record(self, step: int, tau: float) -> dict:
-        return people_record(self.arrays(), self.assumption, step, tau)
+    def record(self, step: int, tau: float, robots) -> dict:
+        return people_record(self.arrays(), self.assumption, step, tau, robots)

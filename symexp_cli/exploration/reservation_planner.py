@@ -554,7 +554,7 @@ class ReservationPlanner:
                   "window_margin": base.stats.get("window_margin"), "absent": list(absent), **cand.get("record", {})}
         write_json(folder / "decision.json", record)
         if self.people is not None:
-            write_json(folder / "people.json", self.people.record(step, self.tau))
+            write_json(folder / "people.json", self.people.record(step, self.tau, [rid]))
         info["synthesis_s"] += planning_s
         info["events"].append({"type": "decision", "decision": self.decisions, "kind": record["kind"], "robot": rid,
                                "target": cand["label"],
