@@ -217,12 +217,15 @@ class ReservationPlanner:
         return stopped
 
     def _reserved(self, rid, step, others) -> list:
-        """What ``rid`` plans against: the others' plans (re-based to now) and, for the assumption's first
-        steps, the people's tubes."""
-        out = [(p, self.team.d_ij(rid, o)) for o, p in others.items()]
-        if self.people is not None:
-            out += self.people.reserved(step * self.tau, self.tau, self.team.entry(rid).radius)
-        return out
+        """What ``rid`` plans against: the others' plans (re-based to now) and the people's tubes."""
+        return [(p, self.team.d_ij(rid, o)) for o, p in others.items()] + self._people_tubes(step)(rid)
+
+    def _people_tubes(self, step):
+        """``id -> [(tube, r + R)]``: the people's tubes a plan made now must respect for the assumption's first
+        steps (``people_guard``; none without the team file's people block)."""
+        if self.people is None:
+            return lambda rid: []
+        return lambda rid: self.people.reserved(step * self.tau, self.tau, self.team.entry(rid).radius)
 
     def _person_near(self, rid, step, states) -> bool:
         """Whether ``rid`` resting where it stands is within reach of a person's tube at the next instant: it
@@ -449,11 +452,11 @@ class ReservationPlanner:
                 # a re-planned robot's controller is made on this decision's map, so the decision replays
                 plan, replanned, self.fresh_bases = plan_with_yield(self.team, rid, base, states, known, others,
                                                                     self.bases, first_speed, deadline, self._controller,
-                                                                    fresh)
+                                                                    fresh, people=self._people_tubes(step))
             if plan is None:
                 plan, replanned, moved = make_way(self.team, rid, base, cand["box"], states, known, others,
                                                   {o for o, c in self.chosen.items() if c}, first_speed, deadline,
-                                                  self._controller, self._trace)
+                                                  self._controller, self._trace, people=self._people_tubes(step))
                 for other, (spot_base, spot) in moved.items():
                     self.fresh_bases[other] = spot_base
                     self.chosen[other] = {"rank": None, "target": list(spot), "T": None, "S": None, "F": None}
@@ -554,7 +557,7 @@ class ReservationPlanner:
                   "window_margin": base.stats.get("window_margin"), "absent": list(absent), **cand.get("record", {})}
         write_json(folder / "decision.json", record)
         if self.people is not None:
-            write_json(folder / "people.json", self.people.record(step, self.tau, [rid]))
+            write_json(folder / "people.json", self.people.record(step, self.tau, order))
         info["synthesis_s"] += planning_s
         info["events"].append({"type": "decision", "decision": self.decisions, "kind": record["kind"], "robot": rid,
                                "target": cand["label"],
