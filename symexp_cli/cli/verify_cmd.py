@@ -39,14 +39,15 @@ def verify(controller_path, map_path, robot_path, target, team_path, robot_id, r
     (smaller radius or disturbance, other dynamics, wider target, inter-sample safety off) is rejected.
     Without a specification the file is only checked against itself ("self-consistent only"). A joint
     controller from `symexp compose` is re-checked by `verify_joint` (separation of every pair with the file's
-    d_ij; with --team the file's d_ij must be at least the team's).
+    d_ij; with --team the file's d_ij must be at least the team's); with --people (or a people.json beside
+    it, as in a decision folder of an episode with people) also that every plan it records as planned
+    against the people keeps clear of their tubes.
 
     \b
       $ symexp verify R1.npz --map maps/arena_blocks/arena_blocks.yaml \\
           --robot configs/robots/r1_unicycle.yaml --target 5.0,5.6,0.4,1.0 && echo certified
       $ symexp verify R2.npz --map map.npz --team configs/teams/paper3.yaml --id R2
       $ symexp verify joint.npz --map map.npz --team configs/teams/paper3.yaml
-      $ symexp verify decisions/0007/joint.npz --map decisions/0007/map.npz --people decisions/0007/people.json
     """
     # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
     from ..config import parse_numbers

@@ -24,15 +24,27 @@ robot-robot safe: the robots' true positions at this instant lie in hulls of the
 ``d_ij`` apart, and a robot at rest stays exactly where it is.
 
 **Unobserved space** (``assume: unobserved``): every free or unknown cell of the known map that no robot
-observes now (``observed_cells``) may hold a person who was never seen: for the guard it is one more tube, the
-cell grown by ``M tau`` at ``t_{k+1}``. ``seen`` guards only against people the team has detected (and who
+observes now (``observed_cells``: in line of sight of a robot's estimate within its sensor range on the known
+map, detected people counted as occluders, shrunk by the localization error and a cell) may hold a person who
+was never seen. Such a person walks at most ``M tau`` through cells that are not occupied by the next instant
+(``possible_people``: the unobserved cells grown that far through the non-occupied cells, not through walls),
+and the guard keeps every step hull ``r + R`` from those cells too (``clear_of_cells``). A person the team
+detects now is tracked as above; one it does not detect is, by the same token, in the unobserved set, so
+only this instant's detections are kept. ``seen`` guards only against people the team has detected (and who
 respect the bound); a person who steps out of unobserved space next to a robot is not covered by it.
+``unobserved`` also covers them, as long as the robots' trackers detect every person whose centre lies in an
+observed cell (the simulator's do, beams being dense enough at these ranges; a real tracker must be shown to).
 """
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
+import numpy as np
+from scipy import ndimage
+
+from ..maps.gain import visible_mask
+from ..maps.occupancy import OCCUPIED
 from ..reservations.tubes import EPS
 
 
@@ -133,6 +145,34 @@ class PersonTube:
         return self._boxes[k:k + 1] if k < self.horizon else np.zeros((0, 4))
 
 
+class CellTube:
+    """The possible people's cells (one bool mask per step, ``possible_people``) as a reservation of
+    ``reservations.game.forbidden_cells``: at relative step ``k`` the boxes of the runs of marked cells of
+    ``masks[k]`` along each row; nothing from ``len(masks)`` on."""
+
+    def __init__(self, masks, resolution: float, origin):
+        self.horizon = len(masks)
+        self._boxes = [row_runs(m, resolution, origin) for m in masks]
+
+    def boxes(self, k: int) -> np.ndarray:
+        return self._boxes[k] if k < self.horizon else np.zeros((0, 4))
+
+
+def row_runs(mask, resolution: float, origin) -> np.ndarray:
+    """Boxes ``(n, 4)`` (m) of the runs of marked cells along each row of ``mask``: their union is the mask.
+
+    >>> row_runs(np.array([[0, 1, 1, 0, 1]], bool), 1.0, (0.0, 0.0)).tolist()
+    [[1.0, 3.0, 0.0, 1.0], [4.0, 5.0, 0.0, 1.0]]
+    """
+    m = np.asarray(mask, dtype=np.int8)
+    edges = np.diff(np.pad(m, ((0, 0), (1, 1))), axis=1)
+    r0, c0 = np.nonzero(edges == 1)
+    r1, c1 = np.nonzero(edges == -1)
+    ox, oy = float(origin[0]), float(origin[1])
+    return np.stack([ox + c0 * resolution, ox + c1 * resolution, oy + r0 * resolution, oy + (r0 + 1) * resolution],
+                    axis=1).astype(float).reshape(-1, 4)
+
+
 def people_reservations(arrays: dict, t: float, tau: float, max_speed: float, steps: int, robot_radius: float):
     """``[(PersonTube, r + R_p)]`` for ``reservations.coordination.plan_robot``'s ``reserved`` list."""
     return [(PersonTube(c, e, ts, t, tau, max_speed, steps), float(robot_radius) + float(rp))
@@ -157,9 +197,25 @@ class PeopleWatch:
     def __init__(self, assumption):
         self.assumption = assumption
         self.tracks: dict = {}
+        self.unobserved = None  # with ``assume: unobserved``: (known map, observed cells) of this instant
 
-    def update(self, detections) -> None:
+    def update(self, detections, t: float, merged_map=None, viewpoints=(), ranges=(), shrink: int = 1) -> None:
+        """This instant's detections (at time ``t``); with ``assume: unobserved`` also what the robots observe
+        from ``viewpoints`` with their sensor ``ranges`` on ``merged_map``, and only this instant's tracks."""
         self.tracks = latest_tracks(self.tracks, detections)
+        if self.assumption.assume != "unobserved":
+            return
+        self.tracks = {p: d for p, d in self.tracks.items() if d.t >= t - EPS}
+        boxes, radii = self.tubes(t)
+        occluders = boxes + np.outer(radii, [-1.0, 1.0, -1.0, 1.0])
+        observed = observed_cells(merged_map.occ, merged_map.resolution, merged_map.origin, viewpoints, ranges,
+                                  occluders, shrink=shrink)
+        self.unobserved = (merged_map, observed)
+
+    def possible(self, steps: int, tau: float) -> np.ndarray:
+        """Cells an unseen person's centre may be in ``steps`` sampling periods from now (``possible_people``)."""
+        known, observed = self.unobserved
+        return possible_people(known.occ, observed, known.resolution, self.assumption.max_speed * steps * tau)
 
     def arrays(self) -> dict:
         return track_arrays(self.tracks, self.assumption.radius)
@@ -169,15 +225,85 @@ class PeopleWatch:
         a = self.arrays()
         return tube_boxes(a["centre"], a["error"], a["t"], t, self.assumption.max_speed), a["radius"]
 
-    def clear(self, hulls, robot_radius, t: float) -> np.ndarray:
-        """``moving_allowed`` against the tubes at ``t`` (the end of the step the hulls cover)."""
+    def clear(self, hulls, robot_radius, t: float, tau: float) -> np.ndarray:
+        """``moving_allowed`` against the tubes at ``t`` (the end of the step the hulls cover, one period
+        ``tau`` from now), and with ``assume: unobserved`` ``clear_of_cells`` of the possible people then."""
         boxes, radii = self.tubes(t)
-        return moving_allowed(hulls, robot_radius, boxes, radii)
+        ok = moving_allowed(hulls, robot_radius, boxes, radii)
+        if self.unobserved is not None and ok.any():
+            known = self.unobserved[0]
+            ok &= clear_of_cells(hulls, robot_radius, self.possible(1, tau), known.resolution, known.origin,
+                                 self.assumption.radius)
+        return ok
 
     def reserved(self, t: float, tau: float, robot_radius: float) -> list:
-        """``people_reservations`` for a plan made at ``t``, for the assumption's ``plan_steps``."""
-        return people_reservations(self.arrays(), t, tau, self.assumption.max_speed, self.assumption.plan_steps,
-                                   robot_radius)
+        """``people_reservations`` for a plan made at ``t``, for the assumption's ``plan_steps`` (with
+        ``assume: unobserved`` also the possible people's cells of each step, ``CellTube``)."""
+        out = people_reservations(self.arrays(), t, tau, self.assumption.max_speed, self.assumption.plan_steps,
+                                  robot_radius)
+        if self.unobserved is not None and self.assumption.plan_steps:
+            known = self.unobserved[0]
+            masks = [self.possible(k + 1, tau) for k in range(self.assumption.plan_steps)]
+            out.append((CellTube(masks, known.resolution, known.origin), float(robot_radius) + self.assumption.radius))
+        return out
 
     def record(self, step: int, tau: float, robots) -> dict:
         return people_record(self.arrays(), self.assumption, step, tau, robots)
+
+
+# ------------------------------------------------------------------------------------ unobserved space
+def observed_cells(occ, resolution: float, origin, viewpoints, ranges, occluders=(), beams: int = 1440,
+                   shrink: int = 1) -> np.ndarray:
+    """Bool mask (the map's shape) of the free cells some robot observes now: reached by a ray from one of
+    ``viewpoints`` ``(n, 2)`` (m) within its range (``ranges`` ``(n,)``, m) before any occupied or unknown
+    cell or any of the ``occluders`` boxes ``(K, 4)`` (the detected people), then eroded by ``shrink`` cells
+    (a ray grazing a corner, a viewpoint that is only an estimate)."""
+    occ = np.asarray(occ)
+    blocked = occ != 0
+    for x0, x1, y0, y1 in np.asarray(occluders, dtype=float).reshape(-1, 4):
+        c0, c1 = (int(math.floor((v - origin[0]) / resolution)) for v in (x0, x1))
+        r0, r1 = (int(math.floor((v - origin[1]) / resolution)) for v in (y0, y1))
+        blocked[max(r0, 0):max(r1 + 1, 0), max(c0, 0):max(c1 + 1, 0)] = True
+    marks = np.where(blocked, np.int8(1), np.int8(-1))       # visible_mask collects the "-1" cells a ray enters
+    seen = np.zeros(occ.shape, dtype=bool)
+    for p, rng in zip(np.asarray(viewpoints, dtype=float).reshape(-1, 2), ranges):
+        seen |= visible_mask(marks, resolution, origin, p[None, :], float(rng), beams=beams)
+    if shrink > 0:  # walls hide nobody: only the edge towards unobserved open cells shrinks
+        wall = occ == OCCUPIED
+        seen = ndimage.binary_erosion(seen | wall, np.ones((3, 3), bool), iterations=int(shrink), border_value=0)
+        seen &= ~wall
+    return seen
+
+
+def possible_people(occ, observed, resolution: float, walk_m: float) -> np.ndarray:
+    """Bool mask of the cells a person's centre may be in after walking ``walk_m`` (m) from any non-occupied
+    cell not in ``observed``: the unobserved cells grown by ``ceil(walk_m / res) + 1`` king moves through
+    the non-occupied cells (a person does not walk through a wall)."""
+    open_ = np.asarray(occ) != OCCUPIED
+    start = open_ & ~np.asarray(observed, dtype=bool)
+    steps = int(math.ceil(float(walk_m) / resolution)) + 1
+    if not start.any():
+        return start
+    return ndimage.binary_dilation(start, np.ones((3, 3), bool), iterations=steps, mask=open_)
+
+
+def clear_of_cells(hulls, robot_radius, cells, resolution: float, origin, person_radius: float) -> np.ndarray:
+    """``(N,)`` bool: hull n ``(N, 4)`` keeps a gap of at least ``robot_radius[n] + person_radius`` from every
+    cell of the mask ``cells`` (the possible people). A hull meeting cells at king-move distance ``d`` from the
+    nearest marked cell keeps a gap of at least ``(d - 1) res`` from its box."""
+    cells = np.asarray(cells, dtype=bool)
+    hulls = np.asarray(hulls, dtype=float).reshape(-1, 4)
+    if not cells.any():
+        return np.ones(len(hulls), dtype=bool)
+    need = [int(math.ceil((float(r) + person_radius) / resolution - EPS)) + 1 for r in robot_radius]
+    pad = max(need)  # cells beyond the grid hold nobody, but a hull reaching out there may pass marked edge cells
+    dist = ndimage.distance_transform_cdt(~np.pad(cells, pad), metric="chessboard")
+    rows, cols = dist.shape
+    out = np.ones(len(hulls), dtype=bool)
+    for n, (x0, x1, y0, y1) in enumerate(hulls):
+        c0, c1 = (int(math.floor((v - origin[0]) / resolution)) + pad for v in (x0, x1))
+        r0, r1 = (int(math.floor((v - origin[1]) / resolution)) + pad for v in (y0, y1))
+        r0, r1, c0, c1 = max(r0, 0), min(r1, rows - 1), max(c0, 0), min(c1, cols - 1)
+        if r0 <= r1 and c0 <= c1:
+            out[n] = int(dist[r0:r1 + 1, c0:c1 + 1].min()) >= need[n]
+    return out

@@ -125,7 +125,10 @@ class ReservationPlanner:
                 self.plans[e.id] = parked_plan(e.id, e.robot, states[e.id], merged_map.digest)
                 self.t0[e.id] = step
         if self.people is not None:
-            self.people.update(self.detections)
+            shrink = 1 + int(np.ceil(max(float(np.max(e.robot.localization_error[:2])) for e in team.robots)
+                                     / merged_map.resolution))
+            self.people.update(self.detections, step * self.tau, merged_map, [states[e.id][:2] for e in team.robots],
+                               [e.robot.sensor.range for e in team.robots], shrink)
         contact = [rid for rid in self.stopped if rid in self.plans]
         if contact:  # off its tube where the person stopped it: park it there, and whoever relied on its tube
             self._stop(contact, step, states, merged_map, info, "stopped_by_contact")
@@ -193,7 +196,7 @@ class ReservationPlanner:
         for e in moving:
             plan = self.plans[e.id]
             hulls.append(plan.hull[plan.row(step - self.t0[e.id], plan.flat_cell(states[e.id]))])
-        ok = self.people.clear(hulls, [e.radius for e in moving], (step + 1) * self.tau)
+        ok = self.people.clear(hulls, [e.radius for e in moving], (step + 1) * self.tau, self.tau)
         vetoed = [e.id for e, fine in zip(moving, ok) if not fine]
         return self._stop(vetoed, step, states, merged_map, info, "people_guard") if vetoed else set()
 
@@ -233,7 +236,7 @@ class ReservationPlanner:
         if self.people is None:
             return False
         box = parked_plan(rid, self.team.entry(rid).robot, states[rid]).hull
-        return not bool(self.people.clear(box, [self.team.entry(rid).radius], (step + 1) * self.tau)[0])
+        return not bool(self.people.clear(box, [self.team.entry(rid).radius], (step + 1) * self.tau, self.tau)[0])
 
     def _done(self, info, termination):
         info["termination"] = termination
