@@ -16,7 +16,8 @@ from click.testing import CliRunner
 from symexp_cli.cli import main
 from symexp_cli.errors import InputError
 from symexp_cli.experiments.planners import get_planner
-from symexp_cli.exploration.people_guard import (box_gaps, cascade, latest_tracks, moving_allowed, tube_boxes)
+from symexp_cli.exploration.people_guard import (box_gaps, cascade, clear_of_cells, latest_tracks, moving_allowed,
+                                                 observed_cells, possible_people, tube_boxes)
 from symexp_cli.maps.occupancy import OCCUPIED, OccupancyMap
 from symexp_cli.robots.team import load_team, team_from_dict
 from symexp_cli.sim.episode import run_episode
@@ -77,6 +78,25 @@ def test_the_cascade_stops_whoever_relied_on_a_stopped_robots_tube_and_no_one_el
               "D": [[0.0, 0.1, 5.0, 5.1]]}                            # D stays 4.9 m away
     assert cascade({"A"}, rest, future, lambda i, j: 0.25) == {"A", "B", "C"}
     assert cascade({"A"}, rest, future, lambda i, j: 0.15) == {"A"}
+
+
+def test_unobserved_space_is_what_no_robot_sees_and_people_walk_out_of_it_through_open_cells_only():
+    res = 0.1
+    occ = np.zeros((20, 40), np.int8)                                  # 4 m x 2 m, origin (0, 0), walled
+    occ[0] = occ[-1] = occ[:, 0] = occ[:, -1] = OCCUPIED
+    occ[:, 20] = OCCUPIED                                              # a wall at x = 2.0 .. 2.1 ...
+    occ[1:4, 20] = 0                                                   # ... with a doorway at y in [0.1, 0.4]
+    occ[1:-1, 35:-1] = -1                                              # unknown beyond x = 3.5
+    seen = observed_cells(occ, res, (0.0, 0.0), [[1.0, 1.5]], [8.0], beams=720, shrink=1)
+    assert seen[15, 5] and seen[15, 19] and not seen[15, 25] and not seen[4:, 20].any()
+    hidden = observed_cells(occ, res, (0.0, 0.0), [[1.0, 1.5]], [8.0], occluders=[[1.3, 1.7, 1.3, 1.7]], shrink=1)
+    assert not hidden[15, 19]                                          # a detected person hides what is behind
+    walk = possible_people(occ, seen, res, 0.5)                        # 6 king moves
+    assert walk[15, 21] and not walk[15, 19]                           # the wall stops them ...
+    assert walk[2, 14] and not walk[2, 13]                             # ... the doorway (col 20) does not
+    r, R = 0.1, 0.25                                                   # need ceil(0.35 / 0.1) + 1 = 5 moves
+    assert clear_of_cells([[1.01, 1.09, 0.51, 0.59]], [r], walk, res, (0.0, 0.0), R).tolist() == [False]  # gap 0.3
+    assert clear_of_cells([[0.91, 0.99, 0.51, 0.59]], [r], walk, res, (0.0, 0.0), R).tolist() == [True]   # gap 0.4
 
 
 # ----------------------------------------------------------------------- a person and a driving robot
