@@ -5,14 +5,17 @@ The paper team with the TurtleBot3's LDS-01 lidar (3.5 m, configs/teams/demo3.ya
 2.2 m long (``corridor_map``; the robots start in the west room, so they must pass the corridor),
 with 3 and with 8 people wandering the whole map (``region`` = its free bounding box) at speeds drawn
 uniformly in [0.5, 1.0] m/s from the seed, and the same episodes without people (the cost in exploration
-time), for the symbolic planner and the frontier baseline. Per episode: robot-caused and all robot-person
+time), for the symbolic planner (``symbolic``: without a people assumption; ``symbolic+seen`` and
+``symbolic+unobserved``: the team file's ``people: {max_speed: 1.0, radius: 0.25, assume: ...}``, README
+"People") and the frontier baseline; the people-aware planners' cost is measured against ``symbolic``'s
+episodes without people. Per episode: robot-caused and all robot-person
 contacts, robot-robot and robot-obstacle contacts, termination (a planner failure is recorded as
 ``failed: ...``: before issue 24's item 3 the symbolic planner ignores people, and a robot a person stopped
 is off its plan's tube, which the planner reports as a failure or a ValueError), exploration time, the explored share of the reachable area, and the check that the
 final merged map has no occupied cell where the true map is free. Writes bench/results/people.json.
 
     python bench/bench_people.py --seeds 20 [--jobs 2] [--maps aws_bookstore,corridor]
-        [--planners symbolic,frontier] [--people 0,3,8] [--max-time 900]
+        [--planners symbolic,symbolic+seen,symbolic+unobserved,frontier] [--people 0,3,8] [--max-time 900]
 """
 
 from __future__ import annotations
@@ -28,12 +31,14 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPS = {"aws_bookstore": ROOT / "maps/aws_bookstore/map.yaml", "corridor": None}
 TEAM = ROOT / "configs/teams/demo3.yaml"
 CORRIDOR_STARTS = {"R1": [1.0, 1.0, 0.0], "R2": [1.0, 2.5, 0.0], "R3": [1.0, 4.0, 0.0]}
 SPEEDS = (0.5, 1.0)
+ASSUMED = {"max_speed": 1.0, "radius": 0.25}  # the people-aware planners' assumption: every person respects it
 
 
 def corridor_map(folder: Path) -> Path:
@@ -75,16 +80,19 @@ def episode(args):
     from symexp_cli.experiments.planners import get_planner
     from symexp_cli.maps.map_files import load_map
     from symexp_cli.maps.occupancy import FREE, OCCUPIED
-    from symexp_cli.robots.team import load_team
+    from symexp_cli.robots.team import load_team, team_from_dict
     from symexp_cli.sim.episode import run_episode
     from symexp_cli.sim.starts import auto_starts
 
     world = load_map(map_path)
     team = load_team(TEAM)
+    planner, _, assume = planner.partition("+")
+    if assume:
+        team = team_from_dict({**yaml.safe_load(TEAM.read_text()), "people": {**ASSUMED, "assume": assume}}, TEAM)
     starts = ({k: np.array(v) for k, v in CORRIDOR_STARTS.items()} if map_name == "corridor"
               else auto_starts(world, team, seed))
     people = people_for(world, count, seed)
-    row = {"map": map_name, "planner": planner, "people": count, "seed": seed,
+    row = {"map": map_name, "planner": planner + ("+" + assume if assume else ""), "people": count, "seed": seed,
            "speeds": [round(p.speed, 3) for p in people]}
     t0 = time.perf_counter()
     try:
@@ -121,7 +129,7 @@ def summarize(rows) -> list:
         if ok:
             entry["exploration_time_mean_s"] = round(float(np.mean([r["exploration_time_s"] for r in ok])), 1)
             entry["explored_reachable_min"] = min(r["explored_fraction_reachable"] for r in ok)
-            base = {r["seed"]: r for r in rows if (r["map"], r["planner"], r["people"]) == (m, p, 0)
+            base = {r["seed"]: r for r in rows if (r["map"], r["planner"].split("+")[0], r["people"]) == (m, p.split("+")[0], 0)
                     and not r["termination"].startswith("failed")}
             pairs = [(r["exploration_time_s"], base[r["seed"]]["exploration_time_s"]) for r in ok if r["seed"] in base]
             if n and pairs:
@@ -146,8 +154,9 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         paths = {m: MAPS[m] or corridor_map(tmp) for m in names}
-        tasks = [(m, str(paths[m]), p, n, s, opts.max_time, str(tmp / f"{m}_{p}_{n}_{s}"))
-                 for m in names for p in planners for n in counts for s in range(opts.seeds)]
+        tasks = [(m, str(paths[m]), p, n, s, opts.max_time, str(tmp / f"{m}_{p.replace('+', '_')}_{n}_{s}"))
+                 for m in names for p in planners for n in counts for s in range(opts.seeds)
+                 if not (n == 0 and "+" in p)]  # without people the assumption changes nothing but the cost
         ctx = multiprocessing.get_context("spawn")  # fork after numba's threads hangs
         with ProcessPoolExecutor(max_workers=opts.jobs, mp_context=ctx) as pool:
             rows = list(pool.map(episode, tasks))

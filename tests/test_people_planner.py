@@ -91,7 +91,7 @@ def test_unobserved_space_is_what_no_robot_sees_and_people_walk_out_of_it_throug
     assert seen[15, 5] and seen[15, 19] and not seen[15, 25] and not seen[4:, 20].any()
     hidden = observed_cells(occ, res, (0.0, 0.0), [[1.0, 1.5]], [8.0], occluders=[[1.3, 1.7, 1.3, 1.7]], shrink=1)
     assert not hidden[15, 19]                                          # a detected person hides what is behind
-    walk = possible_people(occ, seen, res, 0.5)                        # 6 king moves
+    walk = possible_people(occ, ~seen, res, 0.5)                        # 6 king moves
     assert walk[15, 21] and not walk[15, 19]                           # the wall stops them ...
     assert walk[2, 14] and not walk[2, 13]                             # ... the doorway (col 20) does not
     r, R = 0.1, 0.25                                                   # need ceil(0.35 / 0.1) + 1 = 5 moves
@@ -145,8 +145,8 @@ def read_csv(path):
 def passive_safety_problems(ep: Path, max_speed: float, radius: float) -> list[str]:
     """From the episode's files alone (omni robots: a step's true positions lie on the segment between its
     samples): every step in which a robot was commanded to move keeps an infinity-norm gap of at least r + R
-    between the box of its true positions and every person's tube at the step's end, built from the latest
-    detection at or before the step; and every true person (people.csv) lies in its tubes."""
+    between the box of its true positions and the tube at the step's end of every person detected at the
+    step's start; and every true person (people.csv) lies in the tubes of their latest detection."""
     episode = json.loads((ep / "episode.json").read_text())
     radii = {rid: float(spec["radius"]) for rid, spec in episode["inputs"]["team"]["robots"].items()}
     traj, dets, people = read_csv(ep / "trajectory.csv"), read_csv(ep / "detections.csv"), read_csv(ep / "people.csv")
@@ -168,7 +168,7 @@ def passive_safety_problems(ep: Path, max_speed: float, radius: float) -> list[s
                     true = people[(people["person"] == pid) & np.isclose(people["t"], t)]
                     if len(true) and max(abs(true["x"][0] - last["x"]), abs(true["y"][0] - last["y"])) > half + 1e-6:
                         problems.append(f"person {pid} outside its tube at t = {t}")
-                if not (a["vx"] or a["vy"]):
+                if not (a["vx"] or a["vy"]) or abs(float(last["t"]) - t0) > 1e-9:
                     continue
                 gx = max(last["x"] - half - max(a["x"], b["x"]), min(a["x"], b["x"]) - last["x"] - half, 0.0)
                 gy = max(last["y"] - half - max(a["y"], b["y"]), min(a["y"], b["y"]) - last["y"] - half, 0.0)

@@ -9,6 +9,10 @@ than ``M = max_speed`` or is wider than a disc of ``R = radius`` (a detection's 
 ``q_p`` at time ``t_p`` with error bound ``n_p`` (``sim.interface.Detection``, infinity norm), is at time
 ``t >= t_p`` inside the box ``q_p +- (n_p + M (t - t_p))`` (``tube_boxes``): a person within the bound cannot
 leave it, and the box only grows with ``t``, so the box at ``t_{k+1}`` holds the person over ``[t_k, t_{k+1}]``.
+A person detected now is guarded by that box. For one seen before but not now the box alone would soon cover
+the whole map (1 m/s for a minute out of sight is 60 m); but a person no robot detects is not in a cell some
+robot observes (``observed_cells``), so it stands in the open unobserved cells of its box, and by the next
+instant it is within ``M tau`` of them through open cells (``possible_people``).
 
 **The guard** (``moving_allowed``): a robot may apply a nonzero input at step k only when its step's hull (the
 plan row's hull box ``H``: every true position over ``[t_k, t_{k+1}]``, localization error included,
@@ -25,15 +29,17 @@ robot-robot safe: the robots' true positions at this instant lie in hulls of the
 
 **Unobserved space** (``assume: unobserved``): every free or unknown cell of the known map that no robot
 observes now (``observed_cells``: in line of sight of a robot's estimate within its sensor range on the known
-map, detected people counted as occluders, shrunk by the localization error and a cell) may hold a person who
-was never seen. Such a person walks at most ``M tau`` through cells that are not occupied by the next instant
-(``possible_people``: the unobserved cells grown that far through the non-occupied cells, not through walls),
-and the guard keeps every step hull ``r + R`` from those cells too (``clear_of_cells``). A person the team
-detects now is tracked as above; one it does not detect is, by the same token, in the unobserved set, so
-only this instant's detections are kept. ``seen`` guards only against people the team has detected (and who
-respect the bound); a person who steps out of unobserved space next to a robot is not covered by it.
-``unobserved`` also covers them, as long as the robots' trackers detect every person whose centre lies in an
-observed cell (the simulator's do, beams being dense enough at these ranges; a real tracker must be shown to).
+map, detected people counted as occluders, shrunk by the localization error and a cell towards the open
+unobserved cells) may hold a person who was never seen. Such a person walks at most ``M tau`` through
+non-occupied cells by the next instant (``possible_people``: through doorways, not through walls), and the
+guard keeps every step hull ``r + R`` from those cells too (``clear_of_cells``).
+
+**What each assumption guarantees.** ``seen``: no robot-caused contact with a person the team has detected and
+who respects the bound. ``unobserved``: also none with a person who steps out of unobserved space (never seen,
+or out of sight since). Both rest on the bound and, for people out of sight, on the trackers detecting every
+person whose centre lies in an observed cell (the simulator's do: beams end at people; a real tracker must be
+shown to). Neither says anything about a person who walks into a robot at rest (``robot_person_contacts``
+counts those), or about a person faster than ``max_speed``.
 """
 
 from __future__ import annotations
@@ -191,34 +197,47 @@ def people_record(arrays: dict, assumption, step: int, tau: float, robots) -> di
 
 
 class PeopleWatch:
-    """What the planner knows of the people: the team's ``assumption`` (``robots.team.PeopleAssumption``) and
-    the latest detection of each person (``update`` with each instant's detections)."""
+    """What the planner knows of the people: the team's ``assumption`` (``robots.team.PeopleAssumption``), the
+    latest detection of each person (``tracks``), those made at this instant (``current``: their tubes are
+    boxes), and the cells an unseen person may stand in now (``unseen``: with ``assume: unobserved`` every open
+    cell no robot observes; with ``seen`` the open unobserved cells of the tubes of the people seen before but
+    not now, which a box alone would let grow over the whole map)."""
 
     def __init__(self, assumption):
         self.assumption = assumption
         self.tracks: dict = {}
-        self.unobserved = None  # with ``assume: unobserved``: (known map, observed cells) of this instant
+        self.current: dict = {}
+        self.unseen = None  # (known map, bool mask of the cells an unseen person may stand in now) or None
 
-    def update(self, detections, t: float, merged_map=None, viewpoints=(), ranges=(), shrink: int = 1) -> None:
-        """This instant's detections (at time ``t``); with ``assume: unobserved`` also what the robots observe
-        from ``viewpoints`` with their sensor ``ranges`` on ``merged_map``, and only this instant's tracks."""
+    def update(self, detections, t: float, merged_map, viewpoints, ranges, shrink: int = 1) -> None:
+        """This instant's detections (at time ``t``, s) and what the robots observe from ``viewpoints`` (their
+        estimates) with their sensor ``ranges`` on ``merged_map`` (``observed_cells``)."""
         self.tracks = latest_tracks(self.tracks, detections)
-        if self.assumption.assume != "unobserved":
+        self.current = {p: d for p, d in self.tracks.items() if d.t >= t - EPS}
+        everywhere = self.assumption.assume == "unobserved"
+        stale = [d for p, d in self.tracks.items() if p not in self.current]
+        if not everywhere and not stale:
+            self.unseen = None
             return
-        self.tracks = {p: d for p, d in self.tracks.items() if d.t >= t - EPS}
         boxes, radii = self.tubes(t)
         occluders = boxes + np.outer(radii, [-1.0, 1.0, -1.0, 1.0])
         observed = observed_cells(merged_map.occ, merged_map.resolution, merged_map.origin, viewpoints, ranges,
                                   occluders, shrink=shrink)
-        self.unobserved = (merged_map, observed)
+        start = (np.asarray(merged_map.occ) != OCCUPIED) & ~observed
+        if not everywhere:
+            a = track_arrays({d.person: d for d in stale}, self.assumption.radius)
+            start &= box_cells(start.shape, tube_boxes(a["centre"], a["error"], a["t"], t, self.assumption.max_speed),
+                               merged_map.resolution, merged_map.origin)
+        self.unseen = (merged_map, start)
 
     def possible(self, steps: int, tau: float) -> np.ndarray:
         """Cells an unseen person's centre may be in ``steps`` sampling periods from now (``possible_people``)."""
-        known, observed = self.unobserved
-        return possible_people(known.occ, observed, known.resolution, self.assumption.max_speed * steps * tau)
+        known, start = self.unseen
+        return possible_people(known.occ, start, known.resolution, self.assumption.max_speed * steps * tau)
 
     def arrays(self) -> dict:
-        return track_arrays(self.tracks, self.assumption.radius)
+        """``track_arrays`` of this instant's tracks (those guarded by their boxes)."""
+        return track_arrays(self.current, self.assumption.radius)
 
     def tubes(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """``(boxes (P, 4), radii (P,))``: every tracked person's tube at time ``t`` and disc radius."""
@@ -226,23 +245,23 @@ class PeopleWatch:
         return tube_boxes(a["centre"], a["error"], a["t"], t, self.assumption.max_speed), a["radius"]
 
     def clear(self, hulls, robot_radius, t: float, tau: float) -> np.ndarray:
-        """``moving_allowed`` against the tubes at ``t`` (the end of the step the hulls cover, one period
-        ``tau`` from now), and with ``assume: unobserved`` ``clear_of_cells`` of the possible people then."""
+        """``moving_allowed`` against this instant's tubes at ``t`` (the end of the step the hulls cover, one
+        period ``tau`` from now), and ``clear_of_cells`` of where an unseen person may be then."""
         boxes, radii = self.tubes(t)
         ok = moving_allowed(hulls, robot_radius, boxes, radii)
-        if self.unobserved is not None and ok.any():
-            known = self.unobserved[0]
+        if self.unseen is not None and ok.any():
+            known = self.unseen[0]
             ok &= clear_of_cells(hulls, robot_radius, self.possible(1, tau), known.resolution, known.origin,
                                  self.assumption.radius)
         return ok
 
     def reserved(self, t: float, tau: float, robot_radius: float) -> list:
-        """``people_reservations`` for a plan made at ``t``, for the assumption's ``plan_steps`` (with
-        ``assume: unobserved`` also the possible people's cells of each step, ``CellTube``)."""
+        """``people_reservations`` for a plan made at ``t``, for the assumption's ``plan_steps``, and where an
+        unseen person may be at each of those steps (``CellTube``)."""
         out = people_reservations(self.arrays(), t, tau, self.assumption.max_speed, self.assumption.plan_steps,
                                   robot_radius)
-        if self.unobserved is not None and self.assumption.plan_steps:
-            known = self.unobserved[0]
+        if self.unseen is not None and self.assumption.plan_steps:
+            known = self.unseen[0]
             masks = [self.possible(k + 1, tau) for k in range(self.assumption.plan_steps)]
             out.append((CellTube(masks, known.resolution, known.origin), float(robot_radius) + self.assumption.radius))
         return out
@@ -259,11 +278,7 @@ def observed_cells(occ, resolution: float, origin, viewpoints, ranges, occluders
     cell or any of the ``occluders`` boxes ``(K, 4)`` (the detected people), then eroded by ``shrink`` cells
     (a ray grazing a corner, a viewpoint that is only an estimate)."""
     occ = np.asarray(occ)
-    blocked = occ != 0
-    for x0, x1, y0, y1 in np.asarray(occluders, dtype=float).reshape(-1, 4):
-        c0, c1 = (int(math.floor((v - origin[0]) / resolution)) for v in (x0, x1))
-        r0, r1 = (int(math.floor((v - origin[1]) / resolution)) for v in (y0, y1))
-        blocked[max(r0, 0):max(r1 + 1, 0), max(c0, 0):max(c1 + 1, 0)] = True
+    blocked = (occ != 0) | box_cells(occ.shape, occluders, resolution, origin)
     marks = np.where(blocked, np.int8(1), np.int8(-1))       # visible_mask collects the "-1" cells a ray enters
     seen = np.zeros(occ.shape, dtype=bool)
     for p, rng in zip(np.asarray(viewpoints, dtype=float).reshape(-1, 2), ranges):
@@ -275,16 +290,26 @@ def observed_cells(occ, resolution: float, origin, viewpoints, ranges, occluders
     return seen
 
 
-def possible_people(occ, observed, resolution: float, walk_m: float) -> np.ndarray:
-    """Bool mask of the cells a person's centre may be in after walking ``walk_m`` (m) from any non-occupied
-    cell not in ``observed``: the unobserved cells grown by ``ceil(walk_m / res) + 1`` king moves through
-    the non-occupied cells (a person does not walk through a wall)."""
+def possible_people(occ, start, resolution: float, walk_m: float) -> np.ndarray:
+    """Bool mask of the cells a person's centre may be in after walking ``walk_m`` (m) from any cell of
+    ``start``: grown by ``ceil(walk_m / res) + 1`` king moves through the non-occupied cells of ``occ`` (a
+    person does not walk through a wall)."""
     open_ = np.asarray(occ) != OCCUPIED
-    start = open_ & ~np.asarray(observed, dtype=bool)
+    start = np.asarray(start, dtype=bool) & open_
     steps = int(math.ceil(float(walk_m) / resolution)) + 1
     if not start.any():
         return start
     return ndimage.binary_dilation(start, np.ones((3, 3), bool), iterations=steps, mask=open_)
+
+
+def box_cells(shape, boxes, resolution: float, origin) -> np.ndarray:
+    """Bool mask ``shape`` of the cells that meet any of ``boxes`` ``(K, 4)`` (m)."""
+    out = np.zeros(shape, dtype=bool)
+    for x0, x1, y0, y1 in np.asarray(boxes, dtype=float).reshape(-1, 4):
+        c0, c1 = (int(math.floor((v - origin[0]) / resolution)) for v in (x0, x1))
+        r0, r1 = (int(math.floor((v - origin[1]) / resolution)) for v in (y0, y1))
+        out[max(r0, 0):max(r1 + 1, 0), max(c0, 0):max(c1 + 1, 0)] = True
+    return out
 
 
 def clear_of_cells(hulls, robot_radius, cells, resolution: float, origin, person_radius: float) -> np.ndarray:
