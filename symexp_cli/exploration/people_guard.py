@@ -208,10 +208,12 @@ class PeopleWatch:
         self.tracks: dict = {}
         self.current: dict = {}
         self.unseen = None  # (known map, bool mask of the cells an unseen person may stand in now) or None
+        self._made: dict = {}  # this instant's possible-people masks and reservations, made once
 
     def update(self, detections, t: float, merged_map, viewpoints, ranges, shrink: int = 1) -> None:
         """This instant's detections (at time ``t``, s) and what the robots observe from ``viewpoints`` (their
         estimates) with their sensor ``ranges`` on ``merged_map`` (``observed_cells``)."""
+        self._made = {}
         self.tracks = latest_tracks(self.tracks, detections)
         self.current = {p: d for p, d in self.tracks.items() if d.t >= t - EPS}
         everywhere = self.assumption.assume == "unobserved"
@@ -232,8 +234,11 @@ class PeopleWatch:
 
     def possible(self, steps: int, tau: float) -> np.ndarray:
         """Cells an unseen person's centre may be in ``steps`` sampling periods from now (``possible_people``)."""
-        known, start = self.unseen
-        return possible_people(known.occ, start, known.resolution, self.assumption.max_speed * steps * tau)
+        if ("possible", steps) not in self._made:
+            known, start = self.unseen
+            self._made["possible", steps] = possible_people(known.occ, start, known.resolution,
+                                                            self.assumption.max_speed * steps * tau)
+        return self._made["possible", steps]
 
     def arrays(self) -> dict:
         """``track_arrays`` of this instant's tracks (those guarded by their boxes)."""
@@ -258,13 +263,17 @@ class PeopleWatch:
     def reserved(self, t: float, tau: float, robot_radius: float) -> list:
         """``people_reservations`` for a plan made at ``t``, for the assumption's ``plan_steps``, and where an
         unseen person may be at each of those steps (``CellTube``)."""
-        out = people_reservations(self.arrays(), t, tau, self.assumption.max_speed, self.assumption.plan_steps,
-                                  robot_radius)
-        if self.unseen is not None and self.assumption.plan_steps:
-            known = self.unseen[0]
-            masks = [self.possible(k + 1, tau) for k in range(self.assumption.plan_steps)]
-            out.append((CellTube(masks, known.resolution, known.origin), float(robot_radius) + self.assumption.radius))
-        return out
+        key = ("reserved", float(robot_radius))
+        if key not in self._made:
+            out = people_reservations(self.arrays(), t, tau, self.assumption.max_speed, self.assumption.plan_steps,
+                                      robot_radius)
+            if self.unseen is not None and self.assumption.plan_steps:
+                known = self.unseen[0]
+                masks = [self.possible(k + 1, tau) for k in range(self.assumption.plan_steps)]
+                out.append((CellTube(masks, known.resolution, known.origin),
+                            float(robot_radius) + self.assumption.radius))
+            self._made[key] = out
+        return self._made[key]
 
     def record(self, step: int, tau: float, robots) -> dict:
         return people_record(self.arrays(), self.assumption, step, tau, robots)
