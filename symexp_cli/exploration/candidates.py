@@ -57,11 +57,12 @@ def rank_targets(entry, known, state, targets, params, rule, claimed_centres=(),
     docstring), ``goal`` the far target the robot is heading for (or None), ``pace`` its seconds per metre
     (default: its top speed's). ``rule``: the team's stopping rule
     (``maps.completion.StoppingRule``): a target whose scan would reveal no more than ``min_gain_m2`` of what
-    no other robot claims is tried only when nothing else is (no such target and no visit), and a visit only
-    goes to a frontier cluster at least ``min_frontier_m`` long, so the planner does not chase what the rule
-    says is done; the rule measures a cluster's gain from viewpoints on it, a target's scan from farther back
-    sees less (under pose error often a few cells), so a robot that skipped small targets altogether could
-    idle while the rule still said open.
+    no other robot claims is not worth driving to, and a visit only goes to a frontier cluster at least
+    ``min_frontier_m`` long, so the planner does not chase what the rule says is done (chasing such remnants
+    kept nav2_warehouse open to 1200 s instead of complete at 648 s). A robot with a localization error that
+    has nothing else (no such target, no visit) still takes the small ones: its scans certify free space only
+    near it and leave small unknown pockets everywhere, so every target's gain is small while the rule,
+    measuring a cluster's gain from viewpoints on it, still says open (it would idle from the first step).
     ``params``: ``candidates``, ``max_target_m``, ``gain_range_m``, ``decision_cost_s``. Each candidate is a
     dict with ``label``, ``rank``, ``box`` (xmin, xmax, ymin, ymax), ``T``, ``S``, ``F``, ``geodesic_m``,
     ``gain``; transit and visit candidates have no ``S``."""
@@ -97,7 +98,9 @@ def rank_targets(entry, known, state, targets, params, rule, claimed_centres=(),
                 out.append(visit)
             else:
                 blind.append(visit["F"])
-    return out or _with_transits(entry, known, dist, items, params), blind
+    if not out and entry.robot.localization_error.any():
+        out = _with_transits(entry, known, dist, items, params)
+    return out, blind
 
 
 def _with_transits(entry, known, dist, items, params) -> list[dict]:
