@@ -106,7 +106,7 @@ def episode(args):
     row.update({key: m.get(key) for key in (
         "termination", "exploration_time_s", "explored_fraction_reachable", "robot_caused_person_contacts",
         "robot_person_contacts", "robot_robot_collisions", "robot_obstacle_collisions", "min_person_clearance_m",
-        "min_separation_inf_m")})
+        "min_separation_inf_m", "stuck_reason")})
     row["occupied_where_free"] = int(np.count_nonzero((merged == OCCUPIED) & (np.asarray(world.occ) == FREE)))
     row["wall_s"] = round(time.perf_counter() - t0, 2)
     return row
