@@ -46,11 +46,12 @@ def _check_safe(episode, team):
     assert m["min_separation_inf_m"] is None or m["min_separation_inf_m"] >= d_min - 1e-9
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", [0, 1, pytest.param(2, marks=pytest.mark.long), pytest.param(3, marks=pytest.mark.long)])
 def test_symbolic_episodes_are_safe_and_complete(tmp_path, world, team, seed):
     """Seeded episodes, disturbances always at their bound: no collision of any kind, the inter-robot
     distance never below d_ij (the simulator's independent monitor, between samples too), every reachable
-    frontier explored and the episode honestly `complete`."""
+    frontier explored and the episode honestly `complete`. Seeds 0 and 1 cover both start sets; 2 and 3 run
+    under ``make check-long``."""
     starts = STARTS[seed % 2]
     starts = None if starts is None else {k: np.asarray(v, float) for k, v in starts.items()}
     episode = run_episode(world, team, get_planner("symbolic"), tmp_path / "ep", seed=seed, max_time=400, starts=starts,
