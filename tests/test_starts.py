@@ -11,9 +11,10 @@ from click.testing import CliRunner
 
 from symexp_cli.cli import main
 from symexp_cli.maps.map_files import load_map
+from symexp_cli.maps.merge import free_bounding_box
 from symexp_cli.maps.occupancy import OccupancyMap
 from symexp_cli.robots.team import load_team
-from symexp_cli.sim.starts import auto_starts, check_start_set, free_bounding_box
+from symexp_cli.sim.starts import auto_starts, check_start_set
 
 REPO = Path(__file__).resolve().parents[1]
 ROOMS = REPO / "maps/arena_rooms/arena_rooms.yaml"

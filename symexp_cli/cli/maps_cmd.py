@@ -181,8 +181,7 @@ def info(map_path, threshold_rule, ignore_yaw, as_json):
       $ for m in maps/*/*.yaml; do symexp info "$m" --json; done > maps.jsonl
     """
     # lazy: the library (numba, OpenCV, SciPy) loads only when a command runs; `symexp --help` stays fast
-    from ..maps.merge import map_summary
-    from ..sim.starts import free_bounding_box
+    from ..maps.merge import free_bounding_box, map_summary
 
     m = _load(map_path, threshold_rule, ignore_yaw)
     summary = {**map_summary(m), "free_bbox_m": free_bounding_box(m)}

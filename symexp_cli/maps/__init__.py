@@ -10,7 +10,8 @@ planner.
 * ``images``: PGM (P2/P5, 8/16 bit, maxval honoured) and PNG decoding, within the memory budget.
 * ``ros_yaml``: ROS map_server / nav2 map_io YAML semantics in, map_saver files out.
 * ``map_files``: the normalized ``map.npz``, and ``load_map`` for either form.
-* ``merge``: the paper's merged map (Remark 2.3), conservative coarsening, ``symexp info``'s summary.
+* ``merge``: the paper's merged map (Remark 2.3), conservative coarsening, ``symexp info``'s summary and the
+  free cells' bounding box.
 * ``raster``: summed-area tables with the scalar and batched box sums, distance to obstacles.
 * ``footprint``: cells where a robot's box footprint fits (numpy only).
 * ``geodesic``: footprint-geodesic fields and paths, submaps by geodesic distance, narrowest passages, and the

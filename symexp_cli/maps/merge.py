@@ -120,3 +120,15 @@ def map_summary(m: OccupancyMap) -> dict:
         "unknown_cells": int(np.count_nonzero(m.occ == UNKNOWN)),
         "digest": m.digest,
     }
+
+
+def free_bounding_box(m: OccupancyMap):
+    """``[xmin, xmax, ymin, ymax]`` (m) of the union of the map's free cells (closed cell boxes), or ``None``
+    when no cell is free."""
+    rows, cols = np.nonzero(np.asarray(m.occ) == FREE)
+    if rows.size == 0:
+        return None
+    ox, oy = (float(v) for v in m.origin)
+    res = float(m.resolution)
+    return [round(ox + res * int(cols.min()), 9), round(ox + res * (int(cols.max()) + 1), 9),
+            round(oy + res * int(rows.min()), 9), round(oy + res * (int(rows.max()) + 1), 9)]

@@ -8,7 +8,7 @@ distance to any occupied or unknown cell, or to the outside, exceeds the radius,
 the components of the free centres in its 3 x 3 cell neighbourhood). ``random_start_sets`` draws valid ones
 from those cells, in the largest component, with ``numpy.random.default_rng(seed)``, rejecting draws until
 they pass the same checks: the sweeps' ``random`` start sets and ``auto_starts`` (``simulate --starts
-auto``). ``free_bounding_box`` is the box of a map's free cells. Deterministic for a seed.
+auto``). Deterministic for a seed.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..errors import InputError
-from ..maps.occupancy import FREE, OccupancyMap
+from ..maps.occupancy import OccupancyMap
 from ..maps.raster import distance_to_obstacles
 from .sensing import solid_cells
 
@@ -60,18 +60,6 @@ def validate_starts(world: OccupancyMap, team, poses: dict, source) -> None:
 
 AUTO = "auto"
 RANDOM_START_TRIES = 2000
-
-
-def free_bounding_box(m: OccupancyMap):
-    """``[xmin, xmax, ymin, ymax]`` (m) of the union of the map's free cells (closed cell boxes), or ``None``
-    when no cell is free."""
-    rows, cols = np.nonzero(np.asarray(m.occ) == FREE)
-    if rows.size == 0:
-        return None
-    ox, oy = (float(v) for v in m.origin)
-    res = float(m.resolution)
-    return [round(ox + res * int(cols.min()), 9), round(ox + res * (int(cols.max()) + 1), 9),
-            round(oy + res * int(rows.min()), 9), round(oy + res * (int(rows.max()) + 1), 9)]
 
 
 def auto_starts(world: OccupancyMap, team, seed: int, path=None) -> dict:
