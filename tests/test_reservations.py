@@ -265,3 +265,29 @@ def test_a_compacted_tube_keeps_away_from_robots_parked_for_ever():
     d = np.array([[0.0 if a == b else team.d_ij(a, b) for b in ids] for a in ids])
     verdict = verify_plans(JointPlans(plans_to_arrays(plans, d, ids, ["R1", "R2", "R3"], world.digest)), world, team)
     assert verdict.ok, verdict.message
+
+
+def test_a_robot_resting_in_its_start_cell_is_exempt_from_the_map_it_cannot_certify_not_from_the_others(swap):
+    """A robot parked for ever where it stands cannot run into a static obstacle, even where the map is too
+    conservative to certify its cell (a wall's hit band grown by a localization error): the verifier accepts
+    such a row. The exemption is the static map's only: a robot that moves out of such a cell, or another
+    robot within d_ij of it, is still rejected."""
+    from symexp_cli.reservations.tubes import parked_plan
+
+    world, team, poses, plans, arrays = swap
+    rid, other = team.ids
+    robots = {e.id: e for e in team.robots}
+    y = 0.2 + robots[rid].radius + 0.01  # the footprint clears the wall by 1 cm: its cell meets obstacle cells
+    start = np.array([3.0, y, 0.0])
+    parked = parked_plan(rid, robots[rid].robot, start, world.digest)
+    grid = parked.grid
+    assert obstacle_cells_direct(world, grid, robots[rid].radius)[tuple(grid.cell_of(start[None, : grid.ndim])[0, :2])]
+    d = np.array([[0.0 if a == b else team.d_ij(a, b) for b in team.ids] for a in team.ids])
+
+    def verdict(other_xy):
+        far = parked_plan(other, robots[other].robot, np.array([*other_xy, 0.0]), world.digest)
+        return verify_plans(JointPlans(plans_to_arrays({rid: parked, other: far}, d, team.ids, list(team.ids),
+                                                       world.digest, {})), world, team)
+
+    assert verdict((1.0, 1.2)).ok, verdict((1.0, 1.2)).message
+    assert not verdict((3.0 + 0.5 * team.d_ij(rid, other), y + 0.1)).ok  # a neighbour closer than d_ij

@@ -93,7 +93,12 @@ def _check_robot(jp, q, occ_map, team):
     idx = np.stack([i, j, h], axis=1)[:, : grid.ndim]
     lo, hi = grid.cell_box(idx)
     lo, hi = lo - e, hi + e  # the true states of each row's cell
-    if np.any(obstacles[i, j]):
+    # A robot resting in its start cell cannot run into a static obstacle: it is physically there and does
+    # not move. Its cell may still meet an obstacle cell of a conservative map (a wall's hit band grown by
+    # the localization error, unknown cells next to it), so those rows are exempt; every other row, and
+    # every move out of the start cell (its hull holds the grown start cell), is checked.
+    resting_start = (t.action < 0) & (t.cell == start_cell)
+    if np.any(obstacles[i, j] & ~resting_start):
         return f"robot {rid}: a row's cell meets an obstacle"
     horizon = t.horizon
     keyset = t.keys
