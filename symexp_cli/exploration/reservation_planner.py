@@ -34,6 +34,7 @@ with the reason (no safe target, no winning controller, no joint strategy).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -155,7 +156,7 @@ class ReservationPlanner:
                 break
             self._arrived(rid, merged_map)
             self.last_try[rid] = (step, key)
-            if not self._hand_over(rid, step, states, info):
+            if not self._hand_over(rid, step, merged_map, states, info):
                 self._decide(rid, step, merged_map, states, info)
             known = int(np.count_nonzero(np.asarray(merged_map.occ) != -1))
         self._replan_waiting(step, states, info)
@@ -276,12 +277,12 @@ class ReservationPlanner:
                                          wins=lambda c: covers(c, known, boxes, first_speed))
             if ctrl is not None:
                 record = {"handover_from": decision, "arrival": np.round(boxes, 9).tolist()}
-                self.prepared[rid].update(ctrl=ctrl, cand={**cand, "kind": "handover", "record": record}, known=known,
+                self.prepared[rid].update(ctrl=ctrl, cand={**cand, "kind": "handover", "record": record},
                                           document=document, eta=eta, first_speed=first_speed, absent=absent)
                 break
         info["synthesis_s"] += time.perf_counter() - t0
 
-    def _hand_over(self, rid, step, states, info, first_speed=_FROM_TARGET) -> bool:
+    def _hand_over(self, rid, step, merged_map, states, info, first_speed=_FROM_TARGET) -> bool:
         """Plan ``rid`` with its prepared next controller against the others' plans re-based to now (on
         arrival: under the first-step bound); commit it as a ``handover`` decision. False when nothing was
         prepared for its current plan or no plan exists (then it decides as usual)."""
@@ -291,13 +292,19 @@ class ReservationPlanner:
         t0 = time.perf_counter()
         speed = prep["first_speed"] if first_speed is _FROM_TARGET else first_speed
         others = self._others(rid, step, states)
-        plan, _ = plan_robot(rid, prep["ctrl"], states[rid], prep["known"], self._reserved(rid, step, others), speed,
+        # Planned and recorded on today's map, on which the others' plans were made: the controller was
+        # solved on the map of its preparation, whose obstacle cells contain today's (a free cell stays free,
+        # and unknown cells were obstacles already), so its transitions hold here too; the verifier re-checks
+        # it on this map.
+        known = self._known_map(merged_map)
+        ctrl = replace(prep["ctrl"], map_digest=known.digest)
+        plan, _ = plan_robot(rid, ctrl, states[rid], known, self._reserved(rid, step, others), speed,
                              deadline=time.monotonic() + self.params["decision_wall_s"])
         if plan is None or plan.horizon == 0:
             return False
         cand = prep["cand"]
         cand = {**cand, "record": {**cand["record"], "on_arrival": first_speed is _FROM_TARGET}}
-        self._commit(rid, plan, prep["ctrl"], cand, step, prep["known"], states, prep["document"], others, {}, info,
+        self._commit(rid, plan, ctrl, cand, step, known, states, prep["document"], others, {}, info,
                      time.perf_counter() - t0, prep["eta"], prep["absent"])
         return True
 
@@ -313,7 +320,7 @@ class ReservationPlanner:
                                                        and self._unknown_in(chosen["F"], merged_map)):
             return
         prep["tried"] = step
-        self._hand_over(rid, step, states, info, first_speed=None)
+        self._hand_over(rid, step, merged_map, states, info, first_speed=None)
 
     @staticmethod
     def _unknown_in(box, merged_map) -> bool:
