@@ -65,7 +65,10 @@ def _colours(planners) -> dict:
     return out
 
 
-def _png(fig) -> bytes:
+def _png(fig) -> bytes | None:
+    """The figure as PNG bytes; None for no figure (no data)."""
+    if fig is None:
+        return None
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight", metadata={"Software": None})
     return buf.getvalue()
@@ -196,8 +199,7 @@ def time_breakdown_figure(records):
 
 def figure_time_breakdown(records) -> bytes | None:
     """``time_breakdown_figure`` as PNG bytes (None without data)."""
-    fig = time_breakdown_figure(records)
-    return None if fig is None else _png(fig)
+    return _png(time_breakdown_figure(records))
 
 
 def _coverage(rec):
@@ -250,8 +252,7 @@ def coverage_figure(records):
 
 def figure_coverage(records) -> bytes | None:
     """``coverage_figure`` as PNG bytes (None without data)."""
-    fig = coverage_figure(records)
-    return None if fig is None else _png(fig)
+    return _png(coverage_figure(records))
 
 
 def _per_round(rec):
@@ -295,8 +296,7 @@ def synthesis_figure(records):
 
 def figure_synthesis(records) -> bytes | None:
     """``synthesis_figure`` as PNG bytes (None when no planner reports synthesis)."""
-    fig = synthesis_figure(records)
-    return None if fig is None else _png(fig)
+    return _png(synthesis_figure(records))
 
 
 def thumbnail(png_path: Path, side: int = THUMBNAIL_SIDE) -> bytes | None:

@@ -65,6 +65,14 @@ def _ray_start(gx, gy, angle):
     return int(math.floor(gx)), int(math.floor(gy)), sx, tx, ddx, sy, ty, ddy
 
 
+@nb.njit(cache=True, inline="always")
+def _next_cell(c, r, sx, tx, ddx, sy, ty, ddy):
+    """One DDA step into the next cell the ray enters: ``(distance at which it enters, c, r, tx, ty)``."""
+    if tx < ty:
+        return tx, c + sx, r, tx + ddx, ty
+    return ty, c, r + sy, tx, ty + ddy
+
+
 @nb.njit(cache=True)
 def _cast(obstacle, gx, gy, angles, max_cells):
     """True hit distance in cells for each ray from grid point ``(gx, gy)``; ``inf`` for no hit.
@@ -82,14 +90,7 @@ def _cast(obstacle, gx, gy, angles, max_cells):
             if obstacle[r, c]:
                 out[k] = t
                 break
-            if tx < ty:
-                t = tx
-                tx += ddx
-                c += sx
-            else:
-                t = ty
-                ty += ddy
-                r += sy
+            t, c, r, tx, ty = _next_cell(c, r, sx, tx, ddx, sy, ty, ddy)
     return out
 
 
@@ -145,14 +146,7 @@ def _update(occ, gx, gy, angles, ranges, hits, bound):
                     changed += 1
             else:
                 break
-            if tx < ty:
-                t_enter = tx
-                tx += ddx
-                c += sx
-            else:
-                t_enter = ty
-                ty += ddy
-                r += sy
+            t_enter, c, r, tx, ty = _next_cell(c, r, sx, tx, ddx, sy, ty, ddy)
     return changed
 
 
