@@ -67,6 +67,39 @@ def check_time_breakdown(episode_dir: Path, exact: bool = True) -> dict:
     return m
 
 
+def check_decision_log(episode_dir: Path) -> dict:
+    """The episode's decision latency and ``no_plan`` counts (``sim.metrics.DecisionLog``) against its own
+    events.jsonl: one latency per answer (a plan of kind target or hand-over, an assignment, or a ``no_plan``),
+    each counted once and by reason, no latency on a re-plan of a waiting robot (it answers no request).
+    Returns the metrics."""
+    import json
+
+    import numpy as np
+
+    m = json.loads((episode_dir / "episode.json").read_text())["metrics"]
+    events = [json.loads(line) for line in (episode_dir / "events.jsonl").read_text().splitlines()]
+    answers = [e for e in events if e.get("type") in ("decision", "no_plan", "assignment")
+               and "latency_s" in e]
+    refused = [e for e in answers if e["type"] == "no_plan"]
+    assert m["no_plan"]["total"] == len(refused) == sum(m["no_plan"]["per_robot"].values())
+    by_reason: dict = {}
+    for e in refused:
+        by_reason[e["reason"]] = by_reason.get(e["reason"], 0) + 1
+    assert m["no_plan"]["by_reason"] == by_reason
+    assert all(e.get("kind") != "replan" for e in answers if e["type"] == "decision")
+    assert m["decision_count"] == len(answers) - len(refused)
+    lat = np.array([e["latency_s"] for e in answers])
+    if not len(lat):
+        assert m["decision_latency_s"] is None
+        return m
+    assert (lat >= 0).all()
+    s = m["decision_latency_s"]
+    assert s["count"] == len(lat) and s["max"] == pytest.approx(lat.max(), abs=1e-6)
+    assert lat.min() - 1e-6 <= s["p50"] <= s["p90"] <= s["max"]
+    assert sum(v["count"] for v in m["decision_latency_per_robot_s"].values() if v) == len(lat)
+    return m
+
+
 def parked_cells_of(joint_path: Path, rid: str):
     """World boxes ``(n, 2 * ndim)`` (lo..., hi...) of the cells where robot ``rid``'s plan in the joint file
     parks (its rows of value 0: every state it can end in), read from the file alone (``formats.plan_file``

@@ -12,7 +12,7 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-from conftest import check_handover, check_time_breakdown
+from conftest import check_decision_log, check_handover, check_time_breakdown
 from symexp_cli.cli import main
 from symexp_cli.experiments.planners import get_planner
 from symexp_cli.maps.map_files import load_map
@@ -62,6 +62,7 @@ def test_symbolic_episodes_are_safe_and_complete(tmp_path, world, team, seed):
     assert m["explored_fraction_reachable"] >= 0.99
     assert m["rounds"] >= 3 and len(list((tmp_path / "ep" / "decisions").iterdir())) >= 3
     check_time_breakdown(tmp_path / "ep")
+    assert check_decision_log(tmp_path / "ep")["decision_count"] >= 3
     assert episode["inputs"]["stopping_rule"] == {"min_frontier_m": 0.5, "min_gain_m2": 0.1}
 
 

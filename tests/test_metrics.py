@@ -9,7 +9,8 @@ import numpy as np
 from click.testing import CliRunner
 
 from symexp_cli.cli import main
-from symexp_cli.sim.metrics import ExploreBenchTracker
+from conftest import check_decision_log
+from symexp_cli.sim.metrics import DecisionLog, ExploreBenchTracker
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -60,3 +61,23 @@ def test_episode_json_carries_the_metrics(tmp_path):
     assert set(m["sensed_cells_per_robot"]) == {"R1", "R2", "R3"}
     line = json.loads(res.stdout.strip().splitlines()[-1])
     assert line["T90_s"] == m["T90_s"] and line["overlap_rate"] == m["overlap_rate"]
+    log = check_decision_log(out)  # frontier's answers are its goal assignments
+    assert log["decision_count"] >= 3 and log["no_plan"]["total"] == 0
+
+
+def test_decision_log_counts_answers_and_refusals_by_robot_and_reason():
+    log = DecisionLog(["R1", "R2"])
+    log.update([{"type": "decision", "robot": "R1", "kind": "target", "latency_s": 0.1},
+                {"type": "decision", "robot": "R1", "kind": "replan"},              # answers no request
+                {"type": "no_plan", "robot": "R2", "reason": "no_joint_strategy", "latency_s": 0.4},
+                {"type": "no_plan", "robot": "R2", "reason": "no_safe_target", "latency_s": 0.2},
+                {"type": "round", "robot": "R1", "latency_s": 9.0}])                # not an answer
+    log.update([{"type": "decision", "robot": "R2", "kind": "handover", "latency_s": 0.3},
+                {"type": "no_plan", "robot": "R9", "reason": "x", "latency_s": 5.0}])  # not in the team
+    out = log.result()
+    assert out["decision_latency_s"] == {"p50": 0.25, "p90": 0.37, "max": 0.4, "count": 4}
+    assert out["decision_latency_per_robot_s"]["R1"] == {"p50": 0.1, "p90": 0.1, "max": 0.1, "count": 1}
+    assert out["decision_count"] == 2
+    assert out["no_plan"] == {"total": 2, "by_reason": {"no_joint_strategy": 1, "no_safe_target": 1},
+                              "per_robot": {"R1": 0, "R2": 2}}
+    assert DecisionLog(["R1"]).result()["decision_latency_s"] is None

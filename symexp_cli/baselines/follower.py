@@ -140,7 +140,7 @@ class GoalFollower:
         self._timeout_steps = max(1, int(round(self.params["progress_timeout_s"] / self.tau)))
 
     def act(self, step, merged_map, poses):
-        t0 = time.perf_counter()
+        t0 = self.requested = time.perf_counter()  # every assignment of this instant was requested now
         self._events = []
         self.people.update(self.detections)
         costmaps = self._costmaps(merged_map)
@@ -205,7 +205,8 @@ class GoalFollower:
         self.best_distance[i] = math.inf
         self.progress_at[i] = step
         self._events.append({"type": "assignment", "robot": self.ids[i],
-                             "goal": [round(float(v), 6) for v in self.goal[i]], "reason": why, **extra})
+                             "goal": [round(float(v), 6) for v in self.goal[i]], "reason": why,
+                             "latency_s": round(time.perf_counter() - self.requested, 6), **extra})
 
     def _drop_goal(self, i, why, blacklist=False):
         if self.goal[i] is None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..formats.controller_file import value_at
+from ..symbolic.controller_cache import ControllerCache
 from ..symbolic.domains import DEFAULT_MARGIN_M, domain_for, widen
 from ..symbolic.synthesis import synthesize
 
@@ -22,11 +23,13 @@ MAX_DOMAIN_CELLS = 1_500_000
 QUARTER_CELLS = 100_000
 
 
-def reach_controller(robot, known, state, box, intersample: bool = True, refine: bool = True, wins=None):
+def reach_controller(robot, known, state, box, intersample: bool = True, refine: bool = True, wins=None,
+                     cache: ControllerCache | None = None):
     """A reach controller for the target ``box`` (xmin, xmax, ymin, ymax) on a local domain holding ``state``,
     synthesized on the known map: the domain, once widened, then (``refine``) at half and a quarter of the
     position quantization on a tighter domain. ``wins(controller) -> bool`` is what the controller must
-    satisfy (default: ``state`` is in its winning domain). Returns ``(controller or None, eta used)``."""
+    satisfy (default: ``state`` is in its winning domain). ``cache``: reuse controllers of earlier decisions
+    where that is exact or sound (``symbolic.controller_cache``). Returns ``(controller or None, eta used)``."""
 
     if wins is None:
         def wins(ctrl):
@@ -34,7 +37,10 @@ def reach_controller(robot, known, state, box, intersample: bool = True, refine:
     domain = domain_for(known, robot, state, box)
     tried, widened, halvings = [], False, 0
     while True:
-        ctrl = synthesize(known, robot, box, grid=domain.grid, intersample=intersample)
+        if cache is None:
+            ctrl = synthesize(known, robot, box, grid=domain.grid, intersample=intersample)
+        else:
+            ctrl = cache.synthesize(known, robot, box, domain.grid, intersample=intersample, wins=wins)
         tried.append([float(e) for e in robot.eta[:2]])
         if wins(ctrl):
             ctrl.stats["window_margin"] = domain.margin

@@ -19,22 +19,32 @@ from ..reservations.coordination import cell_box, plan_robot
 
 
 def plan_with_yield(team, rid, base, states, known, others, bases, first_speed, deadline, controller_for,
-                    fresh=None, people=lambda robot_id: []):
+                    fresh=None, people=lambda robot_id: [], cache=None):
     """``(plan of rid, {other: its new plan}, {other: its new controller})`` with robots that are still driving
     re-planned after ``rid``, or ``(None, {}, {})``: first one of them (the longest plan first), then all of
     them in turn. ``others``: ``{id: plan}`` re-based to now; ``bases``: ``{id: reach controller}``. A
     re-planned robot gets a controller for its same target made on this decision's map (``controller_for``,
     as ``make_way``'s), so the decision replays from its own files; ``fresh`` (a dict) keeps them between the
     calls of one decision. ``people(id)``: more reservations a robot's plan must respect (the people's tubes,
-    ``people_guard.PeopleWatch.reserved``)."""
+    ``people_guard.PeopleWatch.reserved``); ``cache``: ``plan_robot``'s."""
 
-    driving = sorted((o for o in others if others[o].horizon > 0 and o in bases), key=lambda o: -others[o].horizon)
+    lo, hi = base.grid.lower[:2], base.grid.upper[:2]
+
+    def in_reach(o) -> bool:
+        """Whether a hull of ``o``'s tube comes within ``d_ij`` of ``rid``'s grid: re-planning a robot whose
+        tube stays farther away frees none of ``rid``'s cells, so only these may give way."""
+        h, d = others[o].hull, team.d_ij(rid, o)
+        return bool(((h[:, 0] <= hi[0] + d) & (h[:, 1] >= lo[0] - d) & (h[:, 2] <= hi[1] + d)
+                     & (h[:, 3] >= lo[1] - d)).any())
+
+    driving = sorted((o for o in others if others[o].horizon > 0 and o in bases and in_reach(o)),
+                     key=lambda o: -others[o].horizon)
     fresh = {} if fresh is None else fresh
     for group in [[o] for o in driving] + ([driving] if len(driving) > 1 else []):
         rest = {o: p for o, p in others.items() if o not in group}
         mine, _ = plan_robot(rid, base, states[rid], known,
                              [(p, team.d_ij(rid, o)) for o, p in rest.items()] + people(rid), first_speed,
-                             deadline=deadline,
+                             deadline=deadline, cache=cache,
                              step0=[(_cell_box(team, bases, o, states), team.d_ij(rid, o)) for o in group])
         if mine is None:
             continue
@@ -47,7 +57,7 @@ def plan_with_yield(team, rid, base, states, known, others, bases, first_speed, 
             against = [(p, team.d_ij(other, o)) for o, p in {**rest, **made}.items()] + people(other)
             later = [(_cell_box(team, bases, o, states), team.d_ij(other, o)) for o in group[q + 1:]]
             theirs, _ = plan_robot(other, fresh[other], states[other], known, against, None, deadline=deadline,
-                                   step0=later)
+                                   step0=later, cache=cache)
             if theirs is None:
                 break
             made[other] = theirs
@@ -63,10 +73,10 @@ def _cell_box(team, bases, rid, states) -> tuple:
 
 
 def make_way(team, rid, base, box, states, known, others, busy, first_speed, deadline, controller_for,
-             trace=lambda message: None, people=lambda robot_id: []):
+             trace=lambda message: None, people=lambda robot_id: [], cache=None):
     """Send an idle robot in the way aside (module docstring). ``busy``: ids of robots that have a target;
     ``controller_for(robot, known, state, box) -> (controller or None, eta)`` synthesizes a spot's controller;
-    ``people`` as ``plan_with_yield``'s.
+    ``people`` and ``cache`` as ``plan_with_yield``'s.
     Returns ``(plan of rid, {other: its plan}, {other: (its controller, its spot box)})`` or
     ``(None, {}, {})``."""
 
@@ -95,12 +105,12 @@ def make_way(team, rid, base, box, states, known, others, busy, first_speed, dea
             rest = {o: p for o, p in others.items() if o != other}
             moved, _ = plan_robot(other, spot_base, states[other], known,
                                   [(p, team.d_ij(other, o)) for o, p in rest.items()] + people(other), None,
-                                  deadline=deadline)
+                                  deadline=deadline, cache=cache)
             if moved is None:
                 trace(f"make_way: no plan for {other} to {spot}")
                 continue
             against = [(p, team.d_ij(rid, o)) for o, p in rest.items()] + [(moved, team.d_ij(rid, other))] + people(rid)
-            mine, _ = plan_robot(rid, base, states[rid], known, against, first_speed, deadline=deadline)
+            mine, _ = plan_robot(rid, base, states[rid], known, against, first_speed, deadline=deadline, cache=cache)
             trace(f"make_way: {rid} after {other} moved to {spot}: {mine is not None}")
             if mine is not None:
                 return mine, {other: moved}, {other: (spot_base, spot)}

@@ -48,6 +48,7 @@ from ..maps.merge import coarsen
 from ..maps.occupancy import OccupancyMap
 from ..reservations.coordination import plan_robot
 from ..reservations.tubes import parked_plan, plans_to_arrays, rebase
+from ..symbolic.controller_cache import ControllerCache
 from ..symbolic.controller_files import controller_arrays
 from ..targets.sftd import detect_targets
 from .candidates import Teammate, rank_targets, top_speed
@@ -110,6 +111,7 @@ class ReservationPlanner:
         self.resting: dict = {}
         self.fresh_bases: dict = {}  # controllers made in this decision for robots re-planned after the deciding one
         self.people = None if team.people is None else PeopleWatch(team.people)  # exploration.people_guard
+        self.cache = ControllerCache()  # controllers of earlier decisions (symbolic.controller_cache)
 
     # ------------------------------------------------------------------------------------------------ act
     def act(self, step, merged_map, poses):
@@ -120,7 +122,7 @@ class ReservationPlanner:
                 states[e.id] = self.belief[e.id]
             self.belief[e.id] = states[e.id]
         info = {"events": [], "synthesis_s": 0.0}
-        t_act = time.perf_counter()
+        t_act = self.requested = time.perf_counter()  # every decision of this instant was requested now
         if not self.plans:
             for e in team.robots:
                 self.plans[e.id] = parked_plan(e.id, e.robot, states[e.id], merged_map.digest)
@@ -299,7 +301,7 @@ class ReservationPlanner:
         known = self._known_map(merged_map)
         ctrl = replace(prep["ctrl"], map_digest=known.digest)
         plan, _ = plan_robot(rid, ctrl, states[rid], known, self._reserved(rid, step, others), speed,
-                             deadline=time.monotonic() + self.params["decision_wall_s"])
+                             deadline=time.monotonic() + self.params["decision_wall_s"], cache=self.cache)
         if plan is None or plan.horizon == 0:
             return False
         cand = prep["cand"]
@@ -353,7 +355,7 @@ class ReservationPlanner:
             others = self._others(rid, step, states)
             known = self.maps[rid]
             plan, _ = plan_robot(rid, self.bases[rid], states[rid], known, self._reserved(rid, step, others), None,
-                                 deadline=time.monotonic() + self.params["decision_wall_s"])
+                                 deadline=time.monotonic() + self.params["decision_wall_s"], cache=self.cache)
             self.planned_at[rid] = step
             if plan is None or plan.value[0] >= value:
                 continue
@@ -456,17 +458,19 @@ class ReservationPlanner:
                 continue
             reason = "no_joint_strategy"
             plan, pinfo = plan_robot(rid, base, states[rid], known, self._reserved(rid, step, others), first_speed,
-                                     deadline=deadline)
+                                     deadline=deadline, cache=self.cache)
             replanned = {}
             if plan is None:
                 # a re-planned robot's controller is made on this decision's map, so the decision replays
                 plan, replanned, self.fresh_bases = plan_with_yield(self.team, rid, base, states, known, others,
                                                                     self.bases, first_speed, deadline, self._controller,
-                                                                    fresh, people=self._people_tubes(step))
+                                                                    fresh, people=self._people_tubes(step),
+                                                                    cache=self.cache)
             if plan is None:
                 plan, replanned, moved = make_way(self.team, rid, base, cand["box"], states, known, others,
                                                   {o for o, c in self.chosen.items() if c}, first_speed, deadline,
-                                                  self._controller, self._trace, people=self._people_tubes(step))
+                                                  self._controller, self._trace, people=self._people_tubes(step),
+                                                  cache=self.cache)
                 for other, (spot_base, spot) in moved.items():
                     self.fresh_bases[other] = spot_base
                     self.chosen[other] = {"rank": None, "target": list(spot), "T": None, "S": None, "F": None}
@@ -484,7 +488,8 @@ class ReservationPlanner:
         self.failure[rid] = reason
         self.failures[rid] = self.failures.get(rid, 0) + 1
         self.chosen[rid] = None
-        info["events"].append({"type": "no_plan", "robot": rid, "reason": reason, "attempts": attempts[:6]})
+        info["events"].append({"type": "no_plan", "robot": rid, "reason": reason, "attempts": attempts[:6],
+                               "latency_s": round(time.perf_counter() - self.requested, 6)})
 
     def _trace(self, message: str) -> None:
         if self.trace is not None:
@@ -493,7 +498,7 @@ class ReservationPlanner:
     def _controller(self, robot, known, state, box, refine: bool = True, wins=None):
         """``local_controller.reach_controller`` with this planner's settings."""
         return reach_controller(robot, known, state, box, intersample=self.params["intersample"],
-                                refine=refine and self.params["refine"], wins=wins)
+                                refine=refine and self.params["refine"], wins=wins, cache=self.cache)
 
     def _candidates(self, rid, step, known, states, document, absent) -> tuple[list, list]:
         """``candidates.rank_targets`` for ``rid``, with the team: the other robots' targets claim what a
@@ -569,10 +574,12 @@ class ReservationPlanner:
         if self.people is not None:
             write_json(folder / "people.json", self.people.record(step, self.tau, order))
         info["synthesis_s"] += planning_s
-        info["events"].append({"type": "decision", "decision": self.decisions, "kind": record["kind"], "robot": rid,
-                               "target": cand["label"],
-                               "mode": plan.mode, "horizon": plan.horizon, "eta": eta_note,
-                               "replanned": list(replanned), "planning_s": round(planning_s, 4)})
+        event = {"type": "decision", "decision": self.decisions, "kind": record["kind"], "robot": rid,
+                 "target": cand["label"], "mode": plan.mode, "horizon": plan.horizon, "eta": eta_note,
+                 "replanned": list(replanned), "planning_s": round(planning_s, 4)}
+        if record["kind"] != "replan":  # a re-plan of a waiting robot answers no request
+            event["latency_s"] = round(time.perf_counter() - self.requested, 6)
+        info["events"].append(event)
 
     # ---------------------------------------------------------------------------------------- termination
     def _stuck(self, step, merged_map, states, info):

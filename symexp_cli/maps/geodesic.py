@@ -81,13 +81,15 @@ def geodesic_from(occ_map, radius: float, sources) -> np.ndarray:
     """Footprint geodesic distance (metres, ``inf`` where unreachable) from the world points ``sources``
     ``(N, 2)`` to every map cell, through footprint cells (a source's own free cell always counts).
 
-    The result is read-only and remembered for the last few (map digest, radius, source cells): one
-    exploration decision asks for the same field several times (candidates, transit, making way)."""
+    The result is read-only and remembered for the last (map digest, radius, source cells) that fit in
+    ``_GEODESICS_MB`` (at least four): one exploration decision asks for the same field several times
+    (candidates, transit, domains, making way), and the robots deciding at one instant for every teammate's."""
 
     pts = np.atleast_2d(np.asarray(sources, dtype=float))
     rows, cols = occ_map.cell_of(pts[:, 0], pts[:, 1])
     key = (occ_map.digest, float(radius), tuple(np.asarray(rows).tolist()), tuple(np.asarray(cols).tolist()))
     if key in _GEODESICS:
+        _GEODESICS[key] = _GEODESICS.pop(key)  # the most recently used last
         return _GEODESICS[key]
     free = footprint_cells(occ_map.occ, occ_map.resolution, radius)
     inside = occ_map.in_bounds(rows, cols)
@@ -99,13 +101,13 @@ def geodesic_from(occ_map, radius: float, sources) -> np.ndarray:
     dist = dist * occ_map.resolution
     dist.setflags(write=False)
     _GEODESICS[key] = dist
-    while len(_GEODESICS) > _GEODESICS_KEPT:
+    while len(_GEODESICS) > 4 and sum(d.nbytes for d in _GEODESICS.values()) > _GEODESICS_MB * 2 ** 20:
         _GEODESICS.pop(next(iter(_GEODESICS)))
     return dist
 
 
-_GEODESICS: dict = {}  # (digest, radius, rows, cols) -> field, oldest first
-_GEODESICS_KEPT = 4
+_GEODESICS: dict = {}  # (digest, radius, rows, cols) -> field, least recently used first
+_GEODESICS_MB = 96
 
 
 def path_to(dist: np.ndarray, goal_rc) -> np.ndarray:

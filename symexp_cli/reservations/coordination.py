@@ -33,7 +33,7 @@ MODES = ("delay", "full")
 
 
 def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_speed: float | None = None,
-               deadline: float | None = None, modes=MODES, step0=()):
+               deadline: float | None = None, modes=MODES, step0=(), cache=None):
     """Plan robot ``pid`` from ``state`` to its controller's target against ``reserved`` (a list of
     ``(plan, d_ij)``, every plan re-based to step 0). Returns ``(plan or None, info)``.
 
@@ -42,6 +42,8 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
     speed components (the safety window of the target the robot stands in was computed for those inputs).
     ``step0``: ``(box, d)`` pairs the robot's first step must keep away from (robots still to be planned,
     standing where they are: they may only wait during that step, so they must not be crowded then).
+    ``cache``: a ``symbolic.controller_cache.ControllerCache`` for those re-solves (only exact reuse: the same
+    obstacle and parked cells).
     """
     t0 = time.perf_counter()
     robot, grid = base.robot, base.grid
@@ -84,12 +86,19 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
             return pair
         return out
 
+    def resolve():
+        """The reach controller re-solved with the robots parked for ever as obstacles."""
+        if cache is None:
+            return synthesize(occ_map, robot, base.target, grid=grid, intersample=base.intersample,
+                              method=base.method, inputs=inputs, extra_obstacles=forb_inf)
+        return cache.synthesize(occ_map, robot, base.target, grid, intersample=base.intersample, method=base.method,
+                                inputs=inputs, extra_obstacles=forb_inf)
+
     rows, mode = None, None
     if K == 0 and forb_inf.any() and not (vinf[start_cell] >= 0 and funnel_clear(
             setup, funnel(setup, vinf, best, start_cell), vinf, best, forb_inf)):
         # robots parked for ever are obstacles: the reach controller must be re-solved around them
-        ctrl = synthesize(occ_map, robot, base.target, grid=grid, intersample=base.intersample, method=base.method,
-                          inputs=inputs, extra_obstacles=forb_inf)
+        ctrl = resolve()
         vinf = ctrl.value.reshape(-1).astype(np.int64)
         best = ctrl.best_input.reshape(-1).astype(np.int64)
         info["resynthesized"] = True
@@ -113,8 +122,7 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
             if pair is None:
                 if static is None:
                     if forb_inf.any():
-                        ctrl = synthesize(occ_map, robot, base.target, grid=grid, intersample=base.intersample,
-                                          method=base.method, inputs=inputs, extra_obstacles=forb_inf)
+                        ctrl = resolve()
                         static = (ctrl.value.reshape(-1).astype(np.int64), ctrl.best_input.reshape(-1).astype(np.int64))
                         info["resynthesized"] = True
                     else:

@@ -51,7 +51,7 @@ from ..maps.occupancy import FREE, UNKNOWN, OccupancyMap
 from ..provenance import versions
 from .episode_files import EPISODE_FORMAT, Recorder, arena_name, json_float, jsonable, write_episode
 from .interface import WorldInfo
-from .metrics import ExploreBenchTracker, PersonContacts
+from .metrics import DecisionLog, ExploreBenchTracker, PersonContacts
 from .people import Crowd, check_people, person_source
 from .starts import validate_starts
 from .time_breakdown import TimeBreakdown
@@ -243,6 +243,7 @@ class _ClosedLoop:
         self.n_reachable = int(self.reachable.sum())
         self.bench = ExploreBenchTracker(self.reachable)
         self.person_contacts = PersonContacts(sim.ids)
+        self.decision_log = DecisionLog(sim.ids)
         self.stopped: tuple = ()  # robots a person stopped in the last period (interface.Planner.stopped)
         self.rec = Recorder(sim.ids, tau)
         self.breakdown = TimeBreakdown(sim.ids, [r.model for r in sim.robots], tau)
@@ -326,6 +327,7 @@ class _ClosedLoop:
         self.planning_wall += dt_plan
         info = info or {}
         self.rec.planner_info(self.step, t, info, dt_plan)
+        self.decision_log.update(info.get("events"))
         if done:
             self.termination = info.get("termination", "complete")
             self.termination_detail = info.get("termination_detail", {})
@@ -413,4 +415,5 @@ class _ClosedLoop:
         }
         metrics.update(self.bench.result(sim.own_maps, sim.ids, metrics["path_length_m"]))
         metrics.update(self.person_contacts.result())
+        metrics.update(self.decision_log.result())
         return metrics

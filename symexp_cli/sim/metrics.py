@@ -100,3 +100,58 @@ class PersonContacts:
             "robot_person_contacts_per_robot": {rid: int(c) for rid, c in zip(self.ids, self.contacts)},
             "min_person_clearance_m": round(self.min_clearance, 6) if math.isfinite(self.min_clearance) else None,
         }
+
+
+class DecisionLog:
+    """How fast a planner answers its robots, and how often it cannot (issue 25), from its events.
+
+    A planner that reports its decisions puts ``latency_s`` (wall seconds from the instant the robot asked,
+    i.e. the start of the planner's call at that sampling instant, to its plan or to its refusal) on each
+    answer: the symbolic planner's ``decision`` (kinds ``target`` and ``handover``; a ``replan`` of a waiting
+    robot answers no request) and ``no_plan`` events, the baselines' ``assignment`` events. ``result`` gives
+
+    * ``decision_latency_s``: ``{p50, p90, max, count}`` over every answer (None without any), and
+      ``decision_latency_per_robot_s`` the same per robot;
+    * ``decision_count``: the answers that gave a plan;
+    * ``no_plan``: ``{total, by_reason, per_robot}``, the symbolic planner's reasons being ``no_safe_target``,
+      ``no_winning_controller``, ``no_joint_strategy`` and ``person_near``.
+    """
+
+    ANSWERS = ("decision", "no_plan", "assignment")
+
+    def __init__(self, ids):
+        self.ids = list(ids)
+        self.latency: dict = {rid: [] for rid in self.ids}
+        self.plans = 0
+        self.refusals: dict = {}
+        self.refused = {rid: 0 for rid in self.ids}
+
+    def update(self, events) -> None:
+        for ev in events or ():
+            kind, rid = ev.get("type"), ev.get("robot")
+            if kind not in self.ANSWERS or rid not in self.latency or "latency_s" not in ev:
+                continue
+            self.latency[rid].append(float(ev["latency_s"]))
+            if kind == "no_plan":
+                reason = str(ev.get("reason"))
+                self.refusals[reason] = self.refusals.get(reason, 0) + 1
+                self.refused[rid] += 1
+            else:
+                self.plans += 1
+
+    @staticmethod
+    def _summary(values) -> dict | None:
+        if not values:
+            return None
+        v = np.asarray(values, dtype=float)
+        return {"p50": round(float(np.percentile(v, 50)), 6), "p90": round(float(np.percentile(v, 90)), 6),
+                "max": round(float(v.max()), 6), "count": int(v.size)}
+
+    def result(self) -> dict:
+        return {
+            "decision_latency_s": self._summary([x for v in self.latency.values() for x in v]),
+            "decision_latency_per_robot_s": {rid: self._summary(v) for rid, v in self.latency.items()},
+            "decision_count": self.plans,
+            "no_plan": {"total": sum(self.refused.values()), "by_reason": dict(sorted(self.refusals.items())),
+                        "per_robot": dict(self.refused)},
+        }
