@@ -140,12 +140,12 @@ class ReservationPlanner:
             info["events"].append({"type": "exploration_complete"})
             return self._done(info, "complete")
         known = int(np.count_nonzero(np.asarray(merged_map.occ) != -1))
+        # Requests first: a robot in its target is answered before the work for robots still driving (their
+        # next decisions, prepared ahead), which can wait for a later instant without anyone standing still.
+        driving = [e.id for e in team.robots if not self._idle(e.id, step, states[e.id])]
         for e in team.robots:
             rid = e.id
-            if not self._idle(rid, step, states[rid]):
-                if self.params["handover"]:
-                    self._prepare(rid, step, merged_map, states, info)
-                    self._drive_through(rid, step, merged_map, states, info)
+            if rid in driving:
                 continue
             key = (known, self.version, int(self.exhausted.sum()))
             last = self.last_try.get(rid)
@@ -161,6 +161,10 @@ class ReservationPlanner:
             if not self._hand_over(rid, step, merged_map, states, info):
                 self._decide(rid, step, merged_map, states, info)
             known = int(np.count_nonzero(np.asarray(merged_map.occ) != -1))
+        if self.params["handover"]:
+            for rid in driving:
+                self._prepare(rid, step, merged_map, states, info)
+                self._drive_through(rid, step, merged_map, states, info)
         self._replan_waiting(step, states, info)
         info["round"] = self.decisions
         info["planning_s"] = time.perf_counter() - t_act
