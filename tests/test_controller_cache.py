@@ -107,3 +107,15 @@ def test_the_cache_stays_within_its_memory_bound(maps):
     assert cache.bytes <= cache.max_bytes and 1 <= len(cache.entries) < 4
     assert ControllerCache.key(robot, grids[-1], boxes[-1], True) in cache.entries  # the newest is kept
     assert ControllerCache.key(robot, grids[0], boxes[0], True) not in cache.entries  # the oldest went first
+
+
+def test_the_default_bound_is_a_share_of_the_memory_budget():
+    from symexp_cli import budget
+
+    try:
+        budget.set_limit(80 * 2 ** 20)
+        assert ControllerCache().max_bytes == 10 * 2 ** 20  # an eighth of --max-memory 80M
+        budget.set_limit(64 * 2 ** 30)
+        assert ControllerCache().max_bytes == 256 * 2 ** 20
+    finally:
+        budget.set_limit(None)

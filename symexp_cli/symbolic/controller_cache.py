@@ -16,7 +16,9 @@ re-computes the obstacle cells on the new map and compares:
 
 So a controller the cache returns is exactly a fresh one or sound by the subset argument, and the returned
 controller names the new map (``map_digest``), on which ``symexp verify`` re-checks it independently (tests).
-Memory is bounded: least recently used entries go first once ``max_mb`` is exceeded.
+Memory is bounded: least recently used entries go first once ``max_mb`` is exceeded, by default 256 MB or an
+eighth of the memory budget (``budget``, ``--max-memory``) when that is less, so the synthesis that follows
+a decision still fits in the budget the caller set for the whole episode.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .. import budget
 from .abstraction import obstacle_cells
 from .synthesis import ReachController, synthesize
 
@@ -35,8 +38,9 @@ DEFAULT_MAX_MB = 256.0
 class ControllerCache:
     """``synthesize`` with reuse (module docstring); ``hits`` counts the reuses by kind, ``misses`` the rest."""
 
-    def __init__(self, max_mb: float = DEFAULT_MAX_MB):
-        self.max_bytes = int(max_mb * 2 ** 20)
+    def __init__(self, max_mb: float | None = None):
+        self.max_bytes = (min(int(DEFAULT_MAX_MB * 2 ** 20), budget.limit() // 8) if max_mb is None
+                          else int(max_mb * 2 ** 20))
         self.entries: OrderedDict = OrderedDict()
         self.bytes = 0
         self.hits = {"same": 0, "freed": 0}
