@@ -267,3 +267,29 @@ def test_team_assignment_leaves_a_target_to_the_robot_that_gets_there_sooner():
     mate = Teammate(start=(0.6, 0.5), delay_s=0.0, pace=5.0, dist=geodesic_from(known, 0.1, np.array([[0.6, 0.5]])))
     shared = assign(known, items, claimed, 3.0, 5.0, [mate], 8.0)
     assert [it["label"] for it in shared] == ["east"]
+
+
+def test_a_waiting_robots_re_plan_is_recorded_on_the_map_of_its_instant(tmp_path):
+    """A robot that waits for another's reservation is re-planned with the controller of its decision, made on
+    an earlier map; the re-plan is recorded on the map of its own instant (the merged map's history,
+    ``map_history.npz``, an independent record of what the team knew), where every other robot's plan was made
+    or after, so the joint file verifies there. Recorded on the robot's older map, a teammate's newer plan
+    crossed cells still unknown in it (a 10-robot warehouse episode had 2 of 70 decisions fail that way)."""
+    from symexp_cli.maps.map_history import history_of
+
+    out = tmp_path / "ep"
+    res = CliRunner().invoke(main, ["simulate", str(ROOT / "maps/arena_corridor/arena_corridor.yaml"), "--team",
+                                    str(PAPER3), "--planner", "symbolic", "--starts", "auto", "--max-time", "60",
+                                    "--disturbance", "extreme", "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    folders = sorted((out / "decisions").iterdir())
+    records = [json.loads((d / "decision.json").read_text()) for d in folders]
+    replans = [(d, r) for d, r in zip(folders, records) if r["kind"] == "replan"]
+    assert len(replans) >= 2
+    known = dict(history_of(out).maps_at(sorted({r["step"] for r in records})))
+    for d, r in zip(folders, records):
+        assert np.array_equal(np.asarray(load_map(d / "map.npz").occ) == 0, np.asarray(known[r["step"]]) == 0), d.name
+    for d, _ in replans:
+        verified = CliRunner().invoke(main, ["verify", str(d / "joint.npz"), "--map", str(d / "map.npz"),
+                                             "--team", str(PAPER3)])
+        assert verified.exit_code == 0, (d.name, verified.output)

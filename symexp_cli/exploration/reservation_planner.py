@@ -48,7 +48,7 @@ from ..maps.merge import coarsen
 from ..maps.occupancy import OccupancyMap
 from ..reservations.coordination import plan_robot
 from ..reservations.tubes import parked_plan, plans_to_arrays, rebase
-from ..symbolic.controller_cache import ControllerCache
+from ..symbolic.controller_cache import ControllerCache, still_sound
 from ..symbolic.controller_files import controller_arrays
 from ..targets.sftd import detect_targets
 from .candidates import Teammate, rank_targets, top_speed
@@ -165,7 +165,7 @@ class ReservationPlanner:
             for rid in driving:
                 self._prepare(rid, step, merged_map, states, info)
                 self._drive_through(rid, step, merged_map, states, info)
-        self._replan_waiting(step, states, info)
+        self._replan_waiting(step, merged_map, states, info)
         info["round"] = self.decisions
         info["planning_s"] = time.perf_counter() - t_act
         info["targets"] = {rid: list(c["target"]) for rid, c in self.chosen.items() if c}
@@ -338,13 +338,17 @@ class ReservationPlanner:
         return bool((occ[max(int(r0), 0):max(int(r1) + 1, 0), max(int(c0), 0):max(int(c1) + 1, 0)] == -1).any())
 
     # ------------------------------------------------------------------------------------------ re-plans
-    def _replan_waiting(self, step, states, info) -> None:
+    def _replan_waiting(self, step, merged_map, states, info) -> None:
         """Re-plan each robot that stands waiting for another robot's reservation, to its same target against
         the others' plans re-based to now, at most every ``replan_s``; the new plan is taken when it reaches
         the target sooner in the worst case. The others' tubes shrink as they drive (a re-based tube starts
         from the one cell the robot is in), so a wait that was needed against their worst case often no
         longer is. A new plan keeps ``d_ij`` from every other
-        plan by construction, so the team stays separated; it is recorded and verified like any decision."""
+        plan by construction, so the team stays separated; it is recorded and verified like any decision.
+        It is planned and recorded on today's map, on which every other plan holds (each was made on an
+        earlier or the same map, whose obstacle cells contain today's); the robot's controller was made on an
+        earlier map, so a re-plan is made only while its grid has no obstacle cell today that it did not have
+        then (``symbolic.controller_cache``'s subset rule): the record stays a certificate."""
         for e in self.team.robots:
             rid = e.id
             k = step - self.t0[rid]
@@ -356,9 +360,13 @@ class ReservationPlanner:
             if self.deadline is not None and time.monotonic() > self.deadline:
                 return
             t0 = time.perf_counter()
+            known = self._known_map(merged_map)
+            base = self.bases[rid]
+            if known.digest != base.map_digest and not still_sound(base, self.maps[rid], known):
+                continue
+            base = replace(base, map_digest=known.digest)
             others = self._others(rid, step, states)
-            known = self.maps[rid]
-            plan, _ = plan_robot(rid, self.bases[rid], states[rid], known, self._reserved(rid, step, others), None,
+            plan, _ = plan_robot(rid, base, states[rid], known, self._reserved(rid, step, others), None,
                                  deadline=time.monotonic() + self.params["decision_wall_s"], cache=self.cache)
             self.planned_at[rid] = step
             if plan is None or plan.value[0] >= value:
@@ -366,8 +374,8 @@ class ReservationPlanner:
             c = self.chosen[rid]
             cand = {"rank": c["rank"], "box": tuple(c["target"]), "T": c["T"], "S": c["S"], "F": c["F"],
                     "towards": self.goals.get(rid), "label": "re-plan", "kind": "replan"}
-            self._commit(rid, plan, self.bases[rid], cand, step, known, states, self.document, others, {}, info,
-                         time.perf_counter() - t0, [float(x) for x in self.bases[rid].grid.eta[:2]], ())
+            self._commit(rid, plan, base, cand, step, known, states, self.document, others, {}, info,
+                         time.perf_counter() - t0, [float(x) for x in base.grid.eta[:2]], ())
 
     def _absent(self, rid, step, states) -> tuple:
         """Robots that failed their last decisions and stand still: they own no submap, the others explore

@@ -35,6 +35,18 @@ from .synthesis import ReachController, synthesize
 DEFAULT_MAX_MB = 256.0
 
 
+def only_freed(before: np.ndarray, now: np.ndarray) -> bool:
+    """Whether the obstacle cells ``now`` are a subset of ``before`` (same grid): the map only freed space."""
+    return not (now & ~before).any()
+
+
+def still_sound(ctrl: ReachController, made_on, occ_map) -> bool:
+    """Whether ``ctrl``, synthesized on the map ``made_on``, is sound on ``occ_map`` by the subset rule: its
+    grid has no obstacle cell on ``occ_map`` that it did not have on ``made_on``."""
+    radius = ctrl.robot.radius
+    return only_freed(obstacle_cells(made_on, ctrl.grid, radius), obstacle_cells(occ_map, ctrl.grid, radius))
+
+
 class ControllerCache:
     """``synthesize`` with reuse (module docstring); ``hits`` counts the reuses by kind, ``misses`` the rest."""
 
@@ -69,7 +81,7 @@ class ControllerCache:
             if np.array_equal(now, before):
                 self.hits["same"] += 1
                 return replace(ctrl, map_digest=occ_map.digest, stats={**ctrl.stats, "cached": "same"})
-            if not (now & ~before).any():
+            if only_freed(before, now):
                 reused = replace(ctrl, map_digest=occ_map.digest, stats={**ctrl.stats, "cached": "freed"})
                 if wins is not None and wins(reused):
                     self.hits["freed"] += 1
