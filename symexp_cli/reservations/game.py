@@ -319,11 +319,18 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
     static_check = np.zeros((L, 4), dtype=np.int32)
     static_succ[moving] = succ_full[h[moving], static_act[moving]]
     static_check[moving] = check_full[h[moving], static_act[moving]]
-    # per layer: obstacles + forbidden cells as a summed-area table; the full game only on reachable cells
+    # per layer: obstacles + forbidden cells as a summed-area table, one per run of equal layers (the others'
+    # tubes often leave the grid or park for many steps); the full game only on reachable cells
     obst = setup.obstacles
-    sats = np.zeros((max(K, 1), nx + 1, ny + 1), dtype=np.int32)
+    layer_sat = np.zeros(max(K, 1), dtype=np.int64)
+    firsts = []
     for k in range(K):
-        np.cumsum(np.cumsum(obst | forb[k], axis=0, dtype=np.int32), axis=1, out=sats[k, 1:, 1:])
+        if not firsts or not np.array_equal(forb[k], forb[firsts[-1]]):
+            firsts.append(k)
+        layer_sat[k] = len(firsts) - 1
+    sats = np.zeros((max(len(firsts), 1), nx + 1, ny + 1), dtype=np.int32)
+    for q, k in enumerate(firsts):
+        np.cumsum(np.cumsum(obst | forb[k], axis=0, dtype=np.int32), axis=1, out=sats[q, 1:, 1:])
     start_local = int(local_of[start_cell])
     if mode == "full":
         boxes = _reach_boxes(start_cell // (nk * ny), (start_cell // nk) % ny, start_cell % nk, K, setup.slots[0],
@@ -341,8 +348,8 @@ def solve(setup: GameSetup, static, start_cell: int, forb, forb_inf, K: int, mod
             sl, layer_mode, order = setup.slots, 0, np.nonzero(inside)[0].astype(np.int64)
         else:
             sl, layer_mode, order = setup.slots, 1, everywhere
-        _layer(V[k + 1], V[k], A[k], order, cells, local_of, park_ok[k], forb_wait[k], sats[k], sl[0], sl[1], sl[2],
-               sl[3], static_act, static_succ, static_check, layer_mode, k > 0, (nx, ny, nk), periodic_k)
+        _layer(V[k + 1], V[k], A[k], order, cells, local_of, park_ok[k], forb_wait[k], sats[layer_sat[k]], sl[0],
+               sl[1], sl[2], sl[3], static_act, static_succ, static_check, layer_mode, k > 0, (nx, ny, nk), periodic_k)
     if K == 0 and vinf[start_cell] < 0:
         return None
     if K > 0 and V[0][int(local_of[start_cell])] < 0:
