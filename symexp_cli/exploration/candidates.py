@@ -95,7 +95,8 @@ def rank_targets(entry, known, state, targets, params, rule, claimed_centres=(),
             centre = np.array([[0.5 * (x0 + x1), 0.5 * (y0 + y1)]])
             seen = visible_unknown(np.asarray(known.occ), known.resolution, known.origin, centre, reach)[0]
             if seen * known.resolution ** 2 > rule.min_gain_m2:
-                out.append(visit)
+                far = np.isfinite(dist[visit["rc"]]) and visit["geodesic_m"] > params["max_target_m"]
+                out.extend(_with_transits(entry, known, dist, [visit], params) if far else [visit])  # local too
             else:
                 blind.append(visit["F"])
     if not out and entry.robot.localization_error.any():
@@ -244,8 +245,8 @@ def visit_target(entry, known, dist, slack, avoid_windows=(), min_frontier_m: fl
     fx, fy = known.cell_center(fr, fc)
     w *= 1.5
     reach = entry.radius + w + 2 * known.resolution
-    return {"label": "visit a frontier", "rank": None,
-            "box": (float(px) - w, float(px) + w, float(py) - w, float(py) + w),
+    return {"label": "visit a frontier", "rank": None, "rc": (int(r0 + wr), int(c0 + wc)),
+            "center": (float(px), float(py)), "box": (float(px) - w, float(px) + w, float(py) - w, float(py) + w),
             "T": [[float(px) - w, float(py) - w], [float(px) + w, float(py) + w]], "S": None,
             "F": [[float(fx) - reach, float(fy) - reach], [float(fx) + reach, float(fy) + reach]],
             "geodesic_m": float(score[fr, fc])}
