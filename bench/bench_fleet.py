@@ -24,6 +24,7 @@ import argparse
 import json
 import math
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -125,10 +126,13 @@ def main():
     for r in rows:
         print(json.dumps({k: v for k, v in r.items() if k != "time_breakdown_mean_s"}), file=sys.stderr)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"benchmark": "fleet", "world": str(WORLD.relative_to(ROOT)),
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip() or None
+    args.out.write_text(json.dumps({"benchmark": "fleet", "commit": commit, "world": str(WORLD.relative_to(ROOT)),
                                     "team_kinds": str(TEAM.relative_to(ROOT)), "dock": list(DOCK),
                                     "spacing_m": SPACING, "machine_cores": os.cpu_count(), "jobs": args.jobs,
-                                    "max_time_s": args.max_time, "wall_s": round(time.perf_counter() - started, 1),
+                                    "max_time_s": args.max_time, "load_average": list(os.getloadavg()),
+                                    "wall_s": round(time.perf_counter() - started, 1),
                                     "episodes": rows, "targets_10_symbolic": targets(rows)}, indent=2) + "\n")
     print(f"wrote {args.out}")
 

@@ -12,6 +12,8 @@ that keep ``d_ij`` from every other plan (``reservations.coordination.plan_robot
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..maps.geodesic import geodesic_from, path_to
@@ -41,6 +43,8 @@ def plan_with_yield(team, rid, base, states, known, others, bases, first_speed, 
                      key=lambda o: -others[o].horizon)
     fresh = {} if fresh is None else fresh
     for group in [[o] for o in driving] + ([driving] if len(driving) > 1 else []):
+        if _past(deadline):
+            break
         rest = {o: p for o, p in others.items() if o not in group}
         mine, _ = plan_robot(rid, base, states[rid], known,
                              [(p, team.d_ij(rid, o)) for o, p in rest.items()] + people(rid), first_speed,
@@ -50,6 +54,8 @@ def plan_with_yield(team, rid, base, states, known, others, bases, first_speed, 
             continue
         made = {rid: mine}
         for q, other in enumerate(group):
+            if _past(deadline):
+                break
             if other not in fresh:
                 fresh[other] = controller_for(team.entry(other).robot, known, states[other], bases[other].target)[0]
             if fresh[other] is None:
@@ -65,6 +71,11 @@ def plan_with_yield(team, rid, base, states, known, others, bases, first_speed, 
             mine = made.pop(rid)
             return mine, made, {o: fresh[o] for o in made}
     return None, {}, {}
+
+
+def _past(deadline) -> bool:
+    """Whether the decision's wall-time budget (``time.monotonic()``; None: none) is spent."""
+    return deadline is not None and time.monotonic() > deadline
 
 
 def _cell_box(team, bases, rid, states) -> tuple:
@@ -98,6 +109,8 @@ def make_way(team, rid, base, box, states, known, others, busy, first_speed, dea
             trace(f"make_way: {other} is not near the path")
             continue
         for spot in _spots(known, entry, states[other], path_xy, gap, trace):
+            if _past(deadline):
+                return None, {}, {}
             spot_base, _ = controller_for(entry.robot, known, states[other], spot)
             if spot_base is None:
                 trace(f"make_way: {other} cannot reach {spot}")
