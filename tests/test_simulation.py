@@ -252,8 +252,14 @@ def test_same_seed_same_episode_and_the_folder_is_complete(tmp_path):
     run_episode(world, team, get_planner("frontier"), first, seed=4, max_time=40.0, world_path=ROOMS)
     run_episode(world, team, get_planner("frontier"), second, seed=4, max_time=40.0, world_path=ROOMS)
     run_episode(world, team, get_planner("frontier"), third, seed=5, max_time=40.0, world_path=ROOMS)
-    for name in ("trajectory.csv", "events.jsonl", "final_map.pgm", "final_map.yaml"):
+    for name in ("trajectory.csv", "final_map.pgm", "final_map.yaml"):
         assert (first / name).read_bytes() == (second / name).read_bytes(), name
+
+    def events(folder):  # the same but for the wall-clock fields (a decision's latency)
+        return [{k: v for k, v in json.loads(line).items() if k not in ("latency_s", "planning_s")}
+                for line in (folder / "events.jsonl").read_text().splitlines()]
+    assert events(first) == events(second) and any("latency_s" in line for line in
+                                                   (first / "events.jsonl").read_text().splitlines())
     assert (first / "trajectory.csv").read_bytes() != (third / "trajectory.csv").read_bytes()
     for name in ("episode.json", "trajectory.csv", "events.jsonl", "final_map.yaml", "final_map.pgm", "episode.png"):
         assert (first / name).is_file(), name
