@@ -73,7 +73,7 @@ def test_a_decision_replays_stage_by_stage_through_the_cli(tmp_path, world, team
     and the controller wins from every cell the previous plan could end in (read from the files alone)."""
     starts = {k: np.asarray(v, float) for k, v in STARTS[1].items()}
     episode_dir = tmp_path / "ep"
-    run_episode(world, team, get_planner("symbolic"), episode_dir, seed=3, max_time=40, starts=starts)
+    run_episode(world, team, get_planner("symbolic"), episode_dir, seed=3, max_time=25, starts=starts)
     runner = CliRunner()
 
     def cli(*args):

@@ -341,7 +341,8 @@ class ReservationPlanner:
     def _replan_waiting(self, step, merged_map, states, info) -> None:
         """Re-plan each robot that stands waiting for another robot's reservation, to its same target against
         the others' plans re-based to now, at most every ``replan_s``; the new plan is taken when it reaches
-        the target sooner in the worst case. The others' tubes shrink as they drive (a re-based tube starts
+        the target at least ``replan_s`` sooner in the worst case (two waiting robots re-planning by turns
+        for a step's gain each made a decision folder every second). The others' tubes shrink as they drive (a re-based tube starts
         from the one cell the robot is in), so a wait that was needed against their worst case often no
         longer is. A new plan keeps ``d_ij`` from every other
         plan by construction, so the team stays separated; it is recorded and verified like any decision.
@@ -369,7 +370,8 @@ class ReservationPlanner:
             plan, _ = plan_robot(rid, base, states[rid], known, self._reserved(rid, step, others), None,
                                  deadline=time.monotonic() + self.params["decision_wall_s"], cache=self.cache)
             self.planned_at[rid] = step
-            if plan is None or plan.value[0] >= value:
+            gain = max(1, int(round(self.params["replan_s"] / self.tau)))  # no churn for a step or two
+            if plan is None or plan.value[0] > value - gain:
                 continue
             c = self.chosen[rid]
             cand = {"rank": c["rank"], "box": tuple(c["target"]), "T": c["T"], "S": c["S"], "F": c["F"],
