@@ -151,7 +151,6 @@ def passive_safety_problems(ep: Path, max_speed: float, radius: float) -> list[s
     radii = {rid: float(spec["radius"]) for rid, spec in episode["inputs"]["team"]["robots"].items()}
     traj, dets, people = read_csv(ep / "trajectory.csv"), read_csv(ep / "detections.csv"), read_csv(ep / "people.csv")
     dets = np.atleast_1d(dets)
-    tau = episode["inputs"]["sampling_time_s"]
     problems = []
     times = np.unique(traj["t"])
     for rid, r in radii.items():
