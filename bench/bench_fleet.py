@@ -3,8 +3,8 @@
 
 Team: the three robot kinds of configs/teams/paper3.yaml in turn (R1 unicycle, R2 and R3 omni), with that
 team file's distances, windows and stopping rule. Dock: starts 1.02 m apart on a grid around (0.3, 0.2), as
-square as the count allows, filled row by row from the south-west (``dock_starts``; every start is checked
-free for its footprint). One ``symexp simulate ... --json`` process per episode (so peak RSS is that
+square as the count allows, filled row by row from the south-west (``dock_starts``; ``symexp simulate``
+refuses a start whose footprint is not free, and the benchmark stops with its message). One ``symexp simulate ... --json`` process per episode (so peak RSS is that
 episode's), seed 0, disturbances uniform within their bound.
 
 Per episode: termination, T90, T99, end (simulated s), total path (m), collisions, real-time factor (simulated

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from symexp_cli import budget
 from symexp_cli.cli import main
 from symexp_cli.fileio import write_npz
 from symexp_cli.formats.controller_file import value_at
@@ -110,8 +111,6 @@ def test_the_cache_stays_within_its_memory_bound(maps):
 
 
 def test_the_default_bound_is_a_share_of_the_memory_budget():
-    from symexp_cli import budget
-
     try:
         budget.set_limit(80 * 2 ** 20)
         assert ControllerCache().max_bytes == 10 * 2 ** 20  # an eighth of --max-memory 80M

@@ -16,6 +16,7 @@ from conftest import check_decision_log, check_handover, check_time_breakdown
 from symexp_cli.cli import main
 from symexp_cli.experiments.planners import get_planner
 from symexp_cli.maps.map_files import load_map
+from symexp_cli.maps.map_history import history_of
 from symexp_cli.maps.occupancy import OccupancyMap
 from symexp_cli.robots.team import load_team
 from symexp_cli.sim.episode import run_episode
@@ -275,8 +276,6 @@ def test_a_waiting_robots_re_plan_is_recorded_on_the_map_of_its_instant(tmp_path
     ``map_history.npz``, an independent record of what the team knew), where every other robot's plan was made
     or after, so the joint file verifies there. Recorded on the robot's older map, a teammate's newer plan
     crossed cells still unknown in it (a 10-robot warehouse episode had 2 of 70 decisions fail that way)."""
-    from symexp_cli.maps.map_history import history_of
-
     out = tmp_path / "ep"
     res = CliRunner().invoke(main, ["simulate", str(ROOT / "maps/arena_corridor/arena_corridor.yaml"), "--team",
                                     str(PAPER3), "--planner", "symbolic", "--starts", "auto", "--max-time", "60",

@@ -11,9 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..formats.controller_file import value_at
-from ..symbolic.controller_cache import ControllerCache
+from ..symbolic.controller_cache import ControllerCache, synthesize_with
 from ..symbolic.domains import DEFAULT_MARGIN_M, domain_for, widen
-from ..symbolic.synthesis import synthesize
 
 # Largest synthesis grid (cells, headings included) a widened or refined domain may have: with the game on
 # it, about 250 MB, so three robots' decisions stay within the 1 GB an episode may use on a building map.
@@ -37,10 +36,7 @@ def reach_controller(robot, known, state, box, intersample: bool = True, refine:
     domain = domain_for(known, robot, state, box)
     tried, widened, halvings = [], False, 0
     while True:
-        if cache is None:
-            ctrl = synthesize(known, robot, box, grid=domain.grid, intersample=intersample)
-        else:
-            ctrl = cache.synthesize(known, robot, box, domain.grid, intersample=intersample, wins=wins)
+        ctrl = synthesize_with(cache, known, robot, box, domain.grid, intersample=intersample, wins=wins)
         tried.append([float(e) for e in robot.eta[:2]])
         if wins(ctrl):
             ctrl.stats["window_margin"] = domain.margin

@@ -112,6 +112,7 @@ class ReservationPlanner:
         self.fresh_bases: dict = {}  # controllers made in this decision for robots re-planned after the deciding one
         self.people = None if team.people is None else PeopleWatch(team.people)  # exploration.people_guard
         self.cache = ControllerCache()  # controllers of earlier decisions (symbolic.controller_cache)
+        self.requested = time.perf_counter()  # when this instant's requests came (decision latency)
 
     # ------------------------------------------------------------------------------------------------ act
     def act(self, step, merged_map, poses):

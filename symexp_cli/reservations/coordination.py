@@ -23,8 +23,9 @@ from ..formats.plan_file import FORMAT, JointPlans
 from ..maps.raster import summed_area_table
 from ..robots.robot import first_step_inputs, robot_config_from_dict
 from ..symbolic.abstraction import localization_of, obstacle_cells, target_mask
+from ..symbolic.controller_cache import synthesize_with
 from ..symbolic.grid import Grid
-from ..symbolic.synthesis import ReachController, synthesize
+from ..symbolic.synthesis import ReachController
 from .compaction import compact_policy
 from .game import GameSetup, forbidden_cells, funnel, funnel_clear, paint_reservations, solve, stencil_slots
 from .tubes import PARK, Plan, forward, make_plan, stencils_for
@@ -88,11 +89,8 @@ def plan_robot(pid: str, base: ReachController, state, occ_map, reserved, first_
 
     def resolve():
         """The reach controller re-solved with the robots parked for ever as obstacles."""
-        if cache is None:
-            return synthesize(occ_map, robot, base.target, grid=grid, intersample=base.intersample,
-                              method=base.method, inputs=inputs, extra_obstacles=forb_inf)
-        return cache.synthesize(occ_map, robot, base.target, grid, intersample=base.intersample, method=base.method,
-                                inputs=inputs, extra_obstacles=forb_inf)
+        return synthesize_with(cache, occ_map, robot, base.target, grid, intersample=base.intersample,
+                               method=base.method, inputs=inputs, extra_obstacles=forb_inf)
 
     rows, mode = None, None
     if K == 0 and forb_inf.any() and not (vinf[start_cell] >= 0 and funnel_clear(

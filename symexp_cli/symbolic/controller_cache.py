@@ -109,3 +109,11 @@ class ControllerCache:
     def stats(self) -> dict:
         return {"hits": dict(self.hits), "misses": self.misses, "entries": len(self.entries),
                 "mb": round(self.bytes / 2 ** 20, 1)}
+
+
+def synthesize_with(cache: ControllerCache | None, occ_map, robot, target, grid, **options) -> ReachController:
+    """``synthesis.synthesize`` on ``grid``, through ``cache`` when there is one (``options``: the cache's)."""
+    if cache is None:
+        options.pop("wins", None)
+        return synthesize(occ_map, robot, target, grid=grid, **options)
+    return cache.synthesize(occ_map, robot, target, grid, **options)
